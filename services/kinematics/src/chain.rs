@@ -1,0 +1,244 @@
+//! The serial chain: joint data in fixed-size arrays, forward kinematics.
+
+use std::path::Path;
+
+use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+
+use crate::geometry::Collision;
+use crate::{Joint, JointKind, JointVector, LinkFrames, LinkRef, MAX_JOINTS, ModelError};
+
+/// A serial kinematic chain from a base link to a tip link, loaded from URDF.
+///
+/// Loading allocates (names, joint list); [`forward`](Self::forward) and everything on
+/// [`LinkFrames`] do not.
+///
+/// ```
+/// use touchplan_kinematics::{Chain, JointVector};
+/// let xml = r#"<robot name="r">
+///   <link name="base"/><link name="l1"/><link name="tip"/>
+///   <joint name="j1" type="revolute">
+///     <parent link="base"/><child link="l1"/><axis xyz="0 0 1"/>
+///     <limit lower="-3" upper="3" velocity="2"/>
+///   </joint>
+///   <joint name="t" type="fixed">
+///     <parent link="l1"/><child link="tip"/><origin xyz="1 0 0"/>
+///   </joint>
+/// </robot>"#;
+/// let chain = Chain::from_urdf_str(xml, "base", "tip").unwrap();
+/// let mut q = JointVector::zeros();
+/// q[0] = std::f64::consts::FRAC_PI_2;
+/// let frames = chain.forward(&q);
+/// let p = frames.point(&chain.tip(), &nalgebra::Vector3::zeros());
+/// assert!((p - nalgebra::Vector3::new(0.0, 1.0, 0.0)).norm() < 1e-12);
+/// ```
+#[derive(Clone, Debug)]
+pub struct Chain {
+    pub(crate) source: String,
+    pub(crate) base: String,
+    pub(crate) tip_name: String,
+    pub(crate) joints: Vec<Joint>,
+    /// Every named frame reachable: path links and their fixed children.
+    pub(crate) links: Vec<(String, LinkRef)>,
+    pub(crate) collisions: Vec<Collision>,
+    pub(crate) tip: LinkRef,
+    pub(crate) dof: usize,
+    /// Moving frame `i` -> joint frame `i` (before the joint's motion), fixed joints folded in.
+    pub(crate) pre: [Isometry3<f64>; MAX_JOINTS],
+    /// Unit axis of joint `i` in its joint frame.
+    pub(crate) axes: [Unit<Vector3<f64>>; MAX_JOINTS],
+    /// Bit `i`: joint `i` is prismatic.
+    pub(crate) prismatic: u32,
+    pub(crate) lower: JointVector,
+    pub(crate) upper: JointVector,
+    pub(crate) max_velocity: JointVector,
+}
+
+impl Chain {
+    /// Load the chain `base` -> `tip` from a URDF file.
+    ///
+    /// # Errors
+    /// [`ModelError`] naming the file and the offending element: unreadable or malformed XML,
+    /// unknown links, no path from `base` to `tip`, more than [`MAX_JOINTS`] actuated joints,
+    /// floating/planar/spherical joints, zero axes, bad limits.
+    pub fn from_urdf_file(path: &Path, base: &str, tip: &str) -> Result<Chain, ModelError> {
+        let file = path.display().to_string();
+        let robot = urdf_rs::read_file(path).map_err(|source| ModelError::Parse {
+            file: file.clone(),
+            source,
+        })?;
+        crate::load::build(&robot, file, base, tip)
+    }
+
+    /// Load the chain `base` -> `tip` from URDF text (errors name the source `<string>`).
+    ///
+    /// # Errors
+    /// As [`from_urdf_file`](Self::from_urdf_file).
+    pub fn from_urdf_str(xml: &str, base: &str, tip: &str) -> Result<Chain, ModelError> {
+        let file = "<string>".to_owned();
+        let robot = urdf_rs::read_from_string(xml).map_err(|source| ModelError::Parse {
+            file: file.clone(),
+            source,
+        })?;
+        crate::load::build(&robot, file, base, tip)
+    }
+
+    /// Number of actuated joints.
+    pub fn dof(&self) -> usize {
+        self.dof
+    }
+
+    /// The actuated joints, base first.
+    pub fn joints(&self) -> &[Joint] {
+        &self.joints
+    }
+
+    /// Index (0-based, into [`joints`](Self::joints) and joint vectors) of the named joint.
+    pub fn joint_index(&self, name: &str) -> Option<usize> {
+        self.joints.iter().position(|j| j.name == name)
+    }
+
+    /// Where the model came from (file path or `<string>`).
+    pub fn source(&self) -> &str {
+        &self.source
+    }
+
+    /// Name of the base link (the world frame of [`LinkFrames`]).
+    pub fn base_name(&self) -> &str {
+        &self.base
+    }
+
+    /// Name of the tip link.
+    pub fn tip_name(&self) -> &str {
+        &self.tip_name
+    }
+
+    /// The frame of any URDF link on the base..tip path, or attached to one of them by fixed
+    /// joints (e.g. a sensor frame like `tactile_link4`).
+    pub fn link(&self, name: &str) -> Option<LinkRef> {
+        self.links.iter().find(|(n, _)| n == name).map(|(_, l)| *l)
+    }
+
+    /// Names of all frames [`link`](Self::link) knows, in walk order.
+    pub fn link_names(&self) -> impl Iterator<Item = &str> {
+        self.links.iter().map(|(n, _)| n.as_str())
+    }
+
+    /// The tip frame.
+    pub fn tip(&self) -> LinkRef {
+        self.tip
+    }
+
+    /// Collision shapes of the known links (URDF `<collision>`; meshes are skipped).
+    pub fn collisions(&self) -> &[Collision] {
+        &self.collisions
+    }
+
+    /// Lower position limits (`-inf` for continuous joints; 0 beyond `dof`).
+    pub fn lower_limits(&self) -> &JointVector {
+        &self.lower
+    }
+
+    /// Upper position limits (`+inf` for continuous joints; 0 beyond `dof`).
+    pub fn upper_limits(&self) -> &JointVector {
+        &self.upper
+    }
+
+    /// Velocity limits (m/s or rad/s; 0 beyond `dof`).
+    pub fn velocity_limits(&self) -> &JointVector {
+        &self.max_velocity
+    }
+
+    /// The middle of each joint's range (0 for unbounded joints and beyond `dof`).
+    pub fn mid_configuration(&self) -> JointVector {
+        let mut q = JointVector::zeros();
+        for i in 0..self.dof {
+            let (lo, hi) = (self.lower[i], self.upper[i]);
+            q[i] = if lo.is_finite() && hi.is_finite() {
+                0.5 * (lo + hi)
+            } else {
+                0.0
+            };
+        }
+        q
+    }
+
+    /// World frames of all moving links at `q` (entries beyond `dof` are ignored).
+    ///
+    /// Frame `i + 1` = frame `i` * `pre_i` * motion of joint `i` (rotation about / translation
+    /// along its axis). No allocation.
+    #[inline]
+    pub fn forward(&self, q: &JointVector) -> LinkFrames {
+        let mut out = LinkFrames {
+            frames: [Isometry3::identity(); MAX_JOINTS + 1],
+            axes: [Vector3::zeros(); MAX_JOINTS],
+            prismatic: self.prismatic,
+            dof: self.dof,
+        };
+        let mut cur = Isometry3::identity();
+        for i in 0..self.dof {
+            let joint_frame = cur * self.pre[i];
+            let axis_world = joint_frame.rotation * self.axes[i].into_inner();
+            cur = if self.prismatic & (1 << i) != 0 {
+                Isometry3::from_parts(
+                    Translation3::from(joint_frame.translation.vector + axis_world * q[i]),
+                    joint_frame.rotation,
+                )
+            } else {
+                Isometry3::from_parts(
+                    joint_frame.translation,
+                    joint_frame.rotation * UnitQuaternion::from_axis_angle(&self.axes[i], q[i]),
+                )
+            };
+            out.axes[i] = axis_world;
+            out.frames[i + 1] = cur;
+        }
+        out
+    }
+
+    /// `q` with every joint clamped into its position limits (entries beyond `dof` set to 0).
+    /// NaN entries stay NaN: check with [`check`](Self::check).
+    pub fn clamp_to_limits(&self, q: &JointVector) -> JointVector {
+        let mut out = JointVector::zeros();
+        for i in 0..self.dof {
+            out[i] = q[i].max(self.lower[i]).min(self.upper[i]);
+            if q[i].is_nan() {
+                out[i] = f64::NAN;
+            }
+        }
+        out
+    }
+
+    /// True if every joint is within its position limits (with tolerance `tol`).
+    pub fn within_limits(&self, q: &JointVector, tol: f64) -> bool {
+        (0..self.dof).all(|i| q[i] >= self.lower[i] - tol && q[i] <= self.upper[i] + tol)
+    }
+
+    /// Largest factor `s` in `(0, 1]` such that `s * qd` respects every joint's velocity limit
+    /// (eq. (8)'s output scaled uniformly, keeping its direction). 1 if already within.
+    pub fn velocity_scale(&self, qd: &JointVector) -> f64 {
+        let mut s: f64 = 1.0;
+        for i in 0..self.dof {
+            let v = qd[i].abs();
+            if v > self.max_velocity[i] {
+                s = s.min(self.max_velocity[i] / v);
+            }
+        }
+        s
+    }
+
+    /// Check that `q` is usable: finite in the first `dof` entries.
+    ///
+    /// # Errors
+    /// The 0-based index of the first non-finite entry.
+    pub fn check(&self, q: &JointVector) -> Result<(), usize> {
+        match (0..self.dof).find(|&i| !q[i].is_finite()) {
+            Some(i) => Err(i),
+            None => Ok(()),
+        }
+    }
+
+    /// Kind of joint `i` (0-based).
+    pub fn kind(&self, i: usize) -> Option<JointKind> {
+        self.joints.get(i).map(|j| j.kind)
+    }
+}
