@@ -1,0 +1,380 @@
+//! Resolved Motion Rate Control with a weighted, damped pseudoinverse: eq. (8).
+//!
+//! ```text
+//! q_dot     = J_w# w_dot_d,eff + alpha N_w (-dH/dq)^T
+//! J_w#      = W^-1 J^T (J W^-1 J^T)^-1
+//! N_w       = "W^-1 (I - J_w# J)"            (paper; see below for the order used here)
+//! w_dot_d,eff = w_dot_d + beta (w_d - w)      (drift compensation)
+//! ```
+//!
+//! # The weighting `W`
+//!
+//! `W` is diagonal with one positive weight per active joint: a large weight makes a joint
+//! "expensive", the pseudoinverse then solves `min q_dot^T W q_dot  s.t.  J q_dot = w_dot`.
+//! Inactive joints (index `>= dof`) get `W^-1 = 0`, so their rows of `J_w#` and their rows and
+//! columns of `N_w` are exactly zero.
+//!
+//! # What the `W^-1` in `N_w` means
+//!
+//! The nullspace term acts on a *gradient* `dH/dq^T`, a covector. `W^-1` converts it into a
+//! joint velocity in the metric `W` (the steepest-descent direction of `H` for the norm
+//! `q_dot^T W q_dot`), and `(I - J_w# J)` is the `W`-orthogonal projector onto the nullspace of
+//! `J`. Read literally, the paper's `W^-1 (I - J_w# J)` applies the projector *first* and the
+//! metric after: for `W != I` that product does not annihilate `J` (the secondary motion would
+//! then move the end effector). We therefore implement
+//!
+//! ```text
+//! N_w = (I - J_w# J) W^-1 = W^-1 - W^-1 J^T (J W^-1 J^T)^-1 J W^-1 = W^-1 (I - J_w# J)^T
+//! ```
+//!
+//! which equals the paper's expression for `W = I`, keeps the paper's `W^-1` factor, satisfies
+//! `J N_w = 0` for every `W`, and is symmetric positive semi-definite. The latter makes the
+//! contact-space gain `k_n = F^T J_p N_w J_p^T F` of eq. (25) non-negative, which the feedback
+//! controllers rely on.
+//!
+//! # Damping near singularities
+//!
+//! We use damped least squares (Nakamura/Hanafusa, Wampler) with the damping switched in
+//! smoothly below a threshold `epsilon` on the smallest singular value `sigma_min` of the
+//! weighted Jacobian `J W^-1/2` (Maciejewski & Klein, Chiaverini):
+//!
+//! ```text
+//! lambda^2 = lambda_max^2 (1 - (sigma_min / epsilon)^2)   if sigma_min < epsilon, else 0
+//! J_w#     = W^-1 J^T (J W^-1 J^T + lambda^2 I)^-1
+//! ```
+//!
+//! Why `sigma_min` and not the manipulability `sqrt(det(J W^-1 J^T))`: the product of the three
+//! singular values can be small while no direction is singular (a uniformly short reach), and it
+//! mixes units; `sigma_min` measures exactly the direction in which the inverse blows up.
+//! Away from singularities (`sigma_min >= epsilon`) the solution is the exact pseudoinverse
+//! (`J J_w# = I`, `J N_w = 0`); below, `|J_w#| <= 1 / (2 lambda)` stays bounded at the price of a
+//! task-space error in the singular direction and a small leak `J N_w != 0` of the nullspace
+//! motion into task space. `sigma_min^2` is the smallest eigenvalue of the 3 x 3 matrix
+//! `J W^-1 J^T` (closed-form symmetric eigenvalues); the 3 x 3 inverse is a fixed-size Cholesky
+//! factorisation.
+//!
+//! # Example
+//!
+//! ```
+//! use touchplan_planner::rmrc::{Damping, Resolved};
+//! use touchplan_planner::{JointVector, PositionJacobian};
+//! use nalgebra::Vector3;
+//!
+//! let mut j = PositionJacobian::zeros();
+//! j[(0, 0)] = 1.0; j[(1, 1)] = 1.0; j[(2, 2)] = 1.0; j[(0, 3)] = 0.5;
+//! let mut w_inv = JointVector::zeros();
+//! for i in 0..4 { w_inv[i] = 1.0; }
+//! let r = Resolved::new(&j, &w_inv, &Damping::default()).expect("regular");
+//! let q_dot = r.apply_pinv(&Vector3::new(0.1, 0.0, 0.0));
+//! assert!((j * q_dot - Vector3::new(0.1, 0.0, 0.0)).norm() < 1e-12);
+//! // a nullspace motion does not move the end effector
+//! let n = r.project(&JointVector::from_element(1.0));
+//! assert!((j * n).norm() < 1e-12);
+//! ```
+
+use nalgebra::{Cholesky, Matrix3, Vector3};
+
+use crate::types::{JointMatrix, JointVector, PositionJacobian, PseudoInverse};
+
+/// Damped-least-squares settings for [`Resolved`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Damping {
+    /// Threshold `epsilon` on the smallest singular value of `J W^-1/2` below which damping
+    /// is switched in. `0` disables damping.
+    pub threshold: f64,
+    /// Damping `lambda_max` reached at `sigma_min = 0`.
+    pub lambda_max: f64,
+}
+
+impl Default for Damping {
+    fn default() -> Self {
+        Self {
+            threshold: 0.04,
+            lambda_max: 0.04,
+        }
+    }
+}
+
+impl Damping {
+    /// The damping `lambda^2` for a smallest singular value `sigma_min`.
+    pub fn lambda_sq(&self, sigma_min: f64) -> f64 {
+        if self.threshold <= 0.0 || sigma_min >= self.threshold {
+            0.0
+        } else {
+            let x = sigma_min / self.threshold;
+            self.lambda_max * self.lambda_max * (1.0 - x * x)
+        }
+    }
+}
+
+/// Why a pseudoinverse could not be formed.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum RmrcError {
+    /// `J W^-1 J^T + lambda^2 I` is not positive definite: the Jacobian is singular and damping
+    /// is off (or zero), or an input is not finite.
+    #[error("singular Jacobian (sigma_min = {sigma_min:e}) and no damping to regularise it")]
+    Singular {
+        /// The smallest singular value found.
+        sigma_min: f64,
+    },
+}
+
+/// The resolved-rate solution of eq. (8) for one Jacobian: `J_w#` and the means to apply
+/// `N_w`, computed once per cycle and then applied to any number of vectors.
+#[derive(Clone, Copy, Debug)]
+pub struct Resolved {
+    w_inv: JointVector,
+    jacobian: PositionJacobian,
+    /// `J W^-1` (3 x n).
+    j_winv: PositionJacobian,
+    pinv: PseudoInverse,
+    sigma_min: f64,
+    lambda_sq: f64,
+}
+
+impl Resolved {
+    /// Computes `J_w# = W^-1 J^T (J W^-1 J^T + lambda^2 I)^-1` (eq. (8)).
+    ///
+    /// `w_inv` is the diagonal of `W^-1`: positive for active joints, zero for inactive ones.
+    pub fn new(
+        jacobian: &PositionJacobian,
+        w_inv: &JointVector,
+        damping: &Damping,
+    ) -> Result<Self, RmrcError> {
+        let mut j_winv = *jacobian;
+        for (c, mut col) in j_winv.column_iter_mut().enumerate() {
+            col *= w_inv[c];
+        }
+        let a: Matrix3<f64> = j_winv * jacobian.transpose();
+        let sigma_min = sym3_min_eigenvalue(&a).max(0.0).sqrt();
+        let lambda_sq = damping.lambda_sq(sigma_min);
+        let damped = a + Matrix3::from_diagonal_element(lambda_sq);
+        let chol = Cholesky::new(damped).ok_or(RmrcError::Singular { sigma_min })?;
+        let a_inv = chol.inverse();
+        let pinv: PseudoInverse = j_winv.transpose() * a_inv;
+        if !pinv.iter().all(|x| x.is_finite()) {
+            return Err(RmrcError::Singular { sigma_min });
+        }
+        Ok(Self {
+            w_inv: *w_inv,
+            jacobian: *jacobian,
+            j_winv,
+            pinv,
+            sigma_min,
+            lambda_sq,
+        })
+    }
+
+    /// The weighted (damped) pseudoinverse `J_w#`.
+    pub fn pinv(&self) -> &PseudoInverse {
+        &self.pinv
+    }
+
+    /// The Jacobian this solution was formed for.
+    pub fn jacobian(&self) -> &PositionJacobian {
+        &self.jacobian
+    }
+
+    /// The diagonal of `W^-1`.
+    pub fn w_inv(&self) -> &JointVector {
+        &self.w_inv
+    }
+
+    /// `J_w# v`.
+    pub fn apply_pinv(&self, v: &Vector3<f64>) -> JointVector {
+        self.pinv * v
+    }
+
+    /// `N_w g = W^-1 g - J_w# (J W^-1 g)`, the nullspace projection of a joint-space covector
+    /// (eq. (8), see the module docs for the factor order).
+    pub fn project(&self, g: &JointVector) -> JointVector {
+        let wg = self.w_inv.component_mul(g);
+        wg - self.pinv * (self.j_winv * g)
+    }
+
+    /// The explicit `N_w = (I - J_w# J) W^-1` (for tests and diagnostics; [`Self::project`] is
+    /// cheaper per vector).
+    pub fn nullspace(&self) -> JointMatrix {
+        JointMatrix::from_diagonal(&self.w_inv) - self.pinv * self.j_winv
+    }
+
+    /// The paper's literal `W^-1 (I - J_w# J)` (for the documentation test that shows why it is
+    /// not used: it does not annihilate `J` for `W != I`).
+    pub fn nullspace_literal(&self) -> JointMatrix {
+        let inner = JointMatrix::identity() - self.pinv * self.jacobian;
+        JointMatrix::from_diagonal(&self.w_inv) * inner
+    }
+
+    /// The smallest singular value of `J W^-1/2`.
+    pub fn sigma_min(&self) -> f64 {
+        self.sigma_min
+    }
+
+    /// The damping `lambda^2` in effect (0 away from singularities).
+    pub fn lambda_sq(&self) -> f64 {
+        self.lambda_sq
+    }
+}
+
+/// The drift-compensated task velocity `w_dot_d,eff = w_dot_d + beta (w_d - w)` of eq. (8).
+pub fn drift_compensated(
+    w_dot_d: &Vector3<f64>,
+    w_d: &Vector3<f64>,
+    w: &Vector3<f64>,
+    beta: f64,
+) -> Vector3<f64> {
+    w_dot_d + (w_d - w) * beta
+}
+
+/// The smallest eigenvalue of a symmetric 3 x 3 matrix (closed form, Smith 1961).
+pub fn sym3_min_eigenvalue(a: &Matrix3<f64>) -> f64 {
+    let p1 = a[(0, 1)] * a[(0, 1)] + a[(0, 2)] * a[(0, 2)] + a[(1, 2)] * a[(1, 2)];
+    let q = a.trace() / 3.0;
+    let d0 = a[(0, 0)] - q;
+    let d1 = a[(1, 1)] - q;
+    let d2 = a[(2, 2)] - q;
+    let p2 = d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * p1;
+    let scale = q.abs().max(f64::MIN_POSITIVE);
+    if p2 <= (1e-30 * scale) * scale {
+        // a multiple of the identity
+        return q;
+    }
+    let p = (p2 / 6.0).sqrt();
+    let b = (a - Matrix3::from_diagonal_element(q)) / p;
+    let r = (b.determinant() / 2.0).clamp(-1.0, 1.0);
+    let phi = r.acos() / 3.0;
+    q + 2.0 * p * (phi + 2.0 * std::f64::consts::PI / 3.0).cos()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testutil::{Lcg, random_jacobian, random_weights};
+
+    const DOF: usize = 9;
+
+    #[test]
+    fn min_eigenvalue_matches_nalgebra() {
+        let mut rng = Lcg::new(7);
+        for _ in 0..200 {
+            let m = Matrix3::from_fn(|_, _| rng.uniform(-1.0, 1.0));
+            let a = m * m.transpose();
+            let ours = sym3_min_eigenvalue(&a);
+            let eig = a.symmetric_eigenvalues();
+            let reference = eig.min();
+            assert!((ours - reference).abs() < 1e-10, "{ours} vs {reference}");
+        }
+        assert_eq!(sym3_min_eigenvalue(&Matrix3::from_diagonal_element(2.5)), 2.5);
+    }
+
+    #[test]
+    fn pseudoinverse_is_right_inverse_and_nullspace_annihilates_j_for_w_not_identity() {
+        let mut rng = Lcg::new(1);
+        for _ in 0..50 {
+            let j = random_jacobian(&mut rng, DOF);
+            let w_inv = random_weights(&mut rng, DOF);
+            let r = Resolved::new(&j, &w_inv, &Damping::default()).expect("regular");
+            assert_eq!(r.lambda_sq(), 0.0, "random Jacobians are far from singular");
+            let jj = j * r.pinv();
+            assert!((jj - Matrix3::identity()).norm() < 1e-10);
+            let n = r.nullspace();
+            assert!((j * n).norm() < 1e-10, "J N_w = {}", (j * n).norm());
+            // symmetric positive semi-definite
+            assert!((n - n.transpose()).norm() < 1e-12);
+            let g = JointVector::from_fn(|i, _| if i < DOF { rng.uniform(-1.0, 1.0) } else { 0.0 });
+            assert!(g.dot(&(n * g)) >= -1e-12);
+            // project() agrees with the explicit matrix
+            assert!((r.project(&g) - n * g).norm() < 1e-12);
+            // the paper's literal factor order leaks into task space for W != I
+            assert!((j * r.nullspace_literal()).norm() > 1e-6);
+        }
+    }
+
+    #[test]
+    fn literal_and_implemented_nullspace_agree_for_identity_weights() {
+        let mut rng = Lcg::new(3);
+        let j = random_jacobian(&mut rng, DOF);
+        let w_inv = crate::types::active_mask(DOF);
+        let r = Resolved::new(&j, &w_inv, &Damping::default()).expect("regular");
+        assert!((r.nullspace() - r.nullspace_literal()).norm() < 1e-12);
+    }
+
+    #[test]
+    fn inactive_joints_stay_exactly_zero() {
+        let mut rng = Lcg::new(5);
+        let j = random_jacobian(&mut rng, DOF);
+        let w_inv = random_weights(&mut rng, DOF);
+        let r = Resolved::new(&j, &w_inv, &Damping::default()).expect("regular");
+        let n = r.nullspace();
+        let g = JointVector::from_element(1.0);
+        let p = r.project(&g);
+        for i in DOF..crate::types::MAX_JOINTS {
+            assert_eq!(r.pinv().row(i).norm(), 0.0);
+            assert_eq!(n.row(i).norm(), 0.0);
+            assert_eq!(n.column(i).norm(), 0.0);
+            assert_eq!(p[i], 0.0);
+        }
+    }
+
+    #[test]
+    fn pseudoinverse_stays_bounded_through_a_singularity() {
+        // Two columns span only x and y; the third direction vanishes with `s`.
+        let w_inv = crate::types::active_mask(3);
+        let damping = Damping {
+            threshold: 0.05,
+            lambda_max: 0.05,
+        };
+        // with lambda_max = epsilon, sigma / (sigma^2 + lambda^2) peaks at 1/epsilon on the band's edge
+        let bound = 1.0 / 0.05 + 1e-9;
+        let mut max_norm: f64 = 0.0;
+        let mut prev: Option<PseudoInverse> = None;
+        for k in 0..=2000 {
+            let s = 0.1 - 1e-4 * k as f64; // 0.1 down to -0.1, through zero
+            let mut j = PositionJacobian::zeros();
+            j[(0, 0)] = 1.0;
+            j[(1, 1)] = 1.0;
+            j[(2, 2)] = s;
+            let r = Resolved::new(&j, &w_inv, &damping).expect("damped");
+            let pinv_z = r.pinv().column(2).norm();
+            max_norm = max_norm.max(pinv_z);
+            if s.abs() > 0.05 {
+                assert!((j * r.pinv() - Matrix3::identity()).norm() < 1e-10);
+            }
+            // continuous: no jump between neighbouring samples
+            if let Some(p) = prev {
+                assert!((r.pinv() - p).norm() < 0.1, "jump at s = {s}");
+            }
+            prev = Some(*r.pinv());
+        }
+                assert!(max_norm < bound, "max |J#| = {max_norm} (bound {bound})");
+        assert!(max_norm > 5.0, "the damped band was crossed");
+    }
+
+    #[test]
+    fn singular_without_damping_is_an_error_not_a_nan() {
+        let mut j = PositionJacobian::zeros();
+        j[(0, 0)] = 1.0;
+        j[(1, 1)] = 1.0;
+        let w_inv = crate::types::active_mask(3);
+        let off = Damping {
+            threshold: 0.0,
+            lambda_max: 0.0,
+        };
+        assert!(matches!(
+            Resolved::new(&j, &w_inv, &off),
+            Err(RmrcError::Singular { .. })
+        ));
+        assert!(Resolved::new(&j, &w_inv, &Damping::default()).is_ok());
+    }
+
+    #[test]
+    fn drift_compensation() {
+        let v = drift_compensated(
+            &Vector3::new(1.0, 0.0, 0.0),
+            &Vector3::new(0.0, 1.0, 0.0),
+            &Vector3::zeros(),
+            10.0,
+        );
+        assert_eq!(v, Vector3::new(1.0, 10.0, 0.0));
+    }
+}
