@@ -1,0 +1,45 @@
+//! # touchplan-ipc: the contracts between touchplan's processes
+//!
+//! Everything two touchplan processes agree on lives here, and nothing else:
+//!
+//! - [`types`]: every sample type (`#[repr(C)]`, fixed size, iceoryx2 `ZeroCopySend`, explicit
+//!   versioned type names, fixed-capacity joint arrays with a count); their layout is written
+//!   down in `ipc/LAYOUT.md` ([`layout`]) for C, C++ and Python clients;
+//! - [`services`]: service names under a namespace and each service's QoS;
+//! - [`iox`]: touchplan's private iceoryx2 configuration (own root, owner-only, own prefix);
+//! - [`Stage`]: the helper every process uses (node, heartbeat, zero-allocation wait, clean end
+//!   on SIGTERM/SIGINT);
+//! - [`PeriodicTimer`]: the absolute-time 1 kHz clock;
+//! - [`cli`]: the common command-line flags and logging; [`rt`]: real-time settings.
+//!
+//! This crate depends on nothing of the project. iceoryx2 is pinned to exactly 0.10.0 (its
+//! resource names embed its version: every side must use the same).
+
+pub mod alloc;
+pub mod cli;
+pub mod clock;
+mod contract;
+pub mod iox;
+pub mod layout;
+pub mod rt;
+pub mod services;
+pub mod signals;
+pub mod stage;
+pub mod time;
+pub mod types;
+pub mod waiter;
+
+pub use clock::{ClockError, PeriodicTimer, Tick};
+pub use contract::{Contract, FieldLayout};
+pub use iox::IoxSettings;
+pub use services::{
+    EventTopic, HasHeader, IoxNode, Namespace, PortError, PubSubQos, Publisher, Service,
+    ServiceError, Subscriber, Topic, topics,
+};
+pub use stage::{CycleStart, Stage, StageBuilder, StageError, StageState, create_node};
+pub use time::monotonic_ns;
+pub use types::*;
+pub use waiter::{Ready, Token, WaitError, Waiter, Wake};
+
+/// Re-export of the pinned iceoryx2, so that stages use exactly the contract's version.
+pub use iceoryx2;

@@ -1,0 +1,539 @@
+//! Service names and each service's QoS, chosen on purpose.
+//!
+//! Every name is `<namespace>/<area>/<name>`; the namespace (default `touchplan`) lets two
+//! robots or two experiments share one host. Each topic states its QoS here, once, and every
+//! side opens it through [`Topic::open`], which also checks that an existing service has exactly
+//! this QoS (so an impostor that pre-created a service with more publisher slots is refused).
+//!
+//! | topic | writer | max pub | history | buffer | why |
+//! |---|---|---:|---:|---:|---|
+//! | `ethercat/joint_state` | ethercat | 1 | 1 | 16 | the clock's output; one writer; late joiners get the newest |
+//! | `ethercat/cycle` (event) | ethercat | 1 | | | wakes the filter stage at each tick |
+//! | `bus/process_data_out` | ethercat | 1 | 0 | 2 | sim backend: one exchange per cycle |
+//! | `bus/process_data_in` | sim | 1 | 0 | 2 | sim backend: the answer |
+//! | `bus/can` | sim (+ tools) | 4 | 0 | 64 | a CAN bus has many senders; a reader must not lose frames |
+//! | `tactile/sample` | tactile | 1 | 1 | 16 | sensor rate; the filter holds the newest |
+//! | `filter/contact_force` | filter | 1 | 1 | 16 | wakes the planner (event of the same area) |
+//! | `planner/joint_command` | planner | 1 | 1 | 16 | a second planner must be refused |
+//! | `planner/status` | planner | 1 | 1 | 16 | |
+//! | `planner/goal` | any client | 4 | 1 | 8 | goals from users and tools |
+//! | `health/heartbeat` | every stage | 16 | 0 | 256 | the supervisor drains it |
+//! | `power/command` | supervisor | 1 | 1 | 16 | the dead-man refresh |
+//! | `power/relay` | relay owner | 1 | 1 | 16 | |
+//! | `sim/control` | tools, tests | 8 | 0 | 32 | loads and fault injection |
+//!
+//! Safe overflow is on everywhere: a slow reader loses its oldest samples, never blocks a
+//! writer (the 1 kHz loop must not wait on anybody). Readers that must see every sample (the CAN
+//! reader, recorders) get large buffers and count gaps through sequence numbers.
+
+use crate::contract::Contract;
+use crate::types::*;
+use iceoryx2::port::publisher::Publisher as IoxPublisher;
+use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
+use iceoryx2::prelude::*;
+use std::fmt::Debug;
+use std::marker::PhantomData;
+
+/// The iceoryx2 service flavour every touchplan process uses (inter-process).
+pub type Service = ipc::Service;
+/// An iceoryx2 node of touchplan.
+pub type IoxNode = Node<Service>;
+
+/// Errors opening services and ports.
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceError {
+    /// The namespace is not a valid name.
+    #[error("invalid namespace {0:?}: use letters, digits, '-', '_' and '/' (not at the ends)")]
+    InvalidNamespace(String),
+    /// iceoryx2 refused.
+    #[error("{what} {service}: {reason}")]
+    Iceoryx {
+        /// What was being done.
+        what: &'static str,
+        /// The full service name.
+        service: String,
+        /// iceoryx2's error.
+        reason: String,
+    },
+    /// The service exists with a different QoS.
+    #[error("service {service} exists with {found}, expected {expected}: refusing to use it")]
+    QosMismatch {
+        /// The full service name.
+        service: String,
+        /// What exists.
+        found: String,
+        /// What the contract says.
+        expected: String,
+    },
+}
+
+/// The namespace all service names start with.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Namespace(String);
+
+impl Namespace {
+    /// The default namespace.
+    pub const DEFAULT: &'static str = "touchplan";
+
+    /// A validated namespace (`[A-Za-z0-9_-]+(/[A-Za-z0-9_-]+)*`, at most 64 bytes).
+    pub fn new(value: &str) -> Result<Self, ServiceError> {
+        let ok = !value.is_empty()
+            && value.len() <= 64
+            && value.split('/').all(|seg| {
+                !seg.is_empty()
+                    && seg
+                        .chars()
+                        .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+            });
+        if ok {
+            Ok(Self(value.to_string()))
+        } else {
+            Err(ServiceError::InvalidNamespace(value.to_string()))
+        }
+    }
+
+    /// The namespace as a string.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+
+    /// `<namespace>/<suffix>`.
+    pub fn join(&self, suffix: &str) -> String {
+        format!("{}/{}", self.0, suffix)
+    }
+}
+
+impl Default for Namespace {
+    fn default() -> Self {
+        Self(Self::DEFAULT.to_string())
+    }
+}
+
+impl std::fmt::Display for Namespace {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// The QoS of a publish-subscribe service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PubSubQos {
+    /// Publishers at most (1 = single writer, a second is refused).
+    pub max_publishers: usize,
+    /// Subscribers at most.
+    pub max_subscribers: usize,
+    /// Samples a late subscriber receives on connecting.
+    pub history: usize,
+    /// The largest buffer a subscriber may ask for.
+    pub subscriber_max_buffer: usize,
+    /// Nodes that may open the service.
+    pub max_nodes: usize,
+}
+
+/// A publish-subscribe service of the contract: a name below the namespace, a payload and a QoS.
+#[derive(Debug)]
+pub struct Topic<T> {
+    /// The name below the namespace (`area/name`).
+    pub suffix: &'static str,
+    /// Its QoS.
+    pub qos: PubSubQos,
+    _payload: PhantomData<fn() -> T>,
+}
+
+impl<T> Clone for Topic<T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<T> Copy for Topic<T> {}
+
+const fn topic<T>(
+    suffix: &'static str,
+    max_publishers: usize,
+    history: usize,
+    buffer: usize,
+) -> Topic<T> {
+    Topic {
+        suffix,
+        qos: PubSubQos {
+            max_publishers,
+            max_subscribers: 16,
+            history,
+            subscriber_max_buffer: buffer,
+            max_nodes: 32,
+        },
+        _payload: PhantomData,
+    }
+}
+
+/// An event service of the contract.
+#[derive(Debug, Clone, Copy)]
+pub struct EventTopic {
+    /// The name below the namespace.
+    pub suffix: &'static str,
+    /// Notifiers at most.
+    pub max_notifiers: usize,
+    /// Listeners at most.
+    pub max_listeners: usize,
+}
+
+/// Every service of touchplan.
+pub mod topics {
+    use super::*;
+    /// Joint state of cycle k (ethercat stage).
+    pub const JOINT_STATE: Topic<JointState> = topic("ethercat/joint_state", 1, 1, 16);
+    /// The cycle event: notified right after the joint state of a cycle is published.
+    pub const CYCLE: EventTopic = EventTopic {
+        suffix: "ethercat/cycle",
+        max_notifiers: 1,
+        max_listeners: 16,
+    };
+    /// Process data to the drives (sim backend).
+    pub const PROCESS_DATA_OUT: Topic<ProcessDataOut> = topic("bus/process_data_out", 1, 0, 2);
+    /// Event: new output process data.
+    pub const PROCESS_DATA_OUT_EVENT: EventTopic = EventTopic {
+        suffix: "bus/process_data_out/event",
+        max_notifiers: 1,
+        max_listeners: 4,
+    };
+    /// Process data from the drives (sim backend).
+    pub const PROCESS_DATA_IN: Topic<ProcessDataIn> = topic("bus/process_data_in", 1, 0, 2);
+    /// Event: new input process data.
+    pub const PROCESS_DATA_IN_EVENT: EventTopic = EventTopic {
+        suffix: "bus/process_data_in/event",
+        max_notifiers: 1,
+        max_listeners: 4,
+    };
+    /// The sim CAN bus.
+    pub const CAN_BUS: Topic<CanFrame> = topic("bus/can", 4, 0, 64);
+    /// Event: frames on the sim CAN bus.
+    pub const CAN_BUS_EVENT: EventTopic = EventTopic {
+        suffix: "bus/can/event",
+        max_notifiers: 4,
+        max_listeners: 8,
+    };
+    /// Tactile samples (tactile stage).
+    pub const TACTILE: Topic<TactileSample> = topic("tactile/sample", 1, 1, 16);
+    /// Filtered contact forces of cycle k (filter stage).
+    pub const CONTACT_FORCE: Topic<ContactForce> = topic("filter/contact_force", 1, 1, 16);
+    /// Event: the contact force of a cycle is published (wakes the planner).
+    pub const CONTACT_FORCE_EVENT: EventTopic = EventTopic {
+        suffix: "filter/contact_force/event",
+        max_notifiers: 1,
+        max_listeners: 8,
+    };
+    /// Joint commands (planner): single writer.
+    pub const JOINT_COMMAND: Topic<JointCommand> = topic("planner/joint_command", 1, 1, 16);
+    /// Planner status.
+    pub const PLANNER_STATUS: Topic<PlannerStatus> = topic("planner/status", 1, 1, 16);
+    /// Task-space goals.
+    pub const TASK_GOAL: Topic<TaskGoal> = topic("planner/goal", 4, 1, 8);
+    /// Heartbeats of every stage.
+    pub const HEARTBEAT: Topic<Heartbeat> = topic("health/heartbeat", 16, 0, 256);
+    /// The supervisor's power refresh.
+    pub const POWER_COMMAND: Topic<PowerCommand> = topic("power/command", 1, 1, 16);
+    /// The relay's state.
+    pub const RELAY_STATE: Topic<RelayState> = topic("power/relay", 1, 1, 16);
+    /// Commands to the simulator.
+    pub const SIM_CONTROL: Topic<SimControl> = topic("sim/control", 8, 0, 32);
+}
+
+fn service_name(full: &str) -> Result<ServiceName, ServiceError> {
+    ServiceName::new(full).map_err(|e| ServiceError::Iceoryx {
+        what: "invalid service name",
+        service: full.to_string(),
+        reason: format!("{e:?}"),
+    })
+}
+
+impl<T: Contract + ZeroCopySend + Debug> Topic<T> {
+    /// `<namespace>/<suffix>`.
+    pub fn name(&self, ns: &Namespace) -> String {
+        ns.join(self.suffix)
+    }
+
+    /// Opens (or creates) the service with this topic's QoS and checks an existing one has it.
+    pub fn open(
+        &self,
+        node: &IoxNode,
+        ns: &Namespace,
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Service, T, ()>,
+        ServiceError,
+    > {
+        let full = self.name(ns);
+        let q = self.qos;
+        let factory = node
+            .service_builder(&service_name(&full)?)
+            .publish_subscribe::<T>()
+            .max_publishers(q.max_publishers)
+            .max_subscribers(q.max_subscribers)
+            .history_size(q.history)
+            .subscriber_max_buffer_size(q.subscriber_max_buffer)
+            .max_nodes(q.max_nodes)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| ServiceError::Iceoryx {
+                what: "cannot open",
+                service: full.clone(),
+                reason: format!("{e:?}"),
+            })?;
+        let sc = factory.static_config();
+        let found = PubSubQos {
+            max_publishers: sc.max_publishers(),
+            max_subscribers: sc.max_subscribers(),
+            history: sc.history_size(),
+            subscriber_max_buffer: sc.subscriber_max_buffer_size(),
+            max_nodes: sc.max_nodes(),
+        };
+        if found != q || !sc.has_safe_overflow() {
+            return Err(ServiceError::QosMismatch {
+                service: full,
+                found: format!("{found:?} safe_overflow={}", sc.has_safe_overflow()),
+                expected: format!("{q:?} safe_overflow=true"),
+            });
+        }
+        Ok(factory)
+    }
+
+    /// Opens the service and creates a publisher that stamps headers.
+    pub fn publisher(&self, node: &IoxNode, ns: &Namespace) -> Result<Publisher<T>, ServiceError>
+    where
+        T: HasHeader,
+    {
+        let factory = self.open(node, ns)?;
+        let inner = factory
+            .publisher_builder()
+            .create()
+            .map_err(|e| ServiceError::Iceoryx {
+                what: "cannot create a publisher on",
+                service: self.name(ns),
+                reason: format!("{e:?}"),
+            })?;
+        Ok(Publisher { inner, seq: 0 })
+    }
+
+    /// Opens the service and creates a subscriber with the given buffer (clamped to the QoS).
+    pub fn subscriber(
+        &self,
+        node: &IoxNode,
+        ns: &Namespace,
+        buffer: usize,
+    ) -> Result<Subscriber<T>, ServiceError> {
+        let factory = self.open(node, ns)?;
+        let inner = factory
+            .subscriber_builder()
+            .buffer_size(buffer.clamp(1, self.qos.subscriber_max_buffer))
+            .create()
+            .map_err(|e| ServiceError::Iceoryx {
+                what: "cannot create a subscriber on",
+                service: self.name(ns),
+                reason: format!("{e:?}"),
+            })?;
+        Ok(Subscriber { inner })
+    }
+}
+
+impl EventTopic {
+    /// `<namespace>/<suffix>`.
+    pub fn name(&self, ns: &Namespace) -> String {
+        ns.join(self.suffix)
+    }
+
+    /// Opens (or creates) the event service.
+    pub fn open(
+        &self,
+        node: &IoxNode,
+        ns: &Namespace,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Service>, ServiceError> {
+        let full = self.name(ns);
+        let factory = node
+            .service_builder(&service_name(&full)?)
+            .event()
+            .max_notifiers(self.max_notifiers)
+            .max_listeners(self.max_listeners)
+            .max_nodes(32)
+            .open_or_create()
+            .map_err(|e| ServiceError::Iceoryx {
+                what: "cannot open",
+                service: full.clone(),
+                reason: format!("{e:?}"),
+            })?;
+        let sc = factory.static_config();
+        if sc.max_notifiers() != self.max_notifiers || sc.max_listeners() != self.max_listeners {
+            return Err(ServiceError::QosMismatch {
+                service: full,
+                found: format!(
+                    "max_notifiers={} max_listeners={}",
+                    sc.max_notifiers(),
+                    sc.max_listeners()
+                ),
+                expected: format!(
+                    "max_notifiers={} max_listeners={}",
+                    self.max_notifiers, self.max_listeners
+                ),
+            });
+        }
+        Ok(factory)
+    }
+
+    /// A notifier on this event.
+    pub fn notifier(
+        &self,
+        node: &IoxNode,
+        ns: &Namespace,
+    ) -> Result<iceoryx2::port::notifier::Notifier<Service>, ServiceError> {
+        self.open(node, ns)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| ServiceError::Iceoryx {
+                what: "cannot create a notifier on",
+                service: self.name(ns),
+                reason: format!("{e:?}"),
+            })
+    }
+
+    /// A listener on this event.
+    pub fn listener(
+        &self,
+        node: &IoxNode,
+        ns: &Namespace,
+    ) -> Result<iceoryx2::port::listener::Listener<Service>, ServiceError> {
+        self.open(node, ns)?
+            .listener_builder()
+            .create()
+            .map_err(|e| ServiceError::Iceoryx {
+                what: "cannot create a listener on",
+                service: self.name(ns),
+                reason: format!("{e:?}"),
+            })
+    }
+}
+
+/// A sample type that starts with a [`Header`].
+pub trait HasHeader {
+    /// The header.
+    fn header(&self) -> &Header;
+    /// The header, mutable.
+    fn header_mut(&mut self) -> &mut Header;
+}
+
+macro_rules! has_header {
+    ($($t:ty),*) => { $( impl HasHeader for $t {
+        fn header(&self) -> &Header { &self.header }
+        fn header_mut(&mut self) -> &mut Header { &mut self.header }
+    } )* };
+}
+has_header!(
+    CanFrame,
+    TactileSample,
+    ContactForce,
+    JointState,
+    JointCommand,
+    PlannerStatus,
+    TaskGoal,
+    Heartbeat,
+    PowerCommand,
+    RelayState,
+    ProcessDataOut,
+    ProcessDataIn,
+    SimControl
+);
+
+/// Errors of sending and receiving.
+#[derive(Debug, thiserror::Error)]
+pub enum PortError {
+    /// Sending failed.
+    #[error("send failed: {0}")]
+    Send(String),
+    /// Receiving failed.
+    #[error("receive failed: {0}")]
+    Receive(String),
+}
+
+/// A publisher that stamps `seq` and `t_produced_ns` into every sample's header.
+pub struct Publisher<T: Contract + ZeroCopySend + Debug> {
+    inner: IoxPublisher<Service, T, ()>,
+    seq: u64,
+}
+
+impl<T: Contract + ZeroCopySend + Debug + HasHeader> Publisher<T> {
+    /// Sends `value`: the header's `seq` and `t_produced_ns` are set here; `cycle` and
+    /// `t_cycle_ns` are the caller's. Copies straight into shared memory; no allocation.
+    pub fn send(&mut self, mut value: T) -> Result<(), PortError> {
+        {
+            let h = value.header_mut();
+            h.seq = self.seq;
+            h.t_produced_ns = crate::time::monotonic_ns();
+        }
+        let sample = self
+            .inner
+            .loan_uninit()
+            .map_err(|e| PortError::Send(format!("{e:?}")))?;
+        let sample = sample.write_payload(value);
+        sample
+            .send()
+            .map_err(|e| PortError::Send(format!("{e:?}")))?;
+        self.seq += 1;
+        Ok(())
+    }
+
+    /// Sends `value` exactly as given, header included (relays and replays).
+    pub fn send_unstamped(&mut self, value: T) -> Result<(), PortError> {
+        let sample = self
+            .inner
+            .loan_uninit()
+            .map_err(|e| PortError::Send(format!("{e:?}")))?;
+        sample
+            .write_payload(value)
+            .send()
+            .map_err(|e| PortError::Send(format!("{e:?}")))?;
+        self.seq += 1;
+        Ok(())
+    }
+
+    /// The sequence number the next sample gets.
+    pub fn next_seq(&self) -> u64 {
+        self.seq
+    }
+}
+
+/// A subscriber with the two ways stages read: the newest sample, or every sample in order.
+pub struct Subscriber<T: Contract + ZeroCopySend + Debug> {
+    inner: IoxSubscriber<Service, T, ()>,
+}
+
+impl<T: Contract + ZeroCopySend + Debug> Subscriber<T> {
+    /// The next sample in order, copied out of shared memory.
+    pub fn next(&self) -> Result<Option<T>, PortError> {
+        match self.inner.receive() {
+            Ok(Some(s)) => Ok(Some(*s.payload())),
+            Ok(None) => Ok(None),
+            Err(e) => Err(PortError::Receive(format!("{e:?}"))),
+        }
+    }
+
+    /// Drains the buffer and returns the newest sample (zero-order hold is the caller's).
+    pub fn latest(&self) -> Result<Option<T>, PortError> {
+        let mut newest = None;
+        while let Some(v) = self.next()? {
+            newest = Some(v);
+        }
+        Ok(newest)
+    }
+
+    /// Calls `f` for every buffered sample in order, without copying; returns how many.
+    pub fn for_each(&self, mut f: impl FnMut(&T)) -> Result<usize, PortError> {
+        let mut n = 0;
+        loop {
+            match self.inner.receive() {
+                Ok(Some(s)) => {
+                    f(s.payload());
+                    n += 1;
+                }
+                Ok(None) => return Ok(n),
+                Err(e) => return Err(PortError::Receive(format!("{e:?}"))),
+            }
+        }
+    }
+}

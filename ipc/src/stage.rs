@@ -1,0 +1,346 @@
+//! The stage helper every touchplan process uses: its node, its heartbeat, its wait.
+//!
+//! ```no_run
+//! use touchplan_ipc::{Namespace, Stage, StageState, Wake, topics};
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let mut stage = Stage::builder("filter").namespace(Namespace::default()).create()?;
+//! let cycle = topics::CYCLE.listener(stage.node(), stage.namespace())?;
+//! let token = stage.attach(&cycle)?;
+//! stage.set_state(StageState::Running);
+//! loop {
+//!     match stage.wait(None)? {
+//!         Wake::Terminate(_) => break,
+//!         Wake::Ready(r) if r.contains(token) => {
+//!             let started = stage.begin_cycle();
+//!             cycle.try_wait(|_| {})?;
+//!             // ... the stage's work for this cycle ...
+//!             stage.end_cycle(started, 0, false);
+//!         }
+//!         _ => {}
+//!     }
+//! }
+//! stage.shutdown(); // final heartbeat with state Stopping; dropping the node removes its files
+//! # Ok(()) }
+//! ```
+
+use crate::PeriodicTimer;
+use crate::iox::{IoxConfigError, IoxSettings};
+use crate::services::{IoxNode, Namespace, Publisher, ServiceError, topics};
+use crate::time::monotonic_ns;
+use crate::types::{Heartbeat, write_name};
+use crate::waiter::{Token, WaitError, Waiter, Wake};
+use iceoryx2::prelude::*;
+use std::time::Duration;
+
+/// The life-cycle states of a stage, as its heartbeat reports them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u32)]
+pub enum StageState {
+    /// Setting up; not yet doing its job.
+    Starting = 0,
+    /// Set up and waiting for its inputs.
+    Ready = 1,
+    /// Doing its job.
+    Running = 2,
+    /// Running with reduced function (missing inputs, holding).
+    Degraded = 3,
+    /// Cannot do its job; the supervisor should act.
+    Fault = 4,
+    /// Ending.
+    Stopping = 5,
+}
+
+impl StageState {
+    /// From the heartbeat code.
+    pub fn from_code(code: u32) -> Option<Self> {
+        Some(match code {
+            0 => Self::Starting,
+            1 => Self::Ready,
+            2 => Self::Running,
+            3 => Self::Degraded,
+            4 => Self::Fault,
+            5 => Self::Stopping,
+            _ => return None,
+        })
+    }
+
+    /// Lower-case name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Starting => "starting",
+            Self::Ready => "ready",
+            Self::Running => "running",
+            Self::Degraded => "degraded",
+            Self::Fault => "fault",
+            Self::Stopping => "stopping",
+        }
+    }
+}
+
+impl std::fmt::Display for StageState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// Errors creating or running a stage.
+#[derive(Debug, thiserror::Error)]
+pub enum StageError {
+    /// The iceoryx2 configuration could not be set up.
+    #[error(transparent)]
+    Config(#[from] IoxConfigError),
+    /// The stage name is not a valid node name.
+    #[error("invalid stage name {0:?}")]
+    InvalidName(String),
+    /// The node could not be created.
+    #[error("cannot create the iceoryx2 node {name}: {reason}")]
+    Node {
+        /// Node name.
+        name: String,
+        /// iceoryx2's error.
+        reason: String,
+    },
+    /// A service could not be opened.
+    #[error(transparent)]
+    Service(#[from] ServiceError),
+    /// Waiting failed.
+    #[error(transparent)]
+    Wait(#[from] WaitError),
+    /// The heartbeat timer failed.
+    #[error(transparent)]
+    Clock(#[from] crate::clock::ClockError),
+    /// Signals could not be blocked.
+    #[error("cannot block termination signals: {0}")]
+    Signals(std::io::Error),
+    /// The heartbeat could not be sent.
+    #[error(transparent)]
+    Port(#[from] crate::services::PortError),
+}
+
+/// Creates an iceoryx2 node with touchplan's configuration and iceoryx2's own signal handling
+/// switched off (tools and tests that are not stages use this directly).
+pub fn create_node(name: &str, settings: &IoxSettings) -> Result<IoxNode, StageError> {
+    let config = settings.config()?;
+    let node_name = NodeName::new(name).map_err(|_| StageError::InvalidName(name.to_string()))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(&config)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<crate::Service>()
+        .map_err(|e| StageError::Node {
+            name: name.to_string(),
+            reason: format!("{e:?}"),
+        })
+}
+
+/// How often a stage sends its heartbeat (the contract says at least every 10 ms).
+pub const HEARTBEAT_PERIOD: Duration = Duration::from_millis(5);
+
+/// Builds a [`Stage`].
+#[derive(Debug, Clone)]
+pub struct StageBuilder {
+    name: String,
+    namespace: Namespace,
+    settings: Option<IoxSettings>,
+    heartbeat_period: Duration,
+}
+
+impl StageBuilder {
+    /// The namespace of every service the stage opens.
+    pub fn namespace(mut self, ns: Namespace) -> Self {
+        self.namespace = ns;
+        self
+    }
+
+    /// iceoryx2 root and prefix (default: [`IoxSettings::from_env`]).
+    pub fn iox_settings(mut self, settings: IoxSettings) -> Self {
+        self.settings = Some(settings);
+        self
+    }
+
+    /// Heartbeat period (default [`HEARTBEAT_PERIOD`]).
+    pub fn heartbeat_period(mut self, period: Duration) -> Self {
+        self.heartbeat_period = period;
+        self
+    }
+
+    /// Blocks the termination signals, creates the node, the heartbeat publisher and the waiter,
+    /// and sends the first heartbeat (state Starting).
+    pub fn create(self) -> Result<Stage, StageError> {
+        crate::signals::block_termination_signals().map_err(StageError::Signals)?;
+        let settings = self.settings.unwrap_or_else(IoxSettings::from_env);
+        let node = create_node(&self.name, &settings)?;
+        let heartbeat = topics::HEARTBEAT.publisher(&node, &self.namespace)?;
+        let mut waiter = Waiter::new()?;
+        let hb_timer = PeriodicTimer::new(self.heartbeat_period)?;
+        let hb_token = waiter.attach(&hb_timer)?;
+        let mut beat = Heartbeat::default();
+        write_name(&mut beat.stage, &self.name);
+        beat.pid = std::process::id();
+        let mut stage = Stage {
+            name: self.name,
+            namespace: self.namespace,
+            settings,
+            node,
+            heartbeat,
+            beat,
+            waiter,
+            hb_timer,
+            hb_token,
+            state: StageState::Starting,
+        };
+        stage.send_heartbeat()?;
+        Ok(stage)
+    }
+}
+
+/// A running stage: node, heartbeat, waiter and counters.
+pub struct Stage {
+    name: String,
+    namespace: Namespace,
+    settings: IoxSettings,
+    node: IoxNode,
+    heartbeat: Publisher<Heartbeat>,
+    beat: Heartbeat,
+    waiter: Waiter,
+    hb_timer: PeriodicTimer,
+    hb_token: Token,
+    state: StageState,
+}
+
+/// The start of a cycle's work, from [`Stage::begin_cycle`].
+#[derive(Debug, Clone, Copy)]
+pub struct CycleStart(u64);
+
+impl Stage {
+    /// Starts building a stage named `name` (also its iceoryx2 node name).
+    pub fn builder(name: &str) -> StageBuilder {
+        StageBuilder {
+            name: name.to_string(),
+            namespace: Namespace::default(),
+            settings: None,
+            heartbeat_period: HEARTBEAT_PERIOD,
+        }
+    }
+
+    /// The stage's name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The stage's iceoryx2 node.
+    pub fn node(&self) -> &IoxNode {
+        &self.node
+    }
+
+    /// The namespace of its services.
+    pub fn namespace(&self) -> &Namespace {
+        &self.namespace
+    }
+
+    /// The iceoryx2 root and prefix in use.
+    pub fn iox_settings(&self) -> &IoxSettings {
+        &self.settings
+    }
+
+    /// The current state.
+    pub fn state(&self) -> StageState {
+        self.state
+    }
+
+    /// Changes the state; a change is reported at once (not at the next heartbeat).
+    pub fn set_state(&mut self, state: StageState) {
+        if state != self.state {
+            self.state = state;
+            // A failed heartbeat is reported by the next one's absence; nothing to do here.
+            let _ = self.send_heartbeat();
+        }
+    }
+
+    /// Sets the error code the heartbeat reports (0 = none).
+    pub fn set_error_code(&mut self, code: u32) {
+        self.beat.error_code = code;
+    }
+
+    /// Attaches a source (iceoryx2 listener, timer, socket) to the stage's waiter.
+    pub fn attach(&mut self, source: &impl FileDescriptorBased) -> Result<Token, StageError> {
+        Ok(self.waiter.attach(source)?)
+    }
+
+    /// Attaches a raw file descriptor to the stage's waiter.
+    pub fn attach_fd(&mut self, fd: std::os::fd::RawFd) -> Result<Token, StageError> {
+        Ok(self.waiter.attach_fd(fd)?)
+    }
+
+    /// Waits for an attached source, a termination signal, or the absolute deadline
+    /// (CLOCK_MONOTONIC ns). Heartbeats are sent from inside the wait as they fall due.
+    /// Allocates nothing.
+    pub fn wait(&mut self, deadline_ns: Option<u64>) -> Result<Wake, StageError> {
+        loop {
+            match self.waiter.wait(deadline_ns)? {
+                Wake::Ready(r) if r.contains(self.hb_token) => {
+                    if self.hb_timer.try_tick()?.is_some() {
+                        self.send_heartbeat()?;
+                    }
+                    let others = Ready::without(r, self.hb_token);
+                    if !others.is_empty() {
+                        return Ok(Wake::Ready(others));
+                    }
+                }
+                w => return Ok(w),
+            }
+        }
+    }
+
+    /// Marks the start of a cycle's work.
+    pub fn begin_cycle(&self) -> CycleStart {
+        CycleStart(monotonic_ns())
+    }
+
+    /// Marks the end of a cycle's work: counts the cycle (`cycle` is its number, or 0),
+    /// a deadline miss, and the compute time.
+    pub fn end_cycle(&mut self, started: CycleStart, cycle: u64, missed: bool) {
+        let dt = monotonic_ns().saturating_sub(started.0);
+        self.beat.cycles += 1;
+        self.beat.header.cycle = cycle;
+        self.beat.last_compute_ns = dt;
+        self.beat.worst_compute_ns = self.beat.worst_compute_ns.max(dt);
+        if missed {
+            self.beat.deadline_misses += 1;
+        }
+    }
+
+    /// Counts deadline misses detected elsewhere (e.g. timer overruns).
+    pub fn add_deadline_misses(&mut self, n: u64) {
+        self.beat.deadline_misses += n;
+    }
+
+    /// The heartbeat as it will be sent next.
+    pub fn heartbeat(&self) -> &Heartbeat {
+        &self.beat
+    }
+
+    /// Sends a heartbeat now.
+    pub fn send_heartbeat(&mut self) -> Result<(), StageError> {
+        self.beat.state = self.state as u32;
+        self.heartbeat.send(self.beat)?;
+        Ok(())
+    }
+
+    /// Ends the stage: a last heartbeat with state Stopping. Dropping the stage afterwards removes
+    /// its node (and every service only it held) from the iceoryx2 directories and /dev/shm.
+    pub fn shutdown(&mut self) {
+        self.state = StageState::Stopping;
+        let _ = self.send_heartbeat();
+    }
+}
+
+use crate::waiter::Ready;
+impl Ready {
+    /// `r` without `token`.
+    pub(crate) fn without(r: Ready, token: Token) -> Ready {
+        let mut out = r;
+        out.remove(token);
+        out
+    }
+}

@@ -1,0 +1,486 @@
+//! Every sample type that crosses a process boundary.
+//!
+//! All types are `#[repr(C)]`, fixed size, without implicit padding, and carry an explicit
+//! versioned iceoryx2 type name `touchplan.<Name>.v<N>`. Change a layout: bump its version (the
+//! test `layout_is_documented` fails otherwise) and regenerate `ipc/LAYOUT.md`.
+//!
+//! Conventions: SI units (m, rad, N, N m, s), times in nanoseconds of `CLOCK_MONOTONIC`,
+//! vectors as `[f64; 3]` (x, y, z) in the frame each field names, booleans as bit flags.
+
+use crate::contract::contract;
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Capacity of every joint array. Any serial chain up to this many actuated joints fits.
+pub const MAX_JOINTS: usize = 16;
+/// Capacity of the contact array of [`ContactForce`] (one contact module per link).
+pub const MAX_CONTACTS: usize = 4;
+/// Capacity of the way-point list of [`TaskGoal`].
+pub const MAX_WAYPOINTS: usize = 16;
+/// Length of a stage name in a [`Heartbeat`] (UTF-8, zero padded).
+pub const STAGE_NAME_LEN: usize = 32;
+/// Data capacity of a [`CanFrame`] (CAN FD).
+pub const CAN_MAX_DATA: usize = 64;
+
+contract! {
+    /// Carried first by every sample: enough for latency tools to need nothing else.
+    pub struct Header as "touchplan.Header.v1" {
+        /// Per-publisher sequence number, +1 per sample, from 0.
+        pub seq: u64,
+        /// The 1 kHz cycle this sample belongs to (the ethercat stage's tick count); 0 where a
+        /// sample is not tied to a cycle.
+        pub cycle: u64,
+        /// CLOCK_MONOTONIC at the start of that cycle (ns).
+        pub t_cycle_ns: u64,
+        /// CLOCK_MONOTONIC when the sample was produced, just before sending (ns).
+        pub t_produced_ns: u64,
+    }
+}
+
+contract! {
+    /// One CAN or CAN FD frame, as on the sim CAN bus and in recordings.
+    pub struct CanFrame as "touchplan.CanFrame.v1" {
+        /// `t_produced_ns` is the reception (or, from the sim, transmission) time.
+        pub header: Header,
+        /// Identifier (11 or 29 bit, see `flags`).
+        pub id: u32,
+        /// [`CanFrame::EXTENDED`], [`CanFrame::RTR`], [`CanFrame::ERROR`], [`CanFrame::FD`].
+        pub flags: u8,
+        /// Number of valid bytes in `data` (0..=8, or up to 64 with `FD`).
+        pub len: u8,
+        /// Explicit padding, zero.
+        pub pad: [u8; 2],
+        /// Payload; bytes past `len` are zero.
+        pub data: [u8; CAN_MAX_DATA],
+    }
+}
+
+impl CanFrame {
+    /// 29-bit identifier.
+    pub const EXTENDED: u8 = 1;
+    /// Remote transmission request.
+    pub const RTR: u8 = 2;
+    /// Error frame.
+    pub const ERROR: u8 = 4;
+    /// CAN FD frame.
+    pub const FD: u8 = 8;
+
+    /// The valid bytes of the payload (`len` clamped to the capacity).
+    pub fn payload(&self) -> &[u8] {
+        &self.data[..usize::from(self.len).min(CAN_MAX_DATA)]
+    }
+}
+
+contract! {
+    /// The wrench one tactile module measured, eqs. (1)-(5) of the paper, at sensor rate.
+    pub struct TactileSample as "touchplan.TactileSample.v1" {
+        /// `cycle` is the joint-state cycle whose orientation was used for gravity compensation.
+        pub header: Header,
+        /// Contact module id (index in the tactile configuration).
+        pub module: u32,
+        /// [`TactileSample::VALID`] and the other flags.
+        pub flags: u32,
+        /// The module's rolling counter of this reading.
+        pub reading_counter: u32,
+        /// Bit i set: sensor i is saturated (at 0 or near its range).
+        pub saturated_mask: u32,
+        /// Bad frames since start, all kinds.
+        pub bad_frames: u64,
+        /// The 8 one-axis sensor forces after calibration (N, compression positive).
+        pub sensor_forces: [f64; 8],
+        /// F_sen, eq. (3), in the module frame (N).
+        pub force: [f64; 3],
+        /// tau_p, eq. (4), about the module origin, in the module frame (N m).
+        pub torque: [f64; 3],
+        /// r_hat, eq. (5): the point of the line of action closest to the module origin (m).
+        pub line_point: [f64; 3],
+        /// The contact point used downstream, in the module frame (m).
+        pub contact_point: [f64; 3],
+        /// F_sen rotated into the world frame (N).
+        pub force_world: [f64; 3],
+        /// Orientation of the module frame in the world used for gravity compensation (x, y, z, w).
+        pub orientation: [f64; 4],
+    }
+}
+
+impl TactileSample {
+    /// The sample holds a wrench computed from a complete, good reading.
+    pub const VALID: u32 = 1;
+    /// At least one sensor is saturated: the wrench is a lower bound.
+    pub const SATURATED: u32 = 2;
+    /// No complete reading within the configured time: the wrench fields are zero.
+    pub const STALE: u32 = 4;
+    /// Gravity compensation used a fresh link orientation.
+    pub const GRAVITY_COMPENSATED: u32 = 8;
+    /// The link orientation was not available or old (no joint state).
+    pub const ORIENTATION_STALE: u32 = 16;
+}
+
+contract! {
+    /// One filtered contact: what the planner's controllers use.
+    pub struct Contact as "touchplan.Contact.v1" {
+        /// Contact module id (as in [`TactileSample::module`]).
+        pub module: u32,
+        /// [`Contact::VALID`] and the other flags.
+        pub flags: u32,
+        /// `header.seq` of the newest tactile sample used.
+        pub source_seq: u64,
+        /// `header.t_produced_ns` of that tactile sample.
+        pub source_t_ns: u64,
+        /// Filtered sensor force F_sen (low-pass + direction filter), world frame (N).
+        pub force_sen: [f64; 3],
+        /// F_p after the force threshold, eq. (35), world frame (N); zero without contact.
+        pub force_p: [f64; 3],
+        /// The contact point in the module frame (m).
+        pub contact_point: [f64; 3],
+    }
+}
+
+impl Contact {
+    /// The contact data is fresh and filtered.
+    pub const VALID: u32 = 1;
+    /// No fresh tactile data: forces are zero, not an old force.
+    pub const STALE: u32 = 2;
+    /// `force_p` already has eq. (35) applied.
+    pub const THRESHOLD_APPLIED: u32 = 4;
+    /// `|force_sen| > F_th`: in contact.
+    pub const IN_CONTACT: u32 = 8;
+    /// A sensor of the module is saturated.
+    pub const SATURATED: u32 = 16;
+}
+
+contract! {
+    /// The contact forces of cycle k, published by the filter stage.
+    pub struct ContactForce as "touchplan.ContactForce.v1" {
+        /// `cycle` = k.
+        pub header: Header,
+        /// Number of valid entries in `contacts`.
+        pub count: u32,
+        /// Explicit padding, zero.
+        pub pad: u32,
+        /// One entry per contact module.
+        pub contacts: [Contact; MAX_CONTACTS],
+    }
+}
+
+contract! {
+    /// The joint state of cycle k, published by the ethercat stage right after the exchange.
+    pub struct JointState as "touchplan.JointState.v1" {
+        /// `cycle` = k, `t_cycle_ns` = the tick of cycle k.
+        pub header: Header,
+        /// Number of joints.
+        pub count: u32,
+        /// [`JointState::POWERED`] and the other flags.
+        pub flags: u32,
+        /// Joint positions (m or rad).
+        pub position: [f64; MAX_JOINTS],
+        /// Joint velocities (m/s or rad/s).
+        pub velocity: [f64; MAX_JOINTS],
+        /// CiA 402 statusword of each joint's drive.
+        pub statusword: [u16; MAX_JOINTS],
+        /// Cycle of the command applied in this exchange (0: none).
+        pub cmd_cycle: u64,
+        /// `t_produced_ns` of that command.
+        pub cmd_t_produced_ns: u64,
+        /// Deadline misses since start.
+        pub deadline_misses: u64,
+        /// Misses in a row right now.
+        pub consecutive_misses: u32,
+        /// Explicit padding, zero.
+        pub pad: u32,
+    }
+}
+
+impl JointState {
+    /// The power relay is energized.
+    pub const POWERED: u32 = 1;
+    /// All drives are in Operation Enabled.
+    pub const ENABLED: u32 = 2;
+    /// Commands are missing: the stage is ramping to or holding zero velocity.
+    pub const HOLDING: u32 = 4;
+    /// A command was clamped to the joint or velocity limits, or a non-finite value dropped.
+    pub const CLAMPED: u32 = 8;
+    /// A drive reports a fault.
+    pub const FAULT: u32 = 16;
+}
+
+contract! {
+    /// The joint command of cycle k, published by the planner; applied at tick k+1.
+    pub struct JointCommand as "touchplan.JointCommand.v1" {
+        /// `cycle` = k (the joint state it was computed from).
+        pub header: Header,
+        /// Number of joints.
+        pub count: u32,
+        /// [`JointCommand::VELOCITY`] or [`JointCommand::POSITION`].
+        pub mode: u32,
+        /// Joint velocities (m/s or rad/s); used in velocity mode, feed-forward in position mode.
+        pub velocity: [f64; MAX_JOINTS],
+        /// Joint positions (m or rad); used in position mode.
+        pub position: [f64; MAX_JOINTS],
+    }
+}
+
+impl JointCommand {
+    /// Cyclic synchronous velocity.
+    pub const VELOCITY: u32 = 1;
+    /// Cyclic synchronous position.
+    pub const POSITION: u32 = 2;
+}
+
+contract! {
+    /// What the planner did in cycle k.
+    pub struct PlannerStatus as "touchplan.PlannerStatus.v1" {
+        /// `cycle` = k.
+        pub header: Header,
+        /// The active controller (see the planner's `ControllerKind` codes).
+        pub controller: u32,
+        /// [`PlannerStatus::CONTACT_STALE`] and the other flags.
+        pub flags: u32,
+        /// Number of contacts with a force past the threshold.
+        pub active_contacts: u32,
+        /// Explicit padding, zero.
+        pub pad: u32,
+        /// |w_d - w| (m).
+        pub task_error: f64,
+        /// End-effector position w, world frame (m).
+        pub w: [f64; 3],
+        /// Desired end-effector position w_d (m).
+        pub w_d: [f64; 3],
+        /// k_n, eq. (25), per contact.
+        pub k_n: [f64; MAX_CONTACTS],
+        /// u_n, eq. (31), per contact.
+        pub u_n: [f64; MAX_CONTACTS],
+        /// |F_p| per contact (N).
+        pub force: [f64; MAX_CONTACTS],
+        /// Transition time constant T_t, eq. (34), per contact (s); 0 when not in transition.
+        pub t_t: [f64; MAX_CONTACTS],
+        /// q_dot^T q_dot of the command.
+        pub q_dot_sq: f64,
+        /// Compute time of the step (ns).
+        pub compute_ns: u64,
+    }
+}
+
+impl PlannerStatus {
+    /// Contact data missing or stale: following the trajectory without tactile feedback.
+    pub const CONTACT_STALE: u32 = 1;
+    /// The nullspace velocity limiter scaled u_n,q this cycle.
+    pub const LIMITER_ACTIVE: u32 = 2;
+    /// The task-space path is being relaxed (combined controller).
+    pub const TASK_RELAXED: u32 = 4;
+    /// The trajectory has reached its last way-point.
+    pub const TRAJECTORY_DONE: u32 = 8;
+}
+
+contract! {
+    /// A task-space goal: replaces the planner's trajectory at run time.
+    pub struct TaskGoal as "touchplan.TaskGoal.v1" {
+        /// Who sent it; `cycle` is unused (0).
+        pub header: Header,
+        /// Caller-chosen id, echoed in logs.
+        pub goal_id: u64,
+        /// Number of way-points.
+        pub count: u32,
+        /// Reserved, zero.
+        pub flags: u32,
+        /// Maximum end-effector speed along the path (m/s); 0 = planner default.
+        pub max_speed: f64,
+        /// Way-points of the end effector, world frame (m).
+        pub waypoints: [[f64; 3]; MAX_WAYPOINTS],
+        /// Duration of each segment (s); 0 = from `max_speed`.
+        pub durations: [f64; MAX_WAYPOINTS],
+    }
+}
+
+contract! {
+    /// A stage's health, at least every 10 ms.
+    pub struct Heartbeat as "touchplan.Heartbeat.v1" {
+        /// `seq` counts heartbeats; `cycle` is the stage's newest cycle.
+        pub header: Header,
+        /// The stage's name, UTF-8, zero padded.
+        pub stage: [u8; STAGE_NAME_LEN],
+        /// Process id.
+        pub pid: u32,
+        /// [`crate::StageState`] code.
+        pub state: u32,
+        /// Stage-specific error code of the last error (0 = none).
+        pub error_code: u32,
+        /// Explicit padding, zero.
+        pub pad: u32,
+        /// Cycles done.
+        pub cycles: u64,
+        /// Deadline misses since start.
+        pub deadline_misses: u64,
+        /// Compute time of the last cycle (ns).
+        pub last_compute_ns: u64,
+        /// Worst compute time since start (ns).
+        pub worst_compute_ns: u64,
+    }
+}
+
+contract! {
+    /// The supervisor's dead-man refresh of the power relay.
+    pub struct PowerCommand as "touchplan.PowerCommand.v1" {
+        /// `seq` increments with every refresh.
+        pub header: Header,
+        /// 1 = energize (and keep energized), 0 = cut now.
+        pub energize: u32,
+        /// Explicit padding, zero.
+        pub pad: u32,
+        /// The relay drops when no refresh arrives within this time (ns).
+        pub timeout_ns: u64,
+    }
+}
+
+contract! {
+    /// The power relay's state, published by whoever drives the relay (sim or GPIO).
+    pub struct RelayState as "touchplan.RelayState.v1" {
+        /// Sample header.
+        pub header: Header,
+        /// 1 = energized.
+        pub energized: u32,
+        /// Why it is off: [`RelayState::CUT_COMMANDED`] and the others; 0 while energized.
+        pub reason: u32,
+        /// `t_produced_ns` of the last refresh seen.
+        pub last_refresh_ns: u64,
+    }
+}
+
+impl RelayState {
+    /// Never energized since start.
+    pub const CUT_INITIAL: u32 = 1;
+    /// The supervisor commanded the cut.
+    pub const CUT_COMMANDED: u32 = 2;
+    /// The dead-man timeout expired.
+    pub const CUT_TIMEOUT: u32 = 3;
+}
+
+contract! {
+    /// Output process data of one drive (main device -> drive), CiA 402 objects.
+    pub struct DriveOutputs as "touchplan.DriveOutputs.v1" {
+        /// 0x6040 controlword.
+        pub controlword: u16,
+        /// 0x6060 modes of operation (8 = CSP, 9 = CSV).
+        pub mode: i8,
+        /// Explicit padding, zero.
+        pub pad: u8,
+        /// 0x607A target position (counts).
+        pub target_position: i32,
+        /// 0x60FF target velocity (counts/s).
+        pub target_velocity: i32,
+    }
+}
+
+contract! {
+    /// Input process data of one drive (drive -> main device), CiA 402 objects.
+    pub struct DriveInputs as "touchplan.DriveInputs.v1" {
+        /// 0x6041 statusword.
+        pub statusword: u16,
+        /// 0x6061 modes of operation display.
+        pub mode_display: i8,
+        /// Explicit padding, zero.
+        pub pad: u8,
+        /// 0x6064 position actual value (counts).
+        pub position_actual: i32,
+        /// 0x606C velocity actual value (counts/s).
+        pub velocity_actual: i32,
+        /// 0x603F error code (0 = none).
+        pub error_code: u16,
+        /// Explicit padding, zero.
+        pub pad2: u16,
+    }
+}
+
+contract! {
+    /// The outputs of one bus exchange (ethercat stage -> sim stage): one per 1 ms cycle.
+    pub struct ProcessDataOut as "touchplan.ProcessDataOut.v1" {
+        /// `cycle` = the exchange's tick.
+        pub header: Header,
+        /// Number of drives.
+        pub count: u32,
+        /// Explicit padding, zero.
+        pub pad: u32,
+        /// Per drive, in bus order.
+        pub drives: [DriveOutputs; MAX_JOINTS],
+    }
+}
+
+contract! {
+    /// The inputs of one bus exchange (sim stage -> ethercat stage).
+    pub struct ProcessDataIn as "touchplan.ProcessDataIn.v1" {
+        /// `cycle` = the cycle of the request answered.
+        pub header: Header,
+        /// Number of drives.
+        pub count: u32,
+        /// Working counter (as EtherCAT would count it: 3 per drive for a read-write PDO).
+        pub working_counter: u16,
+        /// [`ProcessDataIn::POWERED`].
+        pub flags: u16,
+        /// Per drive, in bus order.
+        pub drives: [DriveInputs; MAX_JOINTS],
+    }
+}
+
+impl ProcessDataIn {
+    /// The drives have power (the relay is energized).
+    pub const POWERED: u16 = 1;
+}
+
+contract! {
+    /// A command to the simulator: loads, fault injection. Ignored on target.
+    pub struct SimControl as "touchplan.SimControl.v1" {
+        /// Sample header.
+        pub header: Header,
+        /// [`SimControl::COVER_FORCE`] and the other operations.
+        pub op: u32,
+        /// Operation target (module or drive index).
+        pub target: u32,
+        /// Operation arguments.
+        pub value: [f64; 6],
+    }
+}
+
+impl SimControl {
+    /// Apply an external force on a module's cover: `value[0..3]` force in the module frame (N),
+    /// `value[3..6]` point of application in the module frame (m).
+    pub const COVER_FORCE: u32 = 1;
+    /// Remove the external cover force.
+    pub const CLEAR_COVER_FORCE: u32 = 2;
+    /// Drop CAN frames with probability `value[0]`.
+    pub const CAN_DROP: u32 = 3;
+    /// Corrupt one byte of CAN frames with probability `value[0]`.
+    pub const CAN_CORRUPT: u32 = 4;
+    /// Stall the CAN bus (`value[0]` != 0) or resume it.
+    pub const CAN_STALL: u32 = 5;
+    /// Raise a fault in drive `target`.
+    pub const DRIVE_FAULT: u32 = 6;
+    /// Clear every injected fault.
+    pub const CLEAR_FAULTS: u32 = 7;
+    /// Enable (`value[0]` != 0) or disable the elastic obstacle of the scene.
+    pub const OBSTACLE: u32 = 8;
+}
+
+/// Writes `name` into a zero-padded fixed-size field, truncated at a UTF-8 boundary.
+pub fn write_name(dst: &mut [u8; STAGE_NAME_LEN], name: &str) {
+    *dst = [0; STAGE_NAME_LEN];
+    let mut end = name.len().min(STAGE_NAME_LEN);
+    while !name.is_char_boundary(end) {
+        end -= 1;
+    }
+    dst[..end].copy_from_slice(&name.as_bytes()[..end]);
+}
+
+/// Reads a zero-padded name written by [`write_name`] (lossy on invalid UTF-8).
+pub fn read_name(src: &[u8; STAGE_NAME_LEN]) -> &str {
+    let end = src.iter().position(|&b| b == 0).unwrap_or(STAGE_NAME_LEN);
+    match core::str::from_utf8(&src[..end]) {
+        Ok(s) => s,
+        Err(e) => core::str::from_utf8(&src[..e.valid_up_to()]).unwrap_or(""),
+    }
+}
+
+impl Heartbeat {
+    /// The stage name.
+    pub fn stage_name(&self) -> &str {
+        read_name(&self.stage)
+    }
+}
