@@ -1,0 +1,675 @@
+//! [`PlannerConfig`]: the planner's parameters, read from TOML, defaults = the paper's
+//! section V values.
+//!
+//! Every table rejects unknown keys. [`PlannerConfig::load`] reports errors with the file, the
+//! key and the reason; [`PlannerConfig::validate`] checks ranges (`T > 0`, `c > 0`, `d >= 0`,
+//! ...). Names that need the robot model (joint names in `rmrc.weights`, link names) are checked
+//! by [`crate::Planner::new`]. `config/planner/default.toml` is the commented reference.
+//!
+//! ```
+//! use touchplan_planner::config::{ControllerKind, PlannerConfig};
+//! let cfg = PlannerConfig::from_toml_str("controller = \"gradient\"\n[contact]\nforce_threshold = 1.0\n", "inline").unwrap();
+//! assert_eq!(cfg.controller, ControllerKind::Gradient);
+//! assert_eq!(cfg.contact.force_threshold, 1.0);
+//! assert_eq!(cfg.contact.time_constant, 0.1837); // untouched default
+//! let err = PlannerConfig::from_toml_str("[contact]\ntime_constant = -1.0\n", "inline").unwrap_err();
+//! assert!(err.to_string().contains("contact.time_constant"));
+//! ```
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::costs::JointLimitKind;
+use crate::feedback::{ControllerSettings, Feedforward, SecondOrder, Transition};
+use crate::rmrc::Damping;
+
+/// Which planner runs (section V compares the first three).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum ControllerKind {
+    /// Eq. (8) only: RMRC with the secondary costs, no tactile feedback.
+    Baseline,
+    /// Eq. (14): the elastic potential added to the nullspace gradient.
+    Gradient,
+    /// Eq. (31) with the extensions of IV-E: feedback in the nullspace.
+    #[default]
+    Nullspace,
+    /// The same law with `k_t`: feedback through the task-space input (leaves the path).
+    Taskspace,
+    /// The same law with `k_j`: feedback through the joint-space input (leaves the path).
+    Jointspace,
+    /// Nullspace first, task space blended in above a force limit.
+    Combined,
+}
+
+impl ControllerKind {
+    /// Lower-case name as in the config file.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Baseline => "baseline",
+            Self::Gradient => "gradient",
+            Self::Nullspace => "nullspace",
+            Self::Taskspace => "taskspace",
+            Self::Jointspace => "jointspace",
+            Self::Combined => "combined",
+        }
+    }
+}
+
+/// `[rmrc]`: eq. (8).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RmrcConfig {
+    /// Drift-compensation gain `beta`, 1/s.
+    pub beta: f64,
+    /// Gradient gain `alpha` of the nullspace term.
+    pub alpha: f64,
+    /// Diagonal of `W` by joint name; joints not named get 1.
+    pub weights: BTreeMap<String, f64>,
+    /// Damping switched in below this smallest singular value of `J W^-1/2` (m).
+    pub damping_threshold: f64,
+    /// Damping `lambda_max` at the singularity (m).
+    pub damping_max: f64,
+}
+
+impl Default for RmrcConfig {
+    fn default() -> Self {
+        Self {
+            beta: 10.0,
+            alpha: 0.05,
+            weights: BTreeMap::new(),
+            damping_threshold: Damping::default().threshold,
+            damping_max: Damping::default().lambda_max,
+        }
+    }
+}
+
+/// Feedforward variant in the config file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FeedforwardMode {
+    /// No feedforward.
+    Off,
+    /// Only while in contact (plain eq. (31)).
+    ContactOnly,
+    /// Continuous feedforward compensation (IV-E.1).
+    Continuous,
+}
+
+/// `[contact]`: eqs. (28)-(31), (35) and the gradient weight of (10).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ContactConfig {
+    /// Design stiffness `c`, N/m.
+    pub stiffness: f64,
+    /// Time constant `T`, s.
+    pub time_constant: f64,
+    /// Damping factor `d`.
+    pub damping: f64,
+    /// Force threshold `F_th` of eq. (35), N (applied where the input says it was not).
+    pub force_threshold: f64,
+    /// Weight `eps_e` of the elastic potential, eq. (10).
+    pub epsilon_e: f64,
+    /// Guard of `1/k` for `k -> 0`: `k / (k^2 + k_min^2)`, m^2.
+    pub k_min: f64,
+    /// Feedforward variant.
+    pub feedforward: FeedforwardMode,
+}
+
+impl Default for ContactConfig {
+    fn default() -> Self {
+        let s = SecondOrder::default();
+        Self {
+            stiffness: s.c,
+            time_constant: s.t,
+            damping: s.d,
+            force_threshold: 2.0,
+            epsilon_e: 1.0,
+            k_min: 1e-3,
+            feedforward: FeedforwardMode::Continuous,
+        }
+    }
+}
+
+/// Transition mode in the config file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TransitionMode {
+    /// Keep the integrator after the contact (no transition handling).
+    Hold,
+    /// Fixed `T_t`.
+    Fixed,
+    /// `T_t` from the contact-point velocity, eq. (34).
+    Distance,
+}
+
+/// `[transition]`: integral transition, eqs. (32)-(34).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TransitionConfig {
+    /// Mode.
+    pub mode: TransitionMode,
+    /// `d_t`, m (distance mode).
+    pub d_t: f64,
+    /// `T_t,max`, s (distance mode).
+    pub t_t_max: f64,
+    /// Lower bound of `T_t`, s (distance mode).
+    pub t_t_min: f64,
+    /// `T_t`, s (fixed mode).
+    pub t_t_fixed: f64,
+}
+
+impl Default for TransitionConfig {
+    fn default() -> Self {
+        Self {
+            mode: TransitionMode::Distance,
+            d_t: 0.05,
+            t_t_max: 1.0,
+            t_t_min: 0.01,
+            t_t_fixed: 0.5,
+        }
+    }
+}
+
+/// `[limiter]`: nullspace velocity limitation (IV-E.3).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LimiterConfig {
+    /// On or off.
+    pub enabled: bool,
+    /// Limit for prismatic joints, m/s.
+    pub prismatic: f64,
+    /// Limit for revolute joints, rad/s.
+    pub revolute: f64,
+}
+
+impl Default for LimiterConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            prismatic: 2.0,
+            revolute: 2.0,
+        }
+    }
+}
+
+/// `[combined]`: nullspace first, task space above a force limit.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CombinedConfig {
+    /// Force (after threshold) above which the task space takes over what the nullspace
+    /// cannot deliver, N.
+    pub force_limit: f64,
+    /// Width of the smooth blend above the limit, N.
+    pub blend_width: f64,
+}
+
+impl Default for CombinedConfig {
+    fn default() -> Self {
+        Self {
+            force_limit: 8.0,
+            blend_width: 2.0,
+        }
+    }
+}
+
+/// A robot collision body in `[[costs.bodies]]`.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BodyConfig {
+    /// Link (frame) name.
+    pub link: String,
+    /// Segment start in the link frame, m.
+    pub a: [f64; 3],
+    /// Segment end (omit for a sphere at `a`), m.
+    #[serde(default)]
+    pub b: Option<[f64; 3]>,
+    /// Radius, m.
+    pub radius: f64,
+}
+
+/// Joint-limit cost kind in the config file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JointLimitMode {
+    /// Liegeois' distance to mid-range.
+    MidRange,
+    /// Barrier growing at the limits.
+    Barrier,
+}
+
+impl From<JointLimitMode> for JointLimitKind {
+    fn from(m: JointLimitMode) -> Self {
+        match m {
+            JointLimitMode::MidRange => JointLimitKind::MidRange,
+            JointLimitMode::Barrier => JointLimitKind::Barrier,
+        }
+    }
+}
+
+/// `[costs]`: eq. (9).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CostsConfig {
+    /// `eps_lim`.
+    pub epsilon_lim: f64,
+    /// Joint-limit cost.
+    pub joint_limit: JointLimitMode,
+    /// `eps_coll`.
+    pub epsilon_coll: f64,
+    /// Activation distance `d_act` of the collision cost, m.
+    pub activation_distance: f64,
+    /// Robot collision bodies (capsules/spheres on links).
+    pub bodies: Vec<BodyConfig>,
+}
+
+impl Default for CostsConfig {
+    fn default() -> Self {
+        Self {
+            epsilon_lim: 1.0,
+            joint_limit: JointLimitMode::MidRange,
+            epsilon_coll: 1.0,
+            activation_distance: 0.1,
+            bodies: Vec::new(),
+        }
+    }
+}
+
+/// A sphere obstacle in `[[scene.spheres]]`.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SphereConfig {
+    /// Centre (world frame), m.
+    pub center: [f64; 3],
+    /// Radius, m.
+    pub radius: f64,
+}
+
+/// A capsule obstacle in `[[scene.capsules]]`.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CapsuleConfig {
+    /// Segment start (world frame), m.
+    pub a: [f64; 3],
+    /// Segment end, m.
+    pub b: [f64; 3],
+    /// Radius, m.
+    pub radius: f64,
+}
+
+/// `[scene]`: known obstacles for the collision cost.
+#[derive(Clone, Debug, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct SceneConfig {
+    /// Spheres.
+    pub spheres: Vec<SphereConfig>,
+    /// Capsules.
+    pub capsules: Vec<CapsuleConfig>,
+}
+
+/// `[trajectory]`: task-space path and timing.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrajectoryConfig {
+    /// Peak speed along a segment, m/s.
+    pub max_speed: f64,
+    /// Peak acceleration along a segment, m/s^2.
+    pub max_accel: f64,
+    /// Waypoints (world frame) to follow after start; empty = hold the start position.
+    pub waypoints: Vec<[f64; 3]>,
+    /// Optional explicit duration per waypoint, s (empty = from the limits).
+    pub durations: Vec<f64>,
+}
+
+impl Default for TrajectoryConfig {
+    fn default() -> Self {
+        Self {
+            max_speed: 0.1,
+            max_accel: 0.5,
+            waypoints: Vec::new(),
+            durations: Vec::new(),
+        }
+    }
+}
+
+/// A contact slot in `[[contacts]]`: one controller instance per contact link.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContactSlotConfig {
+    /// Link (frame) carrying the tactile module.
+    pub link: String,
+    /// Contact point `r_p` in that frame, m (the paper: the centre of link 4).
+    #[serde(default)]
+    pub point: [f64; 3],
+}
+
+/// `[safety]`: output guards.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetyConfig {
+    /// Scale the whole commanded joint velocity to the model's joint velocity limits (keeps the
+    /// direction).
+    pub scale_to_velocity_limits: bool,
+    /// Largest accepted `dt`, s; a larger or non-positive `dt` commands zero velocity.
+    pub max_dt: f64,
+}
+
+impl Default for SafetyConfig {
+    fn default() -> Self {
+        Self {
+            scale_to_velocity_limits: true,
+            max_dt: 0.05,
+        }
+    }
+}
+
+/// The planner's configuration (see `config/planner/default.toml`).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlannerConfig {
+    /// Which planner runs.
+    pub controller: ControllerKind,
+    /// Eq. (8).
+    pub rmrc: RmrcConfig,
+    /// Contact controller.
+    pub contact: ContactConfig,
+    /// Integral transition.
+    pub transition: TransitionConfig,
+    /// Nullspace velocity limitation.
+    pub limiter: LimiterConfig,
+    /// Combined controller.
+    pub combined: CombinedConfig,
+    /// Secondary costs.
+    pub costs: CostsConfig,
+    /// Obstacles.
+    pub scene: SceneConfig,
+    /// Trajectory.
+    pub trajectory: TrajectoryConfig,
+    /// Contact slots (at most [`crate::MAX_CONTACTS`]).
+    pub contacts: Vec<ContactSlotConfig>,
+    /// Output guards.
+    pub safety: SafetyConfig,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self {
+            controller: ControllerKind::default(),
+            rmrc: RmrcConfig::default(),
+            contact: ContactConfig::default(),
+            transition: TransitionConfig::default(),
+            limiter: LimiterConfig::default(),
+            combined: CombinedConfig::default(),
+            costs: CostsConfig::default(),
+            scene: SceneConfig::default(),
+            trajectory: TrajectoryConfig::default(),
+            contacts: vec![ContactSlotConfig {
+                link: "tactile_link4".into(),
+                point: [0.0; 3],
+            }],
+            safety: SafetyConfig::default(),
+        }
+    }
+}
+
+/// A configuration error, naming the file, the key and the reason.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{path}: cannot read: {source}")]
+    Read {
+        /// File.
+        path: PathBuf,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// TOML syntax error, unknown key or wrong type (the message names the key and line).
+    #[error("{origin}: {message}")]
+    Parse {
+        /// File (or other origin).
+        origin: String,
+        /// The parser's message.
+        message: String,
+    },
+    /// A value out of range.
+    #[error("{origin}: {key}: {reason}")]
+    Invalid {
+        /// File (or other origin).
+        origin: String,
+        /// Dotted key.
+        key: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+impl PlannerConfig {
+    /// Reads and validates a TOML file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Parses and validates TOML text; `origin` names it in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let cfg: PlannerConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            origin: origin.to_string(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        cfg.validate().map_err(|(key, reason)| ConfigError::Invalid {
+            origin: origin.to_string(),
+            key,
+            reason,
+        })?;
+        Ok(cfg)
+    }
+
+    /// Range checks; `Err((dotted key, reason))` for the first violation.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        fn positive(key: &str, v: f64) -> Result<(), (String, String)> {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err((key.into(), format!("must be positive and finite, got {v}")))
+            }
+        }
+        fn non_negative(key: &str, v: f64) -> Result<(), (String, String)> {
+            if v >= 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err((key.into(), format!("must be >= 0 and finite, got {v}")))
+            }
+        }
+        let r = &self.rmrc;
+        non_negative("rmrc.beta", r.beta)?;
+        non_negative("rmrc.alpha", r.alpha)?;
+        for (name, w) in &r.weights {
+            positive(&format!("rmrc.weights.{name}"), *w)?;
+        }
+        non_negative("rmrc.damping_threshold", r.damping_threshold)?;
+        non_negative("rmrc.damping_max", r.damping_max)?;
+        if r.damping_threshold > 0.0 && r.damping_max == 0.0 {
+            return Err(("rmrc.damping_max".into(), "must be > 0 when damping_threshold > 0".into()));
+        }
+        let c = &self.contact;
+        positive("contact.stiffness", c.stiffness)?;
+        positive("contact.time_constant", c.time_constant)?;
+        non_negative("contact.damping", c.damping)?;
+        non_negative("contact.force_threshold", c.force_threshold)?;
+        non_negative("contact.epsilon_e", c.epsilon_e)?;
+        non_negative("contact.k_min", c.k_min)?;
+        let t = &self.transition;
+        positive("transition.d_t", t.d_t)?;
+        positive("transition.t_t_max", t.t_t_max)?;
+        positive("transition.t_t_min", t.t_t_min)?;
+        positive("transition.t_t_fixed", t.t_t_fixed)?;
+        if t.t_t_min > t.t_t_max {
+            return Err(("transition.t_t_min".into(), format!("must be <= t_t_max ({})", t.t_t_max)));
+        }
+        positive("limiter.prismatic", self.limiter.prismatic)?;
+        positive("limiter.revolute", self.limiter.revolute)?;
+        non_negative("combined.force_limit", self.combined.force_limit)?;
+        non_negative("combined.blend_width", self.combined.blend_width)?;
+        let k = &self.costs;
+        non_negative("costs.epsilon_lim", k.epsilon_lim)?;
+        non_negative("costs.epsilon_coll", k.epsilon_coll)?;
+        positive("costs.activation_distance", k.activation_distance)?;
+        if k.bodies.len() > crate::costs::MAX_BODIES {
+            return Err(("costs.bodies".into(), format!("at most {} bodies", crate::costs::MAX_BODIES)));
+        }
+        for (i, b) in k.bodies.iter().enumerate() {
+            non_negative(&format!("costs.bodies[{i}].radius"), b.radius)?;
+            finite3(&format!("costs.bodies[{i}].a"), &b.a)?;
+            if let Some(p) = &b.b {
+                finite3(&format!("costs.bodies[{i}].b"), p)?;
+            }
+        }
+        let s = &self.scene;
+        if s.spheres.len() + s.capsules.len() > crate::costs::MAX_BODIES {
+            return Err(("scene".into(), format!("at most {} obstacles in all", crate::costs::MAX_BODIES)));
+        }
+        for (i, o) in s.spheres.iter().enumerate() {
+            non_negative(&format!("scene.spheres[{i}].radius"), o.radius)?;
+            finite3(&format!("scene.spheres[{i}].center"), &o.center)?;
+        }
+        for (i, o) in s.capsules.iter().enumerate() {
+            non_negative(&format!("scene.capsules[{i}].radius"), o.radius)?;
+            finite3(&format!("scene.capsules[{i}].a"), &o.a)?;
+            finite3(&format!("scene.capsules[{i}].b"), &o.b)?;
+        }
+        let tr = &self.trajectory;
+        positive("trajectory.max_speed", tr.max_speed)?;
+        positive("trajectory.max_accel", tr.max_accel)?;
+        if tr.waypoints.len() > crate::trajectory::MAX_SEGMENTS {
+            return Err((
+                "trajectory.waypoints".into(),
+                format!("at most {} waypoints", crate::trajectory::MAX_SEGMENTS),
+            ));
+        }
+        for (i, w) in tr.waypoints.iter().enumerate() {
+            finite3(&format!("trajectory.waypoints[{i}]"), w)?;
+        }
+        if !tr.durations.is_empty() && tr.durations.len() != tr.waypoints.len() {
+            return Err((
+                "trajectory.durations".into(),
+                format!("{} durations for {} waypoints", tr.durations.len(), tr.waypoints.len()),
+            ));
+        }
+        for (i, d) in tr.durations.iter().enumerate() {
+            positive(&format!("trajectory.durations[{i}]"), *d)?;
+        }
+        if self.contacts.len() > crate::MAX_CONTACTS {
+            return Err(("contacts".into(), format!("at most {} contact slots", crate::MAX_CONTACTS)));
+        }
+        for (i, c) in self.contacts.iter().enumerate() {
+            finite3(&format!("contacts[{i}].point"), &c.point)?;
+        }
+        positive("safety.max_dt", self.safety.max_dt)?;
+        Ok(())
+    }
+
+    /// The damping settings of eq. (8).
+    pub fn damping(&self) -> Damping {
+        Damping {
+            threshold: self.rmrc.damping_threshold,
+            lambda_max: self.rmrc.damping_max,
+        }
+    }
+
+    /// The contact controller settings (eqs. (30)-(34), IV-E).
+    pub fn controller_settings(&self) -> ControllerSettings {
+        let c = &self.contact;
+        let t = &self.transition;
+        ControllerSettings {
+            dynamics: SecondOrder {
+                c: c.stiffness,
+                t: c.time_constant,
+                d: c.damping,
+            },
+            feedforward: match c.feedforward {
+                FeedforwardMode::Off => Feedforward::Off,
+                FeedforwardMode::ContactOnly => Feedforward::ContactOnly,
+                FeedforwardMode::Continuous => Feedforward::Continuous,
+            },
+            transition: match t.mode {
+                TransitionMode::Hold => Transition::Hold,
+                TransitionMode::Fixed => Transition::Fixed { t_t: t.t_t_fixed },
+                TransitionMode::Distance => Transition::Distance {
+                    d_t: t.d_t,
+                    t_max: t.t_t_max,
+                    t_min: t.t_t_min,
+                },
+            },
+        }
+    }
+}
+
+fn finite3(key: &str, v: &[f64; 3]) -> Result<(), (String, String)> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err((key.into(), format!("must be finite, got {v:?}")))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn default_toml() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/planner/default.toml")
+    }
+
+    #[test]
+    fn default_file_equals_built_in_defaults() {
+        let cfg = PlannerConfig::load(&default_toml()).expect("default.toml loads");
+        assert_eq!(cfg, PlannerConfig::default());
+    }
+
+    #[test]
+    fn paper_values_are_the_defaults() {
+        let c = PlannerConfig::default();
+        assert_eq!(c.contact.stiffness, 60.0);
+        assert_eq!(c.contact.time_constant, 0.1837);
+        assert_eq!(c.contact.damping, 0.1633);
+        assert_eq!(c.contact.force_threshold, 2.0);
+        assert_eq!(c.contact.epsilon_e, 1.0);
+        assert_eq!((c.limiter.prismatic, c.limiter.revolute), (2.0, 2.0));
+        assert_eq!((c.transition.t_t_max, c.transition.d_t), (1.0, 0.05));
+        assert_eq!(c.transition.mode, TransitionMode::Distance);
+        assert!(c.validate().is_ok());
+    }
+
+    #[test]
+    fn errors_name_file_key_and_reason() {
+        let e = PlannerConfig::from_toml_str("[contact]\nstiffness = 0.0\n", "p.toml").unwrap_err();
+        assert_eq!(e.to_string(), "p.toml: contact.stiffness: must be positive and finite, got 0");
+        let e = PlannerConfig::from_toml_str("[contact]\ndamping = -0.1\n", "p.toml").unwrap_err();
+        assert!(e.to_string().contains("contact.damping"), "{e}");
+        let e = PlannerConfig::from_toml_str("[contact]\nstifness = 1.0\n", "p.toml").unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.starts_with("p.toml:") && msg.contains("stifness"), "{msg}");
+        let e = PlannerConfig::from_toml_str("controller = \"fancy\"\n", "p.toml").unwrap_err();
+        assert!(e.to_string().contains("fancy"), "{e}");
+        let e = PlannerConfig::from_toml_str("[rmrc.weights]\njoint1 = -2.0\n", "p.toml").unwrap_err();
+        assert!(e.to_string().contains("rmrc.weights.joint1"), "{e}");
+        let e = PlannerConfig::from_toml_str("[trajectory]\nwaypoints = [[0.0, 0.0, 0.0]]\ndurations = [1.0, 2.0]\n", "p.toml")
+            .unwrap_err();
+        assert!(e.to_string().contains("trajectory.durations"), "{e}");
+        let e = PlannerConfig::load(Path::new("/nonexistent/planner.toml")).unwrap_err();
+        assert!(e.to_string().contains("/nonexistent/planner.toml"), "{e}");
+    }
+
+    #[test]
+    fn every_controller_kind_parses() {
+        for k in ["baseline", "gradient", "nullspace", "taskspace", "jointspace", "combined"] {
+            let cfg = PlannerConfig::from_toml_str(&format!("controller = \"{k}\"\n"), "x").expect(k);
+            assert_eq!(cfg.controller.name(), k);
+        }
+    }
+}
