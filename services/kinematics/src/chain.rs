@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, Vector3};
 
 use crate::geometry::Collision;
 use crate::{Joint, JointKind, JointVector, LinkFrames, LinkRef, MAX_JOINTS, ModelError};
@@ -42,10 +42,8 @@ pub struct Chain {
     pub(crate) collisions: Vec<Collision>,
     pub(crate) tip: LinkRef,
     pub(crate) dof: usize,
-    /// Moving frame `i` -> joint frame `i` (before the joint's motion), fixed joints folded in.
-    pub(crate) pre: [Isometry3<f64>; MAX_JOINTS],
-    /// Unit axis of joint `i` in its joint frame.
-    pub(crate) axes: [Unit<Vector3<f64>>; MAX_JOINTS],
+    /// Per-joint constants of the forward recursion, specialized at load time.
+    pub(crate) steps: [Step; MAX_JOINTS],
     /// Bit `i`: joint `i` is prismatic.
     pub(crate) prismatic: u32,
     pub(crate) lower: JointVector,
@@ -165,34 +163,55 @@ impl Chain {
     /// World frames of all moving links at `q` (entries beyond `dof` are ignored).
     ///
     /// Frame `i + 1` = frame `i` * `pre_i` * motion of joint `i` (rotation about / translation
-    /// along its axis). No allocation.
+    /// along its axis), on rotation matrices; joints whose axis is a coordinate axis and fixed
+    /// transforms without rotation take cheaper specialized paths. No allocation.
     #[inline]
     pub fn forward(&self, q: &JointVector) -> LinkFrames {
-        let mut out = LinkFrames {
-            frames: [Isometry3::identity(); MAX_JOINTS + 1],
-            axes: [Vector3::zeros(); MAX_JOINTS],
-            prismatic: self.prismatic,
-            dof: self.dof,
-        };
-        let mut cur = Isometry3::identity();
-        for i in 0..self.dof {
-            let joint_frame = cur * self.pre[i];
-            let axis_world = joint_frame.rotation * self.axes[i].into_inner();
-            cur = if self.prismatic & (1 << i) != 0 {
-                Isometry3::from_parts(
-                    Translation3::from(joint_frame.translation.vector + axis_world * q[i]),
-                    joint_frame.rotation,
-                )
-            } else {
-                Isometry3::from_parts(
-                    joint_frame.translation,
-                    joint_frame.rotation * UnitQuaternion::from_axis_angle(&self.axes[i], q[i]),
-                )
-            };
-            out.axes[i] = axis_world;
-            out.frames[i + 1] = cur;
-        }
+        let mut out = LinkFrames::default();
+        self.forward_into(q, &mut out);
         out
+    }
+
+    /// [`forward`](Self::forward) into an existing buffer (no initialization, no copy of the
+    /// 2 KiB result: the cheapest form for a control loop that keeps one `LinkFrames`).
+    /// Entries of `out` beyond this chain's `dof` are left as they were; every accessor of
+    /// [`LinkFrames`] clamps to `dof`, so they are never read.
+    #[inline]
+    pub fn forward_into(&self, q: &JointVector, out: &mut LinkFrames) {
+        out.dof = self.dof;
+        out.prismatic = self.prismatic;
+        out.rotations[0] = Matrix3::identity();
+        out.translations[0] = Vector3::zeros();
+        let mut rot = Matrix3::identity();
+        let mut pos = Vector3::zeros();
+        for (i, step) in self.steps.iter().enumerate().take(self.dof) {
+            // joint frame = current moving frame * pre
+            pos += rot * step.pre_translation;
+            if let Some(r) = &step.pre_rotation {
+                rot *= r;
+            }
+            let qi = step.sign * q[i];
+            let axis_world = match step.axis {
+                AxisKind::X => rot.column(0).into_owned(),
+                AxisKind::Y => rot.column(1).into_owned(),
+                AxisKind::Z => rot.column(2).into_owned(),
+                AxisKind::General(a) => rot * a,
+            };
+            if self.prismatic & (1 << i) != 0 {
+                pos += axis_world * qi;
+            } else {
+                let (s, c) = qi.sin_cos();
+                match step.axis {
+                    AxisKind::X => rotate_columns(&mut rot, 1, 2, c, s),
+                    AxisKind::Y => rotate_columns(&mut rot, 2, 0, c, s),
+                    AxisKind::Z => rotate_columns(&mut rot, 0, 1, c, s),
+                    AxisKind::General(a) => rot *= rodrigues(&a, c, s),
+                }
+            }
+            out.axes[i] = axis_world * step.sign;
+            out.rotations[i + 1] = rot;
+            out.translations[i + 1] = pos;
+        }
     }
 
     /// `q` with every joint clamped into its position limits (entries beyond `dof` set to 0).
@@ -241,4 +260,94 @@ impl Chain {
     pub fn kind(&self, i: usize) -> Option<JointKind> {
         self.joints.get(i).map(|j| j.kind)
     }
+}
+
+/// How a joint's axis sits in its joint frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum AxisKind {
+    /// Along +x (times `Step::sign`).
+    X,
+    /// Along +y (times `Step::sign`).
+    Y,
+    /// Along +z (times `Step::sign`).
+    Z,
+    /// Any other unit axis.
+    General(Vector3<f64>),
+}
+
+/// Constants of one joint's forward step: the fixed transform from the previous moving frame to
+/// the joint frame, and the axis.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Step {
+    pub(crate) pre_translation: Vector3<f64>,
+    /// `None` when the fixed transform has no rotation (the common `rpy="0 0 0"`).
+    pub(crate) pre_rotation: Option<Matrix3<f64>>,
+    pub(crate) axis: AxisKind,
+    /// +1, or -1 for an axis along a negative coordinate axis.
+    pub(crate) sign: f64,
+}
+
+impl Step {
+    pub(crate) const IDENTITY: Step = Step {
+        pre_translation: Vector3::new(0.0, 0.0, 0.0),
+        pre_rotation: None,
+        axis: AxisKind::Z,
+        sign: 1.0,
+    };
+
+    /// Specialize a joint frame `pre` and unit `axis`.
+    pub(crate) fn new(pre: &Isometry3<f64>, axis: &Vector3<f64>) -> Step {
+        let rot = pre.rotation.to_rotation_matrix().into_inner();
+        let pre_rotation = if (rot - Matrix3::identity()).amax() == 0.0 {
+            None
+        } else {
+            Some(rot)
+        };
+        let mut sign = 1.0;
+        let mut kind = AxisKind::General(*axis);
+        for (k, which) in [AxisKind::X, AxisKind::Y, AxisKind::Z]
+            .into_iter()
+            .enumerate()
+        {
+            let others_zero = (0..3).all(|m| m == k || axis[m] == 0.0);
+            if others_zero && axis[k].abs() == 1.0 {
+                kind = which;
+                sign = axis[k];
+            }
+        }
+        Step {
+            pre_translation: pre.translation.vector,
+            pre_rotation,
+            axis: kind,
+            sign,
+        }
+    }
+}
+
+/// `rot * R_axis(angle)` for a coordinate axis: mixes columns `a` and `b` in place
+/// (`(a, b)` = (y, z) for x, (z, x) for y, (x, y) for z).
+#[inline(always)]
+fn rotate_columns(rot: &mut Matrix3<f64>, a: usize, b: usize, c: f64, s: f64) {
+    let ca = rot.column(a).into_owned();
+    let cb = rot.column(b).into_owned();
+    rot.set_column(a, &(ca * c + cb * s));
+    rot.set_column(b, &(cb * c - ca * s));
+}
+
+/// Rotation matrix about the unit axis `a` by the angle with cosine `c` and sine `s`.
+#[inline(always)]
+fn rodrigues(a: &Vector3<f64>, c: f64, s: f64) -> Matrix3<f64> {
+    let t = 1.0 - c;
+    let (x, y, z) = (a.x, a.y, a.z);
+    Matrix3::new(
+        t * x * x + c,
+        t * x * y - s * z,
+        t * x * z + s * y,
+        t * x * y + s * z,
+        t * y * y + c,
+        t * y * z - s * x,
+        t * x * z - s * y,
+        t * y * z + s * x,
+        t * z * z + c,
+    )
 }

@@ -1,6 +1,6 @@
 //! World frames of one configuration and the position Jacobians derived from them.
 
-use nalgebra::{Isometry3, Vector3};
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
 use crate::{MAX_JOINTS, PositionJacobian};
 
@@ -41,13 +41,29 @@ impl LinkRef {
 /// [`Chain::check`](crate::Chain::check) where they come from outside.
 #[derive(Clone, Copy, Debug)]
 pub struct LinkFrames {
-    /// `frames[0]` = base (identity), `frames[i]` = the link moved by joint `i`.
-    pub(crate) frames: [Isometry3<f64>; MAX_JOINTS + 1],
+    /// Rotation of moving frame `i` (0 = base = identity, `i` = the link moved by joint `i`).
+    pub(crate) rotations: [Matrix3<f64>; MAX_JOINTS + 1],
+    /// Origin of moving frame `i` (= the origin of joint `i`, 1-based).
+    pub(crate) translations: [Vector3<f64>; MAX_JOINTS + 1],
     /// Joint `i`'s (0-based) unit axis in the world frame.
     pub(crate) axes: [Vector3<f64>; MAX_JOINTS],
     /// Bit `i` set: joint `i` (0-based) is prismatic.
     pub(crate) prismatic: u32,
     pub(crate) dof: usize,
+}
+
+impl Default for LinkFrames {
+    /// Zero joints, every frame the identity: a buffer for [`Chain::forward_into`](crate::Chain::forward_into).
+    #[inline]
+    fn default() -> Self {
+        Self {
+            rotations: [Matrix3::identity(); MAX_JOINTS + 1],
+            translations: [Vector3::zeros(); MAX_JOINTS + 1],
+            axes: [Vector3::zeros(); MAX_JOINTS],
+            prismatic: 0,
+            dof: 0,
+        }
+    }
 }
 
 impl LinkFrames {
@@ -56,10 +72,17 @@ impl LinkFrames {
         self.dof
     }
 
-    /// World pose of the moving frame `index` (0 = base); clamped to `dof`.
+    /// World pose of the moving frame `index` (0 = base; clamped to `dof`), i.e. the URDF frame
+    /// of the link moved by joint `index`.
     #[inline]
-    pub fn moving_frame(&self, index: usize) -> &Isometry3<f64> {
-        &self.frames[index.min(self.dof)]
+    pub fn moving_frame(&self, index: usize) -> Isometry3<f64> {
+        let i = index.min(self.dof);
+        Isometry3::from_parts(
+            Translation3::from(self.translations[i]),
+            UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
+                self.rotations[i],
+            )),
+        )
     }
 
     /// World unit axis of joint `i` (0-based), or zero beyond `dof`.
@@ -76,7 +99,7 @@ impl LinkFrames {
     #[inline]
     pub fn joint_origin(&self, i: usize) -> Vector3<f64> {
         if i < self.dof {
-            self.frames[i + 1].translation.vector
+            self.translations[i + 1]
         } else {
             Vector3::zeros()
         }
@@ -97,13 +120,25 @@ impl LinkFrames {
         self.moving_frame(link.index) * link.offset
     }
 
+    /// World orientation of the frame `link` (cheaper than [`isometry`](Self::isometry)).
+    #[inline]
+    pub fn rotation(&self, link: &LinkRef) -> Matrix3<f64> {
+        let i = link.index.min(self.dof);
+        self.rotations[i] * link.offset.rotation.to_rotation_matrix().matrix()
+    }
+
     /// World position of the point `p_local`, given in the frame `link`.
     #[inline]
     pub fn point(&self, link: &LinkRef, p_local: &Vector3<f64>) -> Vector3<f64> {
-        let p_moving = link.offset.transform_point(&(*p_local).into());
-        self.moving_frame(link.index)
-            .transform_point(&p_moving)
-            .coords
+        debug_assert!(
+            link.index <= self.dof,
+            "LinkRef index {} > dof {}",
+            link.index,
+            self.dof
+        );
+        let i = link.index.min(self.dof);
+        let p_moving = link.offset.transform_point(&(*p_local).into()).coords;
+        self.rotations[i] * p_moving + self.translations[i]
     }
 
     /// Position Jacobian `d p_world / d q` (3 x MAX_JOINTS) of the point `p_local` fixed in
@@ -131,7 +166,7 @@ impl LinkFrames {
             let col = if self.prismatic & (1 << i) != 0 {
                 self.axes[i]
             } else {
-                self.axes[i].cross(&(p - self.frames[i + 1].translation.vector))
+                self.axes[i].cross(&(p - self.translations[i + 1]))
             };
             jac.fixed_view_mut::<3, 1>(0, i).copy_from(&col);
         }

@@ -6,6 +6,7 @@ use std::collections::HashMap;
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use urdf_rs::{Geometry, JointType, Pose, Robot};
 
+use crate::chain::Step;
 use crate::geometry::{Collision, Shape};
 use crate::{Chain, Joint, JointKind, JointVector, LinkRef, MAX_JOINTS, ModelError};
 
@@ -104,8 +105,7 @@ pub(crate) fn build(
     path.reverse();
 
     let mut joints: Vec<Joint> = Vec::new();
-    let mut pre = [Isometry3::identity(); MAX_JOINTS];
-    let mut axes = [Vector3::z_axis(); MAX_JOINTS];
+    let mut steps = [Step::IDENTITY; MAX_JOINTS];
     let mut prismatic = 0_u32;
     let mut lower = JointVector::zeros();
     let mut upper = JointVector::zeros();
@@ -198,8 +198,7 @@ pub(crate) fn build(
             )));
         }
         let i = joints.len();
-        pre[i] = acc * origin;
-        axes[i] = axis;
+        steps[i] = Step::new(&(acc * origin), &axis);
         if kind == JointKind::Prismatic {
             prismatic |= 1 << i;
         }
@@ -268,8 +267,7 @@ pub(crate) fn build(
         links,
         collisions,
         tip: tip_ref,
-        pre,
-        axes,
+        steps,
         prismatic,
         lower,
         upper,

@@ -19,7 +19,7 @@
     <child link="link1"/>
     <origin xyz="0 0 0.2" rpy="0 0 0.4"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.9" upper="2.9" velocity="2"/>
+    <limit lower="-2.9" upper="2.9" effort="10" velocity="2"/>
   </joint>
   <link name="link1"/>
 
@@ -28,7 +28,7 @@
     <child link="link2"/>
     <origin xyz="0.05 0.02 0.15" rpy="0.3 0.2 -0.1"/>
     <axis xyz="0 0.6 0.8"/>
-    <limit lower="-2.0" upper="2.0" velocity="2"/>
+    <limit lower="-2.0" upper="2.0" effort="10" velocity="2"/>
   </joint>
   <link name="link2"/>
 
@@ -54,7 +54,7 @@
     <child link="side_link"/>
     <origin xyz="0 0.1 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1" upper="1" velocity="1"/>
+    <limit lower="-1" upper="1" effort="10" velocity="1"/>
   </joint>
   <link name="side_link"/>
 
@@ -63,7 +63,7 @@
     <child link="link4"/>
     <origin xyz="0.05 0 0.02" rpy="0.2 -0.3 0.1"/>
     <axis xyz="1 1 0"/>
-    <limit lower="-0.1" upper="0.3" velocity="0.5"/>
+    <limit lower="-0.1" upper="0.3" effort="10" velocity="0.5"/>
   </joint>
   <link name="link4"/>
 
@@ -72,7 +72,7 @@
     <child link="link5"/>
     <origin xyz="0.25 -0.03 0" rpy="1.5707963267948966 0 0"/>
     <axis xyz="0 0 -1"/>
-    <limit lower="-2.5" upper="2.5" velocity="2"/>
+    <limit lower="-2.5" upper="2.5" effort="10" velocity="2"/>
   </joint>
   <link name="link5"/>
 
@@ -89,7 +89,7 @@
     <child link="link6"/>
     <origin xyz="0.2 0 0.01" rpy="0 -1.2 0.3"/>
     <axis xyz="0.3 -0.4 0.5"/>
-    <limit lower="-2.2" upper="2.2" velocity="2"/>
+    <limit lower="-2.2" upper="2.2" effort="10" velocity="2"/>
   </joint>
   <link name="link6"/>
 
@@ -98,7 +98,7 @@
     <child link="link7"/>
     <origin xyz="0.12 0.01 -0.02" rpy="0.05 0.1 0.15"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-3.0" upper="3.0" velocity="2"/>
+    <limit lower="-3.0" upper="3.0" effort="10" velocity="2"/>
   </joint>
   <link name="link7"/>
 
