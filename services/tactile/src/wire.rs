@@ -38,7 +38,9 @@
 //! (check value over ASCII `"123456789"`: `0x4B`). It is computed over 9 bytes: the 11-bit
 //! identifier as two bytes big-endian (`id >> 8`, `id & 0xFF`) followed by payload bytes
 //! 0..=6. Including the identifier catches a frame whose identifier was corrupted into the
-//! other half's.
+//! other half's. At this length (72 bits + 8) the polynomial has Hamming distance 3: every
+//! 1- and 2-bit error and every burst of up to 8 bits is detected, other errors with
+//! probability 255/256 (CAN's own 15-bit CRC sits below this one on the bus).
 //!
 //! # Checks
 //!
