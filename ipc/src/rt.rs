@@ -19,6 +19,26 @@ pub struct RtSettings {
     /// Lock all current and future memory (no page faults in the loop).
     #[serde(default)]
     pub mlockall: bool,
+    /// Hold `/dev/cpu_dma_latency` at this many microseconds while the process runs (0 keeps
+    /// the CPUs out of deep idle states, as cyclictest does); none = leave it.
+    #[serde(default)]
+    pub cpu_dma_latency_us: Option<u32>,
+}
+
+/// Holds a `/dev/cpu_dma_latency` request while alive (the kernel drops it on close).
+#[derive(Debug)]
+pub struct CpuDmaLatency(#[allow(dead_code)] std::fs::File);
+
+impl CpuDmaLatency {
+    /// Requests a maximum wake-up latency of `us` microseconds from the CPU idle governor.
+    pub fn hold(us: u32) -> std::io::Result<Self> {
+        use std::io::Write;
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .open("/dev/cpu_dma_latency")?;
+        f.write_all(&us.to_ne_bytes())?;
+        Ok(Self(f))
+    }
 }
 
 /// Errors applying real-time settings.
@@ -38,8 +58,9 @@ pub enum RtError {
 }
 
 impl RtSettings {
-    /// Applies the settings to the calling process (thread for the priority).
-    pub fn apply(&self) -> Result<(), RtError> {
+    /// Applies the settings to the calling process (thread for the priority). Keep the returned
+    /// guard alive as long as the settings should hold.
+    pub fn apply(&self) -> Result<RtGuard, RtError> {
         if let Some(p) = self.fifo_priority {
             if !(1..=99).contains(&p) {
                 return Err(RtError::Priority(p));
@@ -81,6 +102,27 @@ impl RtSettings {
                 });
             }
         }
-        Ok(())
+        let dma = match self.cpu_dma_latency_us {
+            Some(us) => Some(CpuDmaLatency::hold(us).map_err(|source| RtError::Os {
+                what: "/dev/cpu_dma_latency",
+                source,
+            })?),
+            None => None,
+        };
+        Ok(RtGuard { _dma: dma })
+    }
+}
+
+/// Keeps what [`RtSettings::apply`] set up that lasts only while held (the CPU latency request).
+#[derive(Debug)]
+#[must_use = "dropping the guard releases the /dev/cpu_dma_latency request"]
+pub struct RtGuard {
+    _dma: Option<CpuDmaLatency>,
+}
+
+impl RtGuard {
+    /// A guard that holds nothing.
+    pub fn none() -> Self {
+        Self { _dma: None }
     }
 }
