@@ -78,7 +78,7 @@ pub struct Sim {
     pub threshold_applied: bool,
     pub dt: f64,
     pub t: f64,
-    input: PlannerInput,
+    pub input: PlannerInput,
 }
 
 pub struct Record {
