@@ -5,7 +5,9 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::Vector3;
-use touchplan_filter::{ContactFilter, ContactFilterConfig, SosFilter, VectorFilter};
+use touchplan_filter::{
+    ContactFilter, ContactFilterConfig, DirectionFilter, SosFilter, VectorFilter, threshold,
+};
 
 fn inputs() -> Vec<Vector3<f64>> {
     // A contact force that turns slowly, with noise-like ripple: the direction filter works.
@@ -40,6 +42,27 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             j = (j + 1) & 4095;
             black_box(lowpass.step(black_box(xs[j])))
+        })
+    });
+
+    let lowpassed: Vec<Vector3<f64>> = {
+        let mut f = VectorFilter::new(config.spec().design().expect("valid"));
+        xs.iter().map(|x| f.step(*x)).collect()
+    };
+    let mut direction =
+        DirectionFilter::new(config.omega_max_rad_s, config.sample_rate_hz).expect("valid");
+    let mut m = 0;
+    c.bench_function("direction_filter_step", |b| {
+        b.iter(|| {
+            m = (m + 1) & 4095;
+            black_box(direction.step(black_box(lowpassed[m])))
+        })
+    });
+    let mut t = 0;
+    c.bench_function("threshold", |b| {
+        b.iter(|| {
+            t = (t + 1) & 4095;
+            black_box(threshold(black_box(lowpassed[t]), black_box(2.0)))
         })
     });
 

@@ -4,7 +4,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::{DirectionFilter, FilterKind, FilterSpec};
+use crate::{DesignError, DirectionError, DirectionFilter, FilterKind, FilterSpec};
 
 /// Parameters of one [`crate::ContactFilter`]. Defaults are the paper's values (Sec. IV-E.4,
 /// IV-E.5 and the experiments of Sec. V).
@@ -99,6 +99,35 @@ pub enum ConfigError {
     },
 }
 
+impl From<DesignError> for ValidationError {
+    fn from(e: DesignError) -> Self {
+        let key = e.parameter();
+        let text = e.to_string();
+        // DesignError's messages are "<parameter>: <reason>".
+        let reason = text
+            .strip_prefix(key)
+            .and_then(|r| r.strip_prefix(": "))
+            .unwrap_or(&text)
+            .to_string();
+        Self { key, reason }
+    }
+}
+
+impl From<DirectionError> for ValidationError {
+    fn from(e: DirectionError) -> Self {
+        match e {
+            DirectionError::OmegaMax { omega_max_rad_s } => Self {
+                key: "omega_max_rad_s",
+                reason: format!("must be > 0 (inf disables the limit), got {omega_max_rad_s}"),
+            },
+            DirectionError::SampleRate { sample_rate_hz } => Self {
+                key: "sample_rate_hz",
+                reason: format!("must be finite and > 0, got {sample_rate_hz}"),
+            },
+        }
+    }
+}
+
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct FilterFile {
@@ -122,29 +151,9 @@ impl ContactFilterConfig {
     /// ```
     pub fn validate(&self) -> Result<(), ValidationError> {
         let spec = self.spec();
-        spec.design().map_err(|e| {
-            let key = e.parameter();
-            let text = e.to_string();
-            let reason = text
-                .strip_prefix(key)
-                .and_then(|r| r.strip_prefix(": "))
-                .unwrap_or(&text)
-                .to_string();
-            ValidationError { key, reason }
-        })?;
-        DirectionFilter::new(self.omega_max_rad_s, self.sample_rate_hz).map_err(|e| {
-            ValidationError {
-                key: "omega_max_rad_s",
-                reason: match e {
-                    crate::DirectionError::OmegaMax { omega_max_rad_s } => {
-                        format!("must be > 0 (inf disables the limit), got {omega_max_rad_s}")
-                    }
-                    crate::DirectionError::SampleRate { sample_rate_hz } => {
-                        format!("needs a valid sample_rate_hz, got {sample_rate_hz}")
-                    }
-                },
-            }
-        })?;
+        spec.design().map_err(ValidationError::from)?;
+        DirectionFilter::new(self.omega_max_rad_s, self.sample_rate_hz)
+            .map_err(ValidationError::from)?;
         if !(self.threshold_n.is_finite() && self.threshold_n >= 0.0) {
             return Err(ValidationError {
                 key: "threshold_n",

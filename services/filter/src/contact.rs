@@ -58,15 +58,8 @@ impl ContactFilter {
     /// Validates the configuration and designs the low-pass.
     pub fn new(config: &ContactFilterConfig) -> Result<Self, ValidationError> {
         config.validate()?;
-        let sos = config.spec().design().map_err(|e| ValidationError {
-            key: e.parameter(),
-            reason: e.to_string(),
-        })?;
-        let direction = DirectionFilter::new(config.omega_max_rad_s, config.sample_rate_hz)
-            .map_err(|e| ValidationError {
-                key: "omega_max_rad_s",
-                reason: e.to_string(),
-            })?;
+        let sos = config.spec().design()?;
+        let direction = DirectionFilter::new(config.omega_max_rad_s, config.sample_rate_hz)?;
         Ok(Self {
             config: config.clone(),
             lowpass: VectorFilter::new(sos),

@@ -37,9 +37,11 @@ pub enum DirectionError {
 ///   zero, with the input's magnitude. Before any direction is known the input is passed
 ///   through.
 /// - first force after [`DirectionFilter::new`] or [`DirectionFilter::reset`]: `d = u` at once.
-/// - otherwise the angle `theta = atan2(|d x u|, d . u)` (not `acos`, which loses precision
-///   near 0 and pi); if `theta <= omega_max * dt`, `d = u`; else `d` turns towards `u` by
-///   exactly `omega_max * dt`, about the axis `d x u`.
+/// - otherwise the angle `theta = atan2(|d x u|, d . u)` ([`angle_between`]; not `acos`, which
+///   loses precision near 0 and pi); if `theta <= omega_max * dt`, `d = u`; else `d` turns
+///   towards `u` by exactly `omega_max * dt`, about the axis `d x u`. (The step compares the
+///   same `(|d x u|, d . u)` pair with `omega_max * dt` by a sign test instead of calling
+///   `atan2`: same decision, a quarter of the cost.)
 /// - antipodal (`|d x u| < ANTIPODAL_SIN_EPSILON` and `d . u < 0`): `d x u` has no direction,
 ///   so the rotation axis is `d x e_k`, where `e_k` is the world axis least aligned with `d`
 ///   (smallest `|d_k|`, the lowest index on a tie): `d` turns towards `e_k`'s component
@@ -66,6 +68,8 @@ pub struct DirectionFilter {
     max_step_rad: f64,
     cos_step: f64,
     sin_step: f64,
+    /// False when one step may turn by pi or more (no limit in effect).
+    limited: bool,
     direction: Vector3<f64>,
     has_direction: bool,
     last_output: Vector3<f64>,
@@ -82,7 +86,8 @@ impl DirectionFilter {
             return Err(DirectionError::SampleRate { sample_rate_hz });
         }
         let max_step_rad = omega_max_rad_s / sample_rate_hz;
-        let (sin_step, cos_step) = if max_step_rad.is_finite() {
+        let limited = max_step_rad < std::f64::consts::PI;
+        let (sin_step, cos_step) = if limited {
             max_step_rad.sin_cos()
         } else {
             (0.0, 1.0)
@@ -92,6 +97,7 @@ impl DirectionFilter {
             max_step_rad,
             cos_step,
             sin_step,
+            limited,
             direction: Vector3::zeros(),
             has_direction: false,
             last_output: Vector3::zeros(),
@@ -158,8 +164,12 @@ impl DirectionFilter {
         let cross = d.cross(&u);
         let sin = cross.norm();
         let cos = d.dot(&u);
-        let theta = sin.atan2(cos);
-        if theta <= self.max_step_rad {
+        // theta = atan2(sin, cos) <= max_step, decided without evaluating atan2: for
+        // theta in [0, pi] and max_step in (0, pi), theta > max_step exactly when
+        // sin(theta - max_step) > 0, i.e. sin * cos(max_step) - cos * sin(max_step) > 0 (both
+        // sides scale with |d||u|, so rounding in the norms does not move the decision).
+        // Same angle as atan2 (precise near 0 and pi, unlike acos), about 4x cheaper.
+        if !self.limited || sin * self.cos_step - cos * self.sin_step <= 0.0 {
             return u;
         }
         // Unit vector orthogonal to d in the plane of rotation: d' = d cos + w sin.
@@ -174,6 +184,12 @@ impl DirectionFilter {
         let turned = d * self.cos_step + w * self.sin_step;
         turned / turned.norm()
     }
+}
+
+/// The angle between two vectors, `atan2(|a x b|, a . b)` in `[0, pi]` (precise near 0 and pi,
+/// unlike `acos` of the normalised dot product). The angle [`DirectionFilter`] limits.
+pub fn angle_between(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    a.cross(b).norm().atan2(a.dot(b))
 }
 
 /// The world axis least aligned with `d` (smallest `|d_k|`, lowest index on a tie).
@@ -196,7 +212,33 @@ mod tests {
     use super::*;
 
     fn angle(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
-        a.cross(b).norm().atan2(a.dot(b))
+        angle_between(a, b)
+    }
+
+    #[test]
+    fn turns_exactly_when_the_angle_exceeds_one_step() {
+        // Around the decision boundary: below one step the input is taken as is, above it the
+        // output is exactly one step from the held direction.
+        let step = 0.01;
+        for k in [-3.0, -1.0, -1e-6, 1e-6, 1.0, 3.0] {
+            let theta: f64 = step + k * 1e-4;
+            let mut d = DirectionFilter::new(step * 1000.0, 1000.0).expect("valid");
+            d.step(Vector3::x());
+            let u = Vector3::new(theta.cos(), theta.sin(), 0.0);
+            let y = d.step(u);
+            if theta <= step {
+                assert_eq!(y, u, "theta {theta}");
+            } else {
+                assert!(
+                    (angle(&Vector3::x(), &y) - step).abs() < 1e-14,
+                    "theta {theta}"
+                );
+            }
+        }
+        // A limit of pi per step or more turns at once, even for an antipodal flip.
+        let mut d = DirectionFilter::new(4000.0, 1000.0).expect("valid");
+        d.step(Vector3::z());
+        assert_eq!(d.step(-Vector3::z()), -Vector3::z());
     }
 
     #[test]

@@ -6,8 +6,8 @@
 //!   pre-warped bilinear transform, second-order sections), matching scipy's
 //!   `butter/bessel(..., output='sos')` section for section.
 //! - [`SosFilter`]: one channel, transposed direct form II per section in f64 (the paper's
-//!   order-8 filter is unstable in direct form in f32 and loses precision in f64), bit-identical
-//!   to scipy's `sosfilt`; [`SosFilter::reset_to_steady_state`] is `sosfilt_zi(sos) * x`.
+//!   order-8 filter is unstable in direct form in f32 and loses precision in f64), the same
+//!   arithmetic as scipy's `sosfilt` (bit-identical outputs for the same coefficients); [`SosFilter::reset_to_steady_state`] is `sosfilt_zi(sos) * x`.
 //! - [`VectorFilter`]: the same low-pass on three force components, warm-started.
 //! - [`DirectionFilter`]: rate limit on the rotation of the unit force vector.
 //! - [`threshold`]: eq. (35).
@@ -44,7 +44,9 @@ mod vector;
 pub use config::{ConfigError, ContactFilterConfig, ValidationError};
 pub use contact::{ContactFilter, ContactForces};
 pub use design::{DesignError, FilterKind, FilterSpec};
-pub use direction::{ANTIPODAL_SIN_EPSILON, DirectionError, DirectionFilter, ZERO_FORCE_EPSILON_N};
+pub use direction::{
+    ANTIPODAL_SIN_EPSILON, DirectionError, DirectionFilter, ZERO_FORCE_EPSILON_N, angle_between,
+};
 pub use sos::{MAX_ORDER, MAX_SECTIONS, Sos, SosError, SosFilter};
 pub use threshold::threshold;
 pub use vector::VectorFilter;
