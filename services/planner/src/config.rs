@@ -461,11 +461,12 @@ impl PlannerConfig {
             origin: origin.to_string(),
             message: e.to_string().trim_end().to_string(),
         })?;
-        cfg.validate().map_err(|(key, reason)| ConfigError::Invalid {
-            origin: origin.to_string(),
-            key,
-            reason,
-        })?;
+        cfg.validate()
+            .map_err(|(key, reason)| ConfigError::Invalid {
+                origin: origin.to_string(),
+                key,
+                reason,
+            })?;
         Ok(cfg)
     }
 
@@ -494,7 +495,10 @@ impl PlannerConfig {
         non_negative("rmrc.damping_threshold", r.damping_threshold)?;
         non_negative("rmrc.damping_max", r.damping_max)?;
         if r.damping_threshold > 0.0 && r.damping_max == 0.0 {
-            return Err(("rmrc.damping_max".into(), "must be > 0 when damping_threshold > 0".into()));
+            return Err((
+                "rmrc.damping_max".into(),
+                "must be > 0 when damping_threshold > 0".into(),
+            ));
         }
         let c = &self.contact;
         positive("contact.stiffness", c.stiffness)?;
@@ -509,7 +513,10 @@ impl PlannerConfig {
         positive("transition.t_t_min", t.t_t_min)?;
         positive("transition.t_t_fixed", t.t_t_fixed)?;
         if t.t_t_min > t.t_t_max {
-            return Err(("transition.t_t_min".into(), format!("must be <= t_t_max ({})", t.t_t_max)));
+            return Err((
+                "transition.t_t_min".into(),
+                format!("must be <= t_t_max ({})", t.t_t_max),
+            ));
         }
         positive("limiter.prismatic", self.limiter.prismatic)?;
         positive("limiter.revolute", self.limiter.revolute)?;
@@ -520,7 +527,10 @@ impl PlannerConfig {
         non_negative("costs.epsilon_coll", k.epsilon_coll)?;
         positive("costs.activation_distance", k.activation_distance)?;
         if k.bodies.len() > crate::costs::MAX_BODIES {
-            return Err(("costs.bodies".into(), format!("at most {} bodies", crate::costs::MAX_BODIES)));
+            return Err((
+                "costs.bodies".into(),
+                format!("at most {} bodies", crate::costs::MAX_BODIES),
+            ));
         }
         for (i, b) in k.bodies.iter().enumerate() {
             non_negative(&format!("costs.bodies[{i}].radius"), b.radius)?;
@@ -531,7 +541,10 @@ impl PlannerConfig {
         }
         let s = &self.scene;
         if s.spheres.len() + s.capsules.len() > crate::costs::MAX_BODIES {
-            return Err(("scene".into(), format!("at most {} obstacles in all", crate::costs::MAX_BODIES)));
+            return Err((
+                "scene".into(),
+                format!("at most {} obstacles in all", crate::costs::MAX_BODIES),
+            ));
         }
         for (i, o) in s.spheres.iter().enumerate() {
             non_negative(&format!("scene.spheres[{i}].radius"), o.radius)?;
@@ -557,14 +570,21 @@ impl PlannerConfig {
         if !tr.durations.is_empty() && tr.durations.len() != tr.waypoints.len() {
             return Err((
                 "trajectory.durations".into(),
-                format!("{} durations for {} waypoints", tr.durations.len(), tr.waypoints.len()),
+                format!(
+                    "{} durations for {} waypoints",
+                    tr.durations.len(),
+                    tr.waypoints.len()
+                ),
             ));
         }
         for (i, d) in tr.durations.iter().enumerate() {
             positive(&format!("trajectory.durations[{i}]"), *d)?;
         }
         if self.contacts.len() > crate::MAX_CONTACTS {
-            return Err(("contacts".into(), format!("at most {} contact slots", crate::MAX_CONTACTS)));
+            return Err((
+                "contacts".into(),
+                format!("at most {} contact slots", crate::MAX_CONTACTS),
+            ));
         }
         for (i, c) in self.contacts.iter().enumerate() {
             finite3(&format!("contacts[{i}].point"), &c.point)?;
@@ -648,18 +668,28 @@ mod tests {
     #[test]
     fn errors_name_file_key_and_reason() {
         let e = PlannerConfig::from_toml_str("[contact]\nstiffness = 0.0\n", "p.toml").unwrap_err();
-        assert_eq!(e.to_string(), "p.toml: contact.stiffness: must be positive and finite, got 0");
+        assert_eq!(
+            e.to_string(),
+            "p.toml: contact.stiffness: must be positive and finite, got 0"
+        );
         let e = PlannerConfig::from_toml_str("[contact]\ndamping = -0.1\n", "p.toml").unwrap_err();
         assert!(e.to_string().contains("contact.damping"), "{e}");
         let e = PlannerConfig::from_toml_str("[contact]\nstifness = 1.0\n", "p.toml").unwrap_err();
         let msg = e.to_string();
-        assert!(msg.starts_with("p.toml:") && msg.contains("stifness"), "{msg}");
+        assert!(
+            msg.starts_with("p.toml:") && msg.contains("stifness"),
+            "{msg}"
+        );
         let e = PlannerConfig::from_toml_str("controller = \"fancy\"\n", "p.toml").unwrap_err();
         assert!(e.to_string().contains("fancy"), "{e}");
-        let e = PlannerConfig::from_toml_str("[rmrc.weights]\njoint1 = -2.0\n", "p.toml").unwrap_err();
+        let e =
+            PlannerConfig::from_toml_str("[rmrc.weights]\njoint1 = -2.0\n", "p.toml").unwrap_err();
         assert!(e.to_string().contains("rmrc.weights.joint1"), "{e}");
-        let e = PlannerConfig::from_toml_str("[trajectory]\nwaypoints = [[0.0, 0.0, 0.0]]\ndurations = [1.0, 2.0]\n", "p.toml")
-            .unwrap_err();
+        let e = PlannerConfig::from_toml_str(
+            "[trajectory]\nwaypoints = [[0.0, 0.0, 0.0]]\ndurations = [1.0, 2.0]\n",
+            "p.toml",
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("trajectory.durations"), "{e}");
         let e = PlannerConfig::load(Path::new("/nonexistent/planner.toml")).unwrap_err();
         assert!(e.to_string().contains("/nonexistent/planner.toml"), "{e}");
@@ -667,8 +697,16 @@ mod tests {
 
     #[test]
     fn every_controller_kind_parses() {
-        for k in ["baseline", "gradient", "nullspace", "taskspace", "jointspace", "combined"] {
-            let cfg = PlannerConfig::from_toml_str(&format!("controller = \"{k}\"\n"), "x").expect(k);
+        for k in [
+            "baseline",
+            "gradient",
+            "nullspace",
+            "taskspace",
+            "jointspace",
+            "combined",
+        ] {
+            let cfg =
+                PlannerConfig::from_toml_str(&format!("controller = \"{k}\"\n"), "x").expect(k);
             assert_eq!(cfg.controller.name(), k);
         }
     }

@@ -288,7 +288,11 @@ impl CollisionCost {
                 let (s, _, p, o) = closest_points_segments(&a, &b, &obs.a, &obs.b);
                 let delta = p - o;
                 let dist = delta.norm();
-                let n = if dist > 1e-12 { delta / dist } else { Vector3::zeros() };
+                let n = if dist > 1e-12 {
+                    delta / dist
+                } else {
+                    Vector3::zeros()
+                };
                 let clearance = dist - body.capsule.radius - obs.radius;
                 let p_local = body.capsule.a + (body.capsule.b - body.capsule.a) * s;
                 f(clearance, body, p_local, n);
@@ -338,7 +342,11 @@ mod tests {
                     let mut qm = q;
                     qm[i] -= h;
                     let fd = (cost.value(&qp) - cost.value(&qm)) / (2.0 * h);
-                    assert!((fd - g[i]).abs() < 1e-5 * (1.0 + g[i].abs()), "{kind:?} joint {i}: {fd} vs {}", g[i]);
+                    assert!(
+                        (fd - g[i]).abs() < 1e-5 * (1.0 + g[i].abs()),
+                        "{kind:?} joint {i}: {fd} vs {}",
+                        g[i]
+                    );
                 }
                 assert_eq!(g[4], 0.0, "continuous joint");
                 assert_eq!(g[9], 0.0, "inactive joint");
@@ -352,7 +360,11 @@ mod tests {
         let cost = JointLimitCost::new(JointLimitKind::Barrier, &lo, &hi, 9);
         let mut q = JointVector::zeros();
         for i in 0..9 {
-            q[i] = if lo[i].is_finite() { 0.5 * (lo[i] + hi[i]) } else { 0.0 };
+            q[i] = if lo[i].is_finite() {
+                0.5 * (lo[i] + hi[i])
+            } else {
+                0.0
+            };
         }
         assert!(cost.value(&q).abs() < 1e-12);
         q[1] = hi[1] - 1e-2;
@@ -366,7 +378,13 @@ mod tests {
     #[test]
     fn segment_distance_matches_brute_force() {
         let mut rng = Lcg::new(3);
-        let mut v = || Vector3::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0));
+        let mut v = || {
+            Vector3::new(
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+            )
+        };
         for k in 0..300 {
             let (p1, mut q1, p2, mut q2) = (v(), v(), v(), v());
             if k % 10 == 0 {

@@ -77,7 +77,10 @@ mod tests {
         for k in 0..=1000 {
             let mag = k as f64 * 0.01;
             let fp = force_threshold(&(dir * mag), f_th);
-            assert!((fp - prev).norm() <= 0.01 + 1e-12, "continuous at |F| = {mag}");
+            assert!(
+                (fp - prev).norm() <= 0.01 + 1e-12,
+                "continuous at |F| = {mag}"
+            );
             if mag > f_th {
                 assert!((fp.normalize() - dir).norm() < 1e-12);
                 assert!((fp.norm() - (mag - f_th)).abs() < 1e-12);
@@ -86,7 +89,10 @@ mod tests {
             }
             prev = fp;
         }
-        assert_eq!(force_threshold(&Vector3::new(f64::NAN, 0.0, 0.0), 2.0), Vector3::zeros());
+        assert_eq!(
+            force_threshold(&Vector3::new(f64::NAN, 0.0, 0.0), 2.0),
+            Vector3::zeros()
+        );
     }
 
     #[test]

@@ -373,7 +373,8 @@ mod tests {
             for t in [0.05, 0.3, 0.7] {
                 let f = s.free_response(3.0, t);
                 let fd = (s.free_response(3.0, t + h) - s.free_response(3.0, t - h)) / (2.0 * h);
-                let fdd = (s.free_response(3.0, t + h) - 2.0 * f + s.free_response(3.0, t - h)) / (h * h);
+                let fdd =
+                    (s.free_response(3.0, t + h) - 2.0 * f + s.free_response(3.0, t - h)) / (h * h);
                 let res = fdd + 2.0 * d / s.t * fd + f / (s.t * s.t);
                 assert!(res.abs() < 1e-3, "d = {d}: residual {res}");
             }
@@ -405,7 +406,11 @@ mod tests {
         assert_eq!(c.demand(0.5), 0.0);
         c.observe(Some(&Vector3::new(0.0, 0.0, 2.0)));
         assert_eq!(c.phase(), Phase::Contact { new: true });
-        assert_eq!(c.direction(), Some(Vector3::z()), "new contact resets the direction");
+        assert_eq!(
+            c.direction(),
+            Some(Vector3::z()),
+            "new contact resets the direction"
+        );
 
         let mut plain = ctl(Feedforward::ContactOnly, Transition::Fixed { t_t: 0.1 });
         plain.observe(Some(&Vector3::new(3.0, 0.0, 0.0)));
@@ -437,12 +442,19 @@ mod tests {
             }
             prev = Some(r);
         }
-        assert!((c.transition_time() - 0.5).abs() < 1e-12, "T_t = d_t / v = 0.5 s");
+        assert!(
+            (c.transition_time() - 0.5).abs() < 1e-12,
+            "T_t = d_t / v = 0.5 s"
+        );
         // the output moves by at most one step's worth of the P, I and decay terms; resetting
         // the integrator at the release instead would jump by F_int / (T^2 c) = 1.2 m/s
         let t2c = 0.1837 * 0.1837 * 60.0;
-        let bound = 2.0 * 0.1633 / (0.1837 * 60.0) * 0.005 + 5.0 * dt / t2c + 2.5 * (dt / 0.5) / t2c;
-        assert!(max_step < 1.5 * bound, "largest step {max_step} (bound {bound})");
+        let bound =
+            2.0 * 0.1633 / (0.1837 * 60.0) * 0.005 + 5.0 * dt / t2c + 2.5 * (dt / 0.5) / t2c;
+        assert!(
+            max_step < 1.5 * bound,
+            "largest step {max_step} (bound {bound})"
+        );
         assert!(2.5 / t2c > 100.0 * bound);
         // two seconds after release the integral decayed by e^-4
         let f_int_release = 5.0 * 1.0 / 2.0;

@@ -155,15 +155,31 @@ mod tests {
 
     const DOF: usize = 9;
 
-    fn setup(seed: u64) -> (Resolved, PositionJacobian, PositionJacobian, Vector3<f64>, Vector3<f64>) {
+    fn setup(
+        seed: u64,
+    ) -> (
+        Resolved,
+        PositionJacobian,
+        PositionJacobian,
+        Vector3<f64>,
+        Vector3<f64>,
+    ) {
         let mut rng = Lcg::new(seed);
         let j_w = random_jacobian(&mut rng, DOF);
         let j_p = random_jacobian(&mut rng, DOF);
         let w_inv = random_weights(&mut rng, DOF);
         let r = Resolved::new(&j_w, &w_inv, &Damping::default()).expect("regular");
-        let dir = Vector3::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0))
-            .normalize();
-        let w_dot = Vector3::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0));
+        let dir = Vector3::new(
+            rng.uniform(-1.0, 1.0),
+            rng.uniform(-1.0, 1.0),
+            rng.uniform(-1.0, 1.0),
+        )
+        .normalize();
+        let w_dot = Vector3::new(
+            rng.uniform(-1.0, 1.0),
+            rng.uniform(-1.0, 1.0),
+            rng.uniform(-1.0, 1.0),
+        );
         (r, j_w, j_p, dir, w_dot)
     }
 
@@ -174,8 +190,12 @@ mod tests {
             let mut rng = Lcg::new(100 + seed);
             let without = joint_velocity(&r, &w_dot, &SystemInputs::default());
             let inputs = SystemInputs {
-                u_n_q: JointVector::from_fn(|i, _| if i < DOF { rng.uniform(-5.0, 5.0) } else { 0.0 }),
-                alpha_grad_h: JointVector::from_fn(|i, _| if i < DOF { rng.uniform(-1.0, 1.0) } else { 0.0 }),
+                u_n_q: JointVector::from_fn(
+                    |i, _| if i < DOF { rng.uniform(-5.0, 5.0) } else { 0.0 },
+                ),
+                alpha_grad_h: JointVector::from_fn(|i, _| {
+                    if i < DOF { rng.uniform(-1.0, 1.0) } else { 0.0 }
+                }),
                 ..SystemInputs::default()
             };
             let with = joint_velocity(&r, &w_dot, &inputs);

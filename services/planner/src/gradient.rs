@@ -71,7 +71,11 @@ mod tests {
             qm[i] -= h;
             let fd = (elastic_potential(c, &r(&qp), &r_p0) - elastic_potential(c, &r(&qm), &r_p0))
                 / (2.0 * h);
-            assert!((fd - grad[i]).abs() < 1e-6, "joint {i}: {fd} vs {}", grad[i]);
+            assert!(
+                (fd - grad[i]).abs() < 1e-6,
+                "joint {i}: {fd} vs {}",
+                grad[i]
+            );
         }
     }
 }

@@ -294,16 +294,20 @@ pub struct Planner {
 impl Planner {
     /// Builds the planner; resolves joint and link names of the config against the model.
     pub fn new(chain: Chain, config: &PlannerConfig) -> Result<Self, PlannerError> {
-        config.validate().map_err(|(k, r)| PlannerError::Invalid(k, r))?;
+        config
+            .validate()
+            .map_err(|(k, r)| PlannerError::Invalid(k, r))?;
         let dof = chain.dof();
         let mask = active_mask(dof);
         let mut w_inv = mask;
         for (name, w) in &config.rmrc.weights {
-            let i = chain.joint_index(name).ok_or_else(|| PlannerError::UnknownName {
-                key: format!("rmrc.weights.{name}"),
-                what: "joint",
-                name: name.clone(),
-            })?;
+            let i = chain
+                .joint_index(name)
+                .ok_or_else(|| PlannerError::UnknownName {
+                    key: format!("rmrc.weights.{name}"),
+                    what: "joint",
+                    name: name.clone(),
+                })?;
             w_inv[i] = 1.0 / w;
         }
         let link = |key: String, name: &str| {
@@ -339,7 +343,10 @@ impl Planner {
         let collision = CollisionCost::new(&bodies, &obstacles, config.costs.activation_distance)?;
         let mut slots = [None; MAX_CONTACTS];
         for (i, c) in config.contacts.iter().enumerate() {
-            slots[i] = Some((link(format!("contacts[{i}].link"), &c.link)?, Vector3::from(c.point)));
+            slots[i] = Some((
+                link(format!("contacts[{i}].link"), &c.link)?,
+                Vector3::from(c.point),
+            ));
         }
         let mut limits_n = JointVector::zeros();
         let mut max_velocity = JointVector::zeros();
@@ -385,7 +392,9 @@ impl Planner {
             max_speed: tr.max_speed,
             max_accel: tr.max_accel,
         };
-        let start = chain.forward(&chain.mid_configuration()).point(&chain.tip(), &Vector3::zeros());
+        let start = chain
+            .forward(&chain.mid_configuration())
+            .point(&chain.tip(), &Vector3::zeros());
         let planner = Self {
             chain,
             settings,
@@ -491,7 +500,11 @@ impl Planner {
 
     /// Replaces the trajectory by one through `waypoints`, starting from the current desired
     /// state (no jump).
-    pub fn set_path(&mut self, waypoints: &[Vector3<f64>], timing: Timing<'_>) -> Result<(), TrajectoryError> {
+    pub fn set_path(
+        &mut self,
+        waypoints: &[Vector3<f64>],
+        timing: Timing<'_>,
+    ) -> Result<(), TrajectoryError> {
         self.trajectory.replan(waypoints, timing)
     }
 
@@ -569,7 +582,7 @@ impl Planner {
             Ok(r) => r,
             Err(_) => return self.fault_output(Fault::Singular, w),
         };
-        let saved_trajectory = self.trajectory;
+        let saved_clock = self.trajectory.clock();
         let saved_controllers = self.controllers;
         self.trajectory.advance(dt);
         let desired = self.trajectory.sample();
@@ -603,7 +616,11 @@ impl Planner {
                     } else {
                         force_threshold(&c.force, s.f_th) // eq. (35)
                     };
-                    if f.iter().all(|x| x.is_finite()) { Some(f) } else { None }
+                    if f.iter().all(|x| x.is_finite()) {
+                        Some(f)
+                    } else {
+                        None
+                    }
                 }
                 ContactState::Stale => {
                     self.last_link[i] = Some((c.link, c.point));
@@ -688,7 +705,9 @@ impl Planner {
                 if let Some(p) = p {
                     let delivered = p.projection.k_n * p.u_n * scale;
                     let sigma = blend_weight(report.force, s.force_limit, s.blend_width);
-                    let u_t = sigma * (p.demand - delivered) * guarded_reciprocal(p.projection.k_t, s.k_min);
+                    let u_t = sigma
+                        * (p.demand - delivered)
+                        * guarded_reciprocal(p.projection.k_t, s.k_min);
                     inputs.u_t_w += p.projection.jw_g * u_t;
                     report.u_t = u_t;
                 }
@@ -709,7 +728,7 @@ impl Planner {
             q_dot *= velocity_scale;
         }
         if !q_dot.iter().all(|x| x.is_finite()) {
-            self.trajectory = saved_trajectory;
+            self.trajectory.restore_clock(saved_clock);
             self.controllers = saved_controllers;
             self.last_q_dot = JointVector::zeros();
             return self.fault_output(Fault::NotFinite, w);

@@ -264,7 +264,10 @@ mod tests {
             let reference = eig.min();
             assert!((ours - reference).abs() < 1e-10, "{ours} vs {reference}");
         }
-        assert_eq!(sym3_min_eigenvalue(&Matrix3::from_diagonal_element(2.5)), 2.5);
+        assert_eq!(
+            sym3_min_eigenvalue(&Matrix3::from_diagonal_element(2.5)),
+            2.5
+        );
     }
 
     #[test]
@@ -346,7 +349,7 @@ mod tests {
             }
             prev = Some(*r.pinv());
         }
-                assert!(max_norm < bound, "max |J#| = {max_norm} (bound {bound})");
+        assert!(max_norm < bound, "max |J#| = {max_norm} (bound {bound})");
         assert!(max_norm > 5.0, "the damped band was crossed");
     }
 

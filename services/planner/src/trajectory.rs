@@ -97,7 +97,13 @@ impl Segment {
     }
 
     /// Quintic from (p0, v0, a0) to (p1, v1 = 0, a1 = 0) in time `t`.
-    fn quintic(p0: Vector3<f64>, v0: Vector3<f64>, a0: Vector3<f64>, p1: Vector3<f64>, t: f64) -> Self {
+    fn quintic(
+        p0: Vector3<f64>,
+        v0: Vector3<f64>,
+        a0: Vector3<f64>,
+        p1: Vector3<f64>,
+        t: f64,
+    ) -> Self {
         let d = p1 - p0;
         let (t2, t3) = (t * t, t * t * t);
         let c3 = (d * 20.0 - v0 * (12.0 * t) - a0 * (3.0 * t2)) / (2.0 * t3);
@@ -123,7 +129,8 @@ impl Segment {
         let t = t.max(0.0);
         Sample {
             position: c[0] + (c[1] + (c[2] + (c[3] + (c[4] + c[5] * t) * t) * t) * t) * t,
-            velocity: c[1] + (c[2] * 2.0 + (c[3] * 3.0 + (c[4] * 4.0 + c[5] * (5.0 * t)) * t) * t) * t,
+            velocity: c[1]
+                + (c[2] * 2.0 + (c[3] * 3.0 + (c[4] * 4.0 + c[5] * (5.0 * t)) * t) * t) * t,
             acceleration: c[2] * 2.0 + (c[3] * 6.0 + (c[4] * 12.0 + c[5] * (20.0 * t)) * t) * t,
         }
     }
@@ -189,6 +196,20 @@ impl Trajectory {
         }
     }
 
+    /// The position in time `(segment, local time)`: with [`Self::restore_clock`] a cheap way
+    /// to undo an [`Self::advance`].
+    pub fn clock(&self) -> (usize, f64) {
+        (self.index, self.t)
+    }
+
+    /// Restores a [`Self::clock`] taken from this trajectory (ignored if out of range).
+    pub fn restore_clock(&mut self, clock: (usize, f64)) {
+        if clock.0 < self.count {
+            self.index = clock.0;
+            self.t = clock.1;
+        }
+    }
+
     /// True once the last waypoint is reached (and held).
     pub fn is_done(&self) -> bool {
         self.index + 1 == self.count && self.t >= self.segments[self.index].duration
@@ -196,7 +217,10 @@ impl Trajectory {
 
     /// Time left until the last waypoint, s.
     pub fn remaining(&self) -> f64 {
-        let rest: f64 = self.segments[self.index + 1..self.count].iter().map(|s| s.duration).sum();
+        let rest: f64 = self.segments[self.index + 1..self.count]
+            .iter()
+            .map(|s| s.duration)
+            .sum();
         (self.segments[self.index].duration - self.t).max(0.0) + rest
     }
 
@@ -207,22 +231,34 @@ impl Trajectory {
 
     /// Replaces the trajectory by one through `waypoints`, starting from the current desired
     /// state (continuous position, velocity and acceleration). On error nothing changes.
-    pub fn replan(&mut self, waypoints: &[Vector3<f64>], timing: Timing<'_>) -> Result<(), TrajectoryError> {
+    pub fn replan(
+        &mut self,
+        waypoints: &[Vector3<f64>],
+        timing: Timing<'_>,
+    ) -> Result<(), TrajectoryError> {
         if waypoints.is_empty() || waypoints.len() > MAX_SEGMENTS {
             return Err(TrajectoryError::Count(waypoints.len()));
         }
-        if let Some(i) = waypoints.iter().position(|w| !w.iter().all(|x| x.is_finite())) {
+        if let Some(i) = waypoints
+            .iter()
+            .position(|w| !w.iter().all(|x| x.is_finite()))
+        {
             return Err(TrajectoryError::NotFinite(i));
         }
         match timing {
-            Timing::Limits { max_speed, max_accel } => {
+            Timing::Limits {
+                max_speed,
+                max_accel,
+            } => {
                 let ok = |x: f64| x > 0.0 && x.is_finite();
                 if !ok(max_speed) || !ok(max_accel) {
                     return Err(TrajectoryError::Limits);
                 }
             }
             Timing::Durations(d) => {
-                if let Some(i) = (0..waypoints.len()).find(|&i| d.get(i).is_none_or(|t| !(*t > 0.0 && t.is_finite()))) {
+                if let Some(i) = (0..waypoints.len())
+                    .find(|&i| d.get(i).is_none_or(|t| !(*t > 0.0 && t.is_finite())))
+                {
                     return Err(TrajectoryError::Duration(i));
                 }
             }
@@ -233,7 +269,10 @@ impl Trajectory {
         for (i, w) in waypoints.iter().enumerate() {
             let duration = match timing {
                 Timing::Durations(d) => d[i],
-                Timing::Limits { max_speed, max_accel } => {
+                Timing::Limits {
+                    max_speed,
+                    max_accel,
+                } => {
                     let l = (w - start.position).norm();
                     let v0 = start.velocity.norm();
                     (1.875 * l / max_speed)
@@ -242,7 +281,13 @@ impl Trajectory {
                         .max(1e-3)
                 }
             };
-            out.segments[i] = Segment::quintic(start.position, start.velocity, start.acceleration, *w, duration);
+            out.segments[i] = Segment::quintic(
+                start.position,
+                start.velocity,
+                start.acceleration,
+                *w,
+                duration,
+            );
             start = Sample {
                 position: *w,
                 velocity: Vector3::zeros(),
@@ -265,7 +310,14 @@ mod tests {
     fn rest_to_rest_straight_lines_through_waypoints() {
         let mut traj = Trajectory::hold(Vector3::zeros());
         let wps = [Vector3::new(0.3, 0.0, 0.0), Vector3::new(0.3, 0.4, 0.0)];
-        traj.replan(&wps, Timing::Limits { max_speed: 0.1, max_accel: 1.0 }).unwrap();
+        traj.replan(
+            &wps,
+            Timing::Limits {
+                max_speed: 0.1,
+                max_accel: 1.0,
+            },
+        )
+        .unwrap();
         assert!((traj.remaining() - (1.875 * 0.3 / 0.1 + 1.875 * 0.4 / 0.1)).abs() < 1e-12);
         let dt = 1e-3;
         let mut max_speed: f64 = 0.0;
@@ -295,14 +347,21 @@ mod tests {
     #[test]
     fn replanning_mid_motion_is_continuous() {
         let mut traj = Trajectory::hold(Vector3::zeros());
-        traj.replan(&[Vector3::new(1.0, 0.0, 0.0)], Timing::Durations(&[4.0])).unwrap();
+        traj.replan(&[Vector3::new(1.0, 0.0, 0.0)], Timing::Durations(&[4.0]))
+            .unwrap();
         for _ in 0..1300 {
             traj.advance(1e-3);
         }
         let before = traj.sample();
         assert!(before.velocity.norm() > 0.1 && before.acceleration.norm() > 0.01);
-        traj.replan(&[Vector3::new(0.0, 0.5, 0.2)], Timing::Limits { max_speed: 0.2, max_accel: 0.5 })
-            .unwrap();
+        traj.replan(
+            &[Vector3::new(0.0, 0.5, 0.2)],
+            Timing::Limits {
+                max_speed: 0.2,
+                max_accel: 0.5,
+            },
+        )
+        .unwrap();
         let after = traj.sample();
         assert!((after.position - before.position).norm() < 1e-12);
         assert!((after.velocity - before.velocity).norm() < 1e-12);
@@ -311,7 +370,10 @@ mod tests {
         while !traj.is_done() {
             traj.advance(1e-3);
             let s = traj.sample();
-            assert!((s.velocity - last.velocity).norm() < 1e-3, "velocity continuous");
+            assert!(
+                (s.velocity - last.velocity).norm() < 1e-3,
+                "velocity continuous"
+            );
             last = s;
         }
         assert!((last.position - Vector3::new(0.0, 0.5, 0.2)).norm() < 1e-12);
@@ -334,13 +396,28 @@ mod tests {
     fn bad_requests_change_nothing() {
         let mut traj = Trajectory::hold(Vector3::zeros());
         let before = traj;
-        assert_eq!(traj.replan(&[], Timing::Durations(&[])), Err(TrajectoryError::Count(0)));
-        let nan = [Vector3::new(f64::NAN, 0.0, 0.0)];
-        assert_eq!(traj.replan(&nan, Timing::Durations(&[1.0])), Err(TrajectoryError::NotFinite(0)));
-        let w = [Vector3::x(), Vector3::y()];
-        assert_eq!(traj.replan(&w, Timing::Durations(&[1.0])), Err(TrajectoryError::Duration(1)));
         assert_eq!(
-            traj.replan(&w, Timing::Limits { max_speed: 0.0, max_accel: 1.0 }),
+            traj.replan(&[], Timing::Durations(&[])),
+            Err(TrajectoryError::Count(0))
+        );
+        let nan = [Vector3::new(f64::NAN, 0.0, 0.0)];
+        assert_eq!(
+            traj.replan(&nan, Timing::Durations(&[1.0])),
+            Err(TrajectoryError::NotFinite(0))
+        );
+        let w = [Vector3::x(), Vector3::y()];
+        assert_eq!(
+            traj.replan(&w, Timing::Durations(&[1.0])),
+            Err(TrajectoryError::Duration(1))
+        );
+        assert_eq!(
+            traj.replan(
+                &w,
+                Timing::Limits {
+                    max_speed: 0.0,
+                    max_accel: 1.0
+                }
+            ),
             Err(TrajectoryError::Limits)
         );
         assert_eq!(traj, before);

@@ -24,7 +24,15 @@ fn decay_run_dt(kind: &str, f0: f64, dt: f64) -> (Vec<common::Record>, f64) {
     let (n, k_n, _, _) = nullspace_geometry(&sim.chain, &q);
     let rp = sim.contact_point(&sim.link.clone());
     let link = sim.link;
-    sim.add_plane(0, link, Plane { p0: rp + n * (f0 / C), n, c: C });
+    sim.add_plane(
+        0,
+        link,
+        Plane {
+            p0: rp + n * (f0 / C),
+            n,
+            c: C,
+        },
+    );
     (sim.run(1.5), k_n)
 }
 
@@ -32,7 +40,10 @@ fn decay_run_dt(kind: &str, f0: f64, dt: f64) -> (Vec<common::Record>, f64) {
 fn nullspace_feedback_decays_like_the_second_order_target_dynamics() {
     let f0 = 10.0;
     let (recs, k_n) = decay_run("nullspace", f0);
-    assert!(k_n > 0.1, "the nullspace has authority along the normal: k_n = {k_n}");
+    assert!(
+        k_n > 0.1,
+        "the nullspace has authority along the normal: k_n = {k_n}"
+    );
     let target = SecondOrder::default();
     let mut worst: f64 = 0.0;
     let mut compared = 0;
@@ -43,8 +54,14 @@ fn nullspace_feedback_decays_like_the_second_order_target_dynamics() {
         }
         worst = worst.max((r.force - analytic).abs());
         compared += 1;
-        assert!(!r.out.status.limiter_active, "limiter must stay out of the comparison");
-        assert!(r.out.status.task_error < 1e-3, "nullspace motion keeps the tip on its path");
+        assert!(
+            !r.out.status.limiter_active,
+            "limiter must stay out of the comparison"
+        );
+        assert!(
+            r.out.status.task_error < 1e-3,
+            "nullspace motion keeps the tip on its path"
+        );
     }
     assert!(compared > 200, "compared {compared} samples");
     assert!(worst < 0.02 * f0, "max deviation from (30): {worst} N");
@@ -63,12 +80,21 @@ fn taskspace_and_jointspace_feedback_follow_the_same_dynamics() {
     for kind in ["taskspace", "jointspace"] {
         let (recs, _) = decay_run(kind, f0);
         let mut worst: f64 = 0.0;
-        for r in recs.iter().take_while(|r| target.free_response(f0, r.t) > 0.0) {
+        for r in recs
+            .iter()
+            .take_while(|r| target.free_response(f0, r.t) > 0.0)
+        {
             worst = worst.max((r.force - target.free_response(f0, r.t)).abs());
         }
-        assert!(worst < 0.03 * f0, "{kind}: max deviation from (30): {worst} N");
+        assert!(
+            worst < 0.03 * f0,
+            "{kind}: max deviation from (30): {worst} N"
+        );
         // these controllers leave the task-space path
-        let max_err = recs.iter().map(|r| r.out.status.task_error).fold(0.0, f64::max);
+        let max_err = recs
+            .iter()
+            .map(|r| r.out.status.task_error)
+            .fold(0.0, f64::max);
         assert!(max_err > 1e-2, "{kind}: task error {max_err}");
     }
 }
@@ -80,7 +106,10 @@ fn release_step(recs: &[common::Record]) -> (f64, f64) {
         .position(|r| r.out.status.contacts[0].phase == Phase::Released)
         .expect("the contact opens");
     let f_int = recs[release].out.status.contacts[0].f_int;
-    assert!(f_int > 0.5, "the integrator holds {f_int} N s at the release");
+    assert!(
+        f_int > 0.5,
+        "the integrator holds {f_int} N s at the release"
+    );
     let around = &recs[release - 5..release + 5];
     let step = around
         .windows(2)
@@ -96,11 +125,17 @@ fn commanded_velocity_is_continuous_across_the_release() {
     let (coarse, f_int) = release_step(&decay_run_dt("nullspace", 10.0, 1e-3).0);
     let (fine, _) = release_step(&decay_run_dt("nullspace", 10.0, 0.25e-3).0);
     eprintln!("release: step {coarse:.2e} (1 ms), {fine:.2e} (0.25 ms); F_int {f_int:.3} N s");
-    assert!(fine < 0.4 * coarse, "step {coarse} at dt = 1 ms, {fine} at dt = 0.25 ms");
+    assert!(
+        fine < 0.4 * coarse,
+        "step {coarse} at dt = 1 ms, {fine} at dt = 0.25 ms"
+    );
     // and it is small against what a reset would cause: F_int / (T^2 c k_n) |N_w g|
     // (k_n ~ 0.22, |N_w g| = sqrt(k_n) for W = I)
     let reset_jump = f_int / (0.1837f64.powi(2) * 60.0 * 0.22) * 0.22f64.sqrt();
-    assert!(coarse < 0.05 * reset_jump, "step {coarse} vs reset jump {reset_jump}");
+    assert!(
+        coarse < 0.05 * reset_jump,
+        "step {coarse} vs reset jump {reset_jump}"
+    );
 }
 
 struct Scenario {
@@ -122,17 +157,34 @@ fn approach(kind: &str) -> Scenario {
     assert!(coupling > 0.5);
     let link = link4(&sim.chain);
     let rp = sim.contact_point(&link);
-    let w0 = sim.chain.forward(&q).point(&sim.chain.tip(), &Vector3::zeros());
+    let w0 = sim
+        .chain
+        .forward(&q)
+        .point(&sim.chain.tip(), &Vector3::zeros());
     // moving the tip along -d pushes link 4 along -n, into an obstacle 2 cm away
-    sim.add_plane(0, link, Plane { p0: rp - n * 0.02, n, c: C });
+    sim.add_plane(
+        0,
+        link,
+        Plane {
+            p0: rp - n * 0.02,
+            n,
+            c: C,
+        },
+    );
     sim.planner.set_goal(w0 - d * 0.3).unwrap();
     let recs = sim.run(8.0);
     let contact: Vec<&common::Record> = recs.iter().filter(|r| r.t > 1.0).collect();
     Scenario {
         peak: recs.iter().map(|r| r.force).fold(0.0, f64::max),
         mean: contact.iter().map(|r| r.force).sum::<f64>() / contact.len() as f64,
-        max_task_error: recs.iter().map(|r| r.out.status.task_error).fold(0.0, f64::max),
-        peak_velocity_sq: recs.iter().map(|r| r.out.q_dot.norm_squared()).fold(0.0, f64::max),
+        max_task_error: recs
+            .iter()
+            .map(|r| r.out.status.task_error)
+            .fold(0.0, f64::max),
+        peak_velocity_sq: recs
+            .iter()
+            .map(|r| r.out.q_dot.norm_squared())
+            .fold(0.0, f64::max),
     }
 }
 
@@ -147,12 +199,23 @@ fn baseline_builds_up_force_gradient_reduces_it_feedback_reduces_it_faster() {
     );
     eprintln!(
         "max task error: baseline {:.2e}, gradient {:.2e}, nullspace {:.2e} m; peak q_dot^2: {:.3} {:.3} {:.3}",
-        base.max_task_error, grad.max_task_error, null.max_task_error,
-        base.peak_velocity_sq, grad.peak_velocity_sq, null.peak_velocity_sq
+        base.max_task_error,
+        grad.max_task_error,
+        null.max_task_error,
+        base.peak_velocity_sq,
+        grad.peak_velocity_sq,
+        null.peak_velocity_sq
     );
-    assert!(base.peak > 12.0, "baseline tensions the obstacle: {} N", base.peak);
+    assert!(
+        base.peak > 12.0,
+        "baseline tensions the obstacle: {} N",
+        base.peak
+    );
     assert!(grad.peak < 0.9 * base.peak && grad.mean < 0.8 * base.mean);
-    assert!(null.mean < 0.6 * grad.mean, "feedback reduces the force faster than the gradient");
+    assert!(
+        null.mean < 0.6 * grad.mean,
+        "feedback reduces the force faster than the gradient"
+    );
     assert!(null.peak < grad.peak);
     // all three stay on the task-space path (only the nullspace is used)
     for s in [&base, &grad, &null] {

@@ -36,7 +36,14 @@ fn planner(cfg: &PlannerConfig) -> Planner {
 fn inactive_joints_are_exactly_zero() {
     let q = q_test();
     let (n, ..) = nullspace_geometry(&chain(), &q);
-    for kind in ["baseline", "gradient", "nullspace", "taskspace", "jointspace", "combined"] {
+    for kind in [
+        "baseline",
+        "gradient",
+        "nullspace",
+        "taskspace",
+        "jointspace",
+        "combined",
+    ] {
         let mut p = planner(&clean_config(kind));
         p.set_goal(Vector3::new(0.5, 0.5, 0.9)).unwrap();
         let mut input = with_force(input_at(&p, &q), n * 10.0, false);
@@ -63,9 +70,15 @@ fn force_threshold_is_applied_only_where_the_filter_did_not() {
     assert_eq!(out.status.active_contacts, 0, "1.5 N is below F_th = 2 N");
     assert_eq!(out.status.contacts[0].force, 0.0);
     let out = p.step(&with_force(input_at(&p, &q), n * 5.0, false));
-    assert!((out.status.contacts[0].force - 3.0).abs() < 1e-12, "eq. (35): 5 N - 2 N");
+    assert!(
+        (out.status.contacts[0].force - 3.0).abs() < 1e-12,
+        "eq. (35): 5 N - 2 N"
+    );
     let out = p.step(&with_force(input_at(&p, &q), n * 1.5, true));
-    assert!((out.status.contacts[0].force - 1.5).abs() < 1e-12, "already thresholded: used as is");
+    assert!(
+        (out.status.contacts[0].force - 1.5).abs() < 1e-12,
+        "already thresholded: used as is"
+    );
 }
 
 #[test]
@@ -83,15 +96,25 @@ fn limiter_bounds_every_joint_and_keeps_the_direction() {
     let d_on = out_on.q_dot - base;
     let d_off = out_off.q_dot - base;
     assert!(out_on.status.limiter_active && !out_off.status.limiter_active);
-    assert!(d_off.amax() > 2.5, "unlimited the nullspace velocity is {} rad/s", d_off.amax());
+    assert!(
+        d_off.amax() > 2.5,
+        "unlimited the nullspace velocity is {} rad/s",
+        d_off.amax()
+    );
     // each joint within 2 rad/s (revolute) / 2 m/s (prismatic), the largest at the limit
-    assert!(d_on.amax() <= 2.0 + 1e-9 && d_on.amax() > 2.0 - 1e-6, "{}", d_on.amax());
+    assert!(
+        d_on.amax() <= 2.0 + 1e-9 && d_on.amax() > 2.0 - 1e-6,
+        "{}",
+        d_on.amax()
+    );
     // same direction: d_on = s d_off
     let s = out_on.status.limiter_scale;
     assert!((d_on - d_off * s).amax() < 1e-9);
     assert!((out_on.status.contacts[0].u_n - s * out_off.status.contacts[0].u_n).abs() < 1e-9);
     // the end effector is unaffected either way
-    let j = chain().forward(&q).jacobian(&chain().tip(), &Vector3::zeros());
+    let j = chain()
+        .forward(&q)
+        .jacobian(&chain().tip(), &Vector3::zeros());
     assert!((j * d_on).norm() < 1e-9);
 }
 
@@ -101,34 +124,50 @@ fn continuous_feedforward_compensates_only_motion_against_the_stored_direction()
     let (n, _, d, _) = nullspace_geometry(&chain(), &q);
     let contact_velocity = |ff: &str, towards: bool| {
         let mut cfg = clean_config("nullspace");
-        cfg.contact.feedforward = PlannerConfig::from_toml_str(&format!("[contact]\nfeedforward = \"{ff}\"\n"), "t")
-            .unwrap()
-            .contact
-            .feedforward;
+        cfg.contact.feedforward =
+            PlannerConfig::from_toml_str(&format!("[contact]\nfeedforward = \"{ff}\"\n"), "t")
+                .unwrap()
+                .contact
+                .feedforward;
         let mut sim = Sim::new(&cfg, q);
         // one cycle of a light contact, then the contact is gone
         sim.input = with_force(sim.input, n * 0.5, true);
         sim.step();
         sim.input.contacts[0].force = Vector3::zeros();
-        let w0 = sim.chain.forward(&q).point(&sim.chain.tip(), &Vector3::zeros());
+        let w0 = sim
+            .chain
+            .forward(&q)
+            .point(&sim.chain.tip(), &Vector3::zeros());
         // the tip moves along -d (link 4 towards the stored obstacle) or +d (away)
         let goal = if towards { w0 - d * 0.2 } else { w0 + d * 0.2 };
         sim.planner.set_goal(goal).unwrap();
         let recs = sim.run(1.5);
         let last = recs.last().unwrap();
         assert_eq!(last.out.status.contacts[0].phase, Phase::Free);
-        let jp = sim.chain.forward(&sim.q).jacobian(&link4(&sim.chain), &Vector3::zeros());
+        let jp = sim
+            .chain
+            .forward(&sim.q)
+            .jacobian(&link4(&sim.chain), &Vector3::zeros());
         (n.dot(&(jp * last.out.q_dot)), last.out.status.task_error)
     };
     let (plain_in, _) = contact_velocity("contact_only", true);
     let (cont_in, err) = contact_velocity("continuous", true);
     let (plain_out, _) = contact_velocity("contact_only", false);
     let (cont_out, _) = contact_velocity("continuous", false);
-    assert!(plain_in < -0.03, "without memory link 4 moves into the old contact: {plain_in}");
-    assert!(cont_in.abs() < 0.05 * plain_in.abs(), "compensated: {cont_in} vs {plain_in}");
+    assert!(
+        plain_in < -0.03,
+        "without memory link 4 moves into the old contact: {plain_in}"
+    );
+    assert!(
+        cont_in.abs() < 0.05 * plain_in.abs(),
+        "compensated: {cont_in} vs {plain_in}"
+    );
     assert!(err < 1e-3, "by nullspace motion only: task error {err}");
     assert!(plain_out > 0.03);
-    assert!((cont_out - plain_out).abs() < 0.02 * plain_out, "away: untouched ({cont_out} vs {plain_out})");
+    assert!(
+        (cont_out - plain_out).abs() < 0.02 * plain_out,
+        "away: untouched ({cont_out} vs {plain_out})"
+    );
 }
 
 #[test]
@@ -145,10 +184,16 @@ fn stale_contact_keeps_the_trajectory_and_takes_the_no_contact_path() {
     stale.contacts[0].state = ContactState::Stale;
     let out = p.step(&stale);
     assert_eq!(out.status.stale_contacts, 1);
-    assert_eq!(out.status.active_contacts, 0, "no new force from stale data");
+    assert_eq!(
+        out.status.active_contacts, 0,
+        "no new force from stale data"
+    );
     assert_eq!(out.status.contacts[0].state, ContactState::Stale);
     assert_eq!(out.status.contacts[0].phase, Phase::Released);
-    assert!(out.status.contacts[0].f_int > 0.0, "the integrator decays, it is not dropped");
+    assert!(
+        out.status.contacts[0].f_int > 0.0,
+        "the integrator decays, it is not dropped"
+    );
     // the trajectory goes on
     let mut reference = planner(&cfg);
     reference.set_goal(Vector3::new(0.6, 0.75, 0.7)).unwrap();
@@ -165,7 +210,11 @@ fn multiple_contacts_sum_their_contributions() {
     let l6 = c.link("link6").unwrap();
     let mut cfg = clean_config("nullspace");
     cfg.limiter.enabled = false;
-    cfg.contacts.push(touchplan_planner::config::ContactSlotConfig { link: "link6".into(), point: [0.1, 0.0, 0.0] });
+    cfg.contacts
+        .push(touchplan_planner::config::ContactSlotConfig {
+            link: "link6".into(),
+            point: [0.1, 0.0, 0.0],
+        });
     let make = || {
         let mut p = Planner::new(chain(), &cfg).unwrap();
         p.start_from(&q, &JointVector::zeros());
@@ -204,14 +253,27 @@ fn combined_controller_relaxes_the_path_only_above_the_force_limit() {
     let f = c.forward(&q);
     let jw = f.jacobian(&c.tip(), &Vector3::zeros());
     let jp = f.jacobian(&link4(&c), &Vector3::zeros());
-    let r = touchplan_planner::rmrc::Resolved::new(&jw, &touchplan_planner::active_mask(9), &Default::default()).unwrap();
+    let r = touchplan_planner::rmrc::Resolved::new(
+        &jw,
+        &touchplan_planner::active_mask(9),
+        &Default::default(),
+    )
+    .unwrap();
     let e = (jp * r.nullspace() * jp.transpose()).symmetric_eigen();
     let n_weak = e.eigenvectors.column(e.eigenvalues.imin()).into_owned();
     let run = |kind: &str, f0: f64| {
         let mut sim = Sim::new(&clean_config(kind), q);
         let rp = sim.contact_point(&sim.link.clone());
         let link = sim.link;
-        sim.add_plane(0, link, Plane { p0: rp + n_weak * (f0 / 60.0), n: n_weak, c: 60.0 });
+        sim.add_plane(
+            0,
+            link,
+            Plane {
+                p0: rp + n_weak * (f0 / 60.0),
+                n: n_weak,
+                c: 60.0,
+            },
+        );
         sim.run(1.0)
     };
     // below the limit (8 N): identical to the nullspace controller
@@ -224,10 +286,23 @@ fn combined_controller_relaxes_the_path_only_above_the_force_limit() {
     let high_c = run("combined", 20.0);
     let high_n = run("nullspace", 20.0);
     let at = |recs: &[common::Record], t: f64| recs.iter().find(|r| r.t >= t).unwrap().force;
-    eprintln!("force at 0.5 s: combined {:.2} N, nullspace {:.2} N", at(&high_c, 0.5), at(&high_n, 0.5));
-    assert!(at(&high_n, 0.5) > 15.0, "weak direction: nullspace alone keeps most of the force");
-    assert!(at(&high_c, 0.5) < 10.0, "combined brings it to about the limit");
-    let max_err = high_c.iter().map(|r| r.out.status.task_error).fold(0.0, f64::max);
+    eprintln!(
+        "force at 0.5 s: combined {:.2} N, nullspace {:.2} N",
+        at(&high_c, 0.5),
+        at(&high_n, 0.5)
+    );
+    assert!(
+        at(&high_n, 0.5) > 15.0,
+        "weak direction: nullspace alone keeps most of the force"
+    );
+    assert!(
+        at(&high_c, 0.5) < 10.0,
+        "combined brings it to about the limit"
+    );
+    let max_err = high_c
+        .iter()
+        .map(|r| r.out.status.task_error)
+        .fold(0.0, f64::max);
     assert!(max_err > 0.02, "the path is relaxed: {max_err} m");
     assert!(high_c.iter().any(|r| r.out.status.contacts[0].u_t != 0.0));
 }
@@ -249,7 +324,10 @@ fn start_from_mid_motion_has_no_velocity_jump() {
     let mut input = input_at(&fresh, &sim.q);
     input.q_dot = before;
     let out = fresh.step(&input);
-    assert!((jw * out.q_dot - jw * before).norm() < 0.01 * (jw * before).norm(), "task velocity continues");
+    assert!(
+        (jw * out.q_dot - jw * before).norm() < 0.01 * (jw * before).norm(),
+        "task velocity continues"
+    );
     assert_eq!(*fresh.q_cmd(), sim.q + out.q_dot * 1e-3);
     // and comes to rest by itself
     let mut q2 = sim.q;
@@ -290,11 +368,18 @@ fn config_names_are_checked_against_the_model() {
     cfg.rmrc.weights.insert("elbow".into(), 2.0);
     let err = Planner::new(chain(), &cfg).err().unwrap();
     assert!(matches!(err, PlannerError::UnknownName { .. }));
-    assert_eq!(err.to_string(), "rmrc.weights.elbow: joint \"elbow\" is not in the robot model");
+    assert_eq!(
+        err.to_string(),
+        "rmrc.weights.elbow: joint \"elbow\" is not in the robot model"
+    );
     let mut cfg = PlannerConfig::default();
     cfg.contacts[0].link = "link44".into();
     let err = Planner::new(chain(), &cfg).err().unwrap();
-    assert!(err.to_string().starts_with("contacts[0].link: link \"link44\""), "{err}");
+    assert!(
+        err.to_string()
+            .starts_with("contacts[0].link: link \"link44\""),
+        "{err}"
+    );
     // a weight changes the solution: a heavy lift is used less
     let mut heavy = clean_config("baseline");
     heavy.rmrc.weights.insert("joint1".into(), 100.0);
@@ -308,6 +393,14 @@ fn config_names_are_checked_against_the_model() {
         a.step(&input_at(&a, &q));
         b.step(&input_at(&b, &q));
     }
-    let (qa, qb) = (a.step(&input_at(&a, &q)).q_dot, b.step(&input_at(&b, &q)).q_dot);
-    assert!(qb[0].abs() < 0.1 * qa[0].abs(), "lift {} vs {}", qb[0], qa[0]);
+    let (qa, qb) = (
+        a.step(&input_at(&a, &q)).q_dot,
+        b.step(&input_at(&b, &q)).q_dot,
+    );
+    assert!(
+        qb[0].abs() < 0.1 * qa[0].abs(),
+        "lift {} vs {}",
+        qb[0],
+        qa[0]
+    );
 }

@@ -16,14 +16,21 @@ pub fn config_dir() -> PathBuf {
 }
 
 pub fn chain() -> Chain {
-    Chain::from_urdf_file(&config_dir().join("robot/crops9.urdf"), "base_link", "tool0").unwrap()
+    Chain::from_urdf_file(
+        &config_dir().join("robot/crops9.urdf"),
+        "base_link",
+        "tool0",
+    )
+    .unwrap()
 }
 
 /// A configuration of the 9-DOF stand-in where the nullspace can move link 4's centre well
 /// along one direction (k_n ~ 0.22 m^2) and the tip is far from singular (found by a random
 /// search over the joint ranges).
 pub fn q_test() -> JointVector {
-    let v = [0.5582, 1.5920, -0.3285, 1.2596, 1.1699, -1.1268, -0.7600, 0.3590, -0.9170];
+    let v = [
+        0.5582, 1.5920, -0.3285, 1.2596, 1.1699, -1.1268, -0.7600, 0.3590, -0.9170,
+    ];
     let mut q = JointVector::zeros();
     for (i, x) in v.iter().enumerate() {
         q[i] = *x;
@@ -37,7 +44,10 @@ pub fn link4(chain: &Chain) -> LinkRef {
 
 /// At `q`: (unit direction with the largest k_n, that k_n, unit end-effector direction that
 /// moves link 4 fastest along that direction, the coupling speed).
-pub fn nullspace_geometry(chain: &Chain, q: &JointVector) -> (Vector3<f64>, f64, Vector3<f64>, f64) {
+pub fn nullspace_geometry(
+    chain: &Chain,
+    q: &JointVector,
+) -> (Vector3<f64>, f64, Vector3<f64>, f64) {
     let f = chain.forward(q);
     let jw = f.jacobian(&chain.tip(), &Vector3::zeros());
     let jp = f.jacobian(&link4(chain), &Vector3::zeros());
@@ -63,7 +73,11 @@ impl Plane {
     /// The force on a point (from the obstacle into the cover, i.e. along `n`).
     pub fn force(&self, p: &Vector3<f64>) -> Vector3<f64> {
         let pen = -(p - self.p0).dot(&self.n);
-        if pen > 0.0 { self.n * (self.c * pen) } else { Vector3::zeros() }
+        if pen > 0.0 {
+            self.n * (self.c * pen)
+        } else {
+            Vector3::zeros()
+        }
     }
 }
 
@@ -140,7 +154,11 @@ impl Sim {
         assert!(out.status.fault.is_none(), "fault {:?}", out.status.fault);
         self.q += out.q_dot * self.dt;
         self.q_dot = out.q_dot;
-        let rec = Record { t: self.t, force: force0, out };
+        let rec = Record {
+            t: self.t,
+            force: force0,
+            out,
+        };
         self.t += self.dt;
         rec
     }
@@ -154,7 +172,8 @@ impl Sim {
 /// The default config with the joint-limit cost off (a superposed dynamics the controller
 /// design leaves out, section IV-C) and the URDF velocity scaling off.
 pub fn clean_config(kind: &str) -> PlannerConfig {
-    let mut c = PlannerConfig::from_toml_str(&format!("controller = \"{kind}\"\n"), "test").unwrap();
+    let mut c =
+        PlannerConfig::from_toml_str(&format!("controller = \"{kind}\"\n"), "test").unwrap();
     c.costs.epsilon_lim = 0.0;
     c.safety.scale_to_velocity_limits = false;
     c

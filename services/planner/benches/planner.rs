@@ -1,0 +1,75 @@
+//! One full planner step on the 9-DOF default model (FK, tip and contact Jacobians, eq. (8),
+//! joint-limit cost, one contact through the threshold and the nullspace feedback controller
+//! (31) with all extensions, the limiter and eq. (15)), plus the baseline step for comparison.
+//!
+//! After criterion, a manual loop prints the median, p99 and max of single steps.
+
+use std::hint::black_box;
+use std::path::Path;
+use std::time::Instant;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use nalgebra::Vector3;
+use touchplan_kinematics::{Chain, JointVector};
+use touchplan_planner::{ContactState, Planner, PlannerConfig, PlannerInput};
+
+fn setup(kind: &str) -> (Planner, PlannerInput) {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config");
+    let chain =
+        Chain::from_urdf_file(&dir.join("robot/crops9.urdf"), "base_link", "tool0").expect("model");
+    let mut cfg = PlannerConfig::load(&dir.join("planner/default.toml")).expect("config");
+    cfg.controller = PlannerConfig::from_toml_str(&format!("controller = \"{kind}\""), "bench")
+        .expect("kind")
+        .controller;
+    let v = [
+        0.5582, 1.5920, -0.3285, 1.2596, 1.1699, -1.1268, -0.7600, 0.3590, -0.9170,
+    ];
+    let mut q = JointVector::zeros();
+    for (i, x) in v.iter().enumerate() {
+        q[i] = *x;
+    }
+    let mut planner = Planner::new(chain, &cfg).expect("planner");
+    planner.start_from(&q, &JointVector::zeros());
+    planner.set_goal(Vector3::new(0.5, 0.6, 0.8)).expect("goal");
+    let mut input = planner.input_template();
+    input.q = q;
+    input.contacts[0].state = ContactState::Fresh;
+    input.contacts[0].force = Vector3::new(1.0, 0.2, 6.0);
+    input.contacts[0].threshold_applied = false;
+    (planner, input)
+}
+
+fn bench(c: &mut Criterion) {
+    let mut group = c.benchmark_group("planner_step");
+    for kind in ["nullspace", "baseline"] {
+        let (mut planner, input) = setup(kind);
+        group.bench_function(kind, |b| {
+            b.iter(|| black_box(planner.step(black_box(&input))))
+        });
+    }
+    group.finish();
+
+    // single-step distribution (includes the ~20 ns timer overhead)
+    let (mut planner, input) = setup("nullspace");
+    let mut samples = Vec::with_capacity(200_000);
+    for _ in 0..10_000 {
+        black_box(planner.step(black_box(&input)));
+    }
+    for _ in 0..200_000 {
+        let t0 = Instant::now();
+        black_box(planner.step(black_box(&input)));
+        samples.push(t0.elapsed().as_nanos() as u64);
+    }
+    samples.sort_unstable();
+    let pct = |p: f64| samples[((samples.len() - 1) as f64 * p) as usize];
+    println!(
+        "nullspace step, 200000 single steps: median {} ns, p99 {} ns, p99.9 {} ns, max {} ns",
+        pct(0.5),
+        pct(0.99),
+        pct(0.999),
+        samples[samples.len() - 1]
+    );
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
