@@ -66,7 +66,8 @@ pub enum ModelError {
         /// The requested tip link.
         tip: String,
     },
-    /// A joint on the path has a type this library does not model (floating, planar, spherical).
+    /// A joint on the path has a type this library does not model (floating, planar, spherical,
+    /// or a `<mimic>` joint).
     #[error(
         "{file}: joint `{joint}`: type `{kind}` is not supported (only revolute, continuous, prismatic, fixed)"
     )]
@@ -75,7 +76,7 @@ pub enum ModelError {
         file: String,
         /// The joint.
         joint: String,
-        /// Its URDF type.
+        /// What it is, e.g. "type `floating`".
         kind: String,
     },
     /// A joint's numbers are unusable (zero or non-finite axis, bad limits, non-finite origin).

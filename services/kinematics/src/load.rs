@@ -165,10 +165,20 @@ pub(crate) fn build(
                 return Err(ModelError::UnsupportedJoint {
                     file,
                     joint: uj.name.clone(),
-                    kind: joint_type_name(other).to_owned(),
+                    kind: format!("type `{}`", joint_type_name(other)),
                 });
             }
         };
+        if let Some(mimic) = &uj.mimic {
+            return Err(ModelError::UnsupportedJoint {
+                file,
+                joint: uj.name.clone(),
+                kind: format!(
+                    "<mimic joint=\"{}\"> (a coupled joint is not an independent DOF)",
+                    mimic.joint
+                ),
+            });
+        }
         let raw_axis = Vector3::from(uj.axis.xyz.0);
         if !raw_axis.iter().all(|v| v.is_finite()) || raw_axis.norm() < 1e-9 {
             return Err(invalid(format!(
@@ -417,6 +427,17 @@ mod tests {
             let e = err(&xml, "a", "c");
             assert!(e.contains("`bad`") && e.contains(kind), "{e}");
         }
+    }
+
+    #[test]
+    fn mimic_joints_are_rejected() {
+        let xml = robot(&format!(
+            r#"{J_AB}<joint name="m" type="revolute"><parent link="b"/><child link="c"/>
+               <axis xyz="0 0 1"/><limit lower="-1" upper="1" velocity="1"/>
+               <mimic joint="j1" multiplier="2"/></joint>"#
+        ));
+        let e = err(&xml, "a", "c");
+        assert!(e.contains("`m`") && e.contains("mimic"), "{e}");
     }
 
     #[test]
