@@ -48,3 +48,15 @@ pub type JointVector = nalgebra::SVector<f64, MAX_JOINTS>;
 
 /// Position Jacobian `d p / d q`, 3 x [`MAX_JOINTS`]; columns `>= dof` are zero.
 pub type PositionJacobian = nalgebra::SMatrix<f64, 3, MAX_JOINTS>;
+
+#[cfg(test)]
+mod tests {
+    fn send_sync<T: Send + Sync + 'static>() {}
+
+    #[test]
+    fn public_types_are_send_and_sync() {
+        send_sync::<crate::Chain>();
+        send_sync::<crate::LinkFrames>();
+        send_sync::<crate::ModelError>();
+    }
+}
