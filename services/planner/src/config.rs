@@ -638,6 +638,7 @@ fn finite3(key: &str, v: &[f64; 3]) -> Result<(), (String, String)> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

@@ -302,6 +302,7 @@ impl CollisionCost {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
     use crate::testutil::Lcg;

@@ -66,6 +66,7 @@ pub fn blend_weight(force: f64, limit: f64, width: f64) -> f64 {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

@@ -148,6 +148,7 @@ pub fn force_rate(projection: &ContactProjection, c: f64, u_t: f64, u_j: f64, u_
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
     use crate::rmrc::Damping;

@@ -46,6 +46,7 @@ pub fn add_elastic_gradient(
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
     use crate::testutil::{Lcg, random_jacobian};

@@ -247,6 +247,7 @@ pub fn sym3_min_eigenvalue(a: &Matrix3<f64>) -> f64 {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
     use crate::testutil::{Lcg, random_jacobian, random_weights};
