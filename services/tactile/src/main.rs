@@ -31,7 +31,10 @@ enum SourceKind {
 }
 
 #[derive(Parser)]
-#[command(version, about = "Tactile stage: CAN frames -> wrench on the cover (eqs. 1-5)")]
+#[command(
+    version,
+    about = "Tactile stage: CAN frames -> wrench on the cover (eqs. 1-5)"
+)]
 struct Args {
     #[command(flatten)]
     common: CommonArgs,
@@ -71,6 +74,92 @@ fn to_raw(f: &CanFrame) -> RawFrame {
     raw
 }
 
+/// Decoding, wrench and publishing of one module.
+struct TactilePath {
+    decoder: Decoder,
+    estimator: WrenchEstimator,
+    samples: touchplan_ipc::Publisher<TactileSample>,
+    chain: Chain,
+    link: touchplan_kinematics::LinkRef,
+    q: JointVector,
+    module_id: u32,
+    js_max_age_ns: u64,
+    last_js: Option<JointState>,
+    /// When the last complete, good reading was published.
+    last_reading_ns: u64,
+}
+
+impl TactilePath {
+    /// One frame: a sample when it completes a reading. Bad frames are counted by the decoder
+    /// and dropped: they never become a force.
+    fn on_frame(&mut self, raw: &RawFrame, stage: &mut Stage) -> anyhow::Result<()> {
+        let started = stage.begin_cycle();
+        let reading = match self.decoder.push(raw) {
+            Ok(Some(r)) => r,
+            Ok(None) | Err(_) => return Ok(()),
+        };
+        let now = monotonic_ns();
+        let mut s = TactileSample {
+            module: self.module_id,
+            reading_counter: u32::from(reading.counter),
+            ..Default::default()
+        };
+        let (orientation, fresh) = match &self.last_js {
+            Some(js) if now.saturating_sub(js.header.t_produced_ns) <= self.js_max_age_ns => {
+                let n = (js.count as usize).min(self.chain.dof());
+                for i in 0..n {
+                    self.q[i] = js.position[i];
+                }
+                s.header.cycle = js.header.cycle;
+                s.header.t_cycle_ns = js.header.t_cycle_ns;
+                (
+                    self.chain.forward(&self.q).isometry(&self.link).rotation,
+                    true,
+                )
+            }
+            _ => (UnitQuaternion::identity(), false),
+        };
+        let rot: Rotation3<f64> = orientation.to_rotation_matrix();
+        let Ok(w) = self.estimator.estimate(&reading, &rot) else {
+            return Ok(());
+        };
+        s.flags = TactileSample::VALID
+            | if fresh {
+                TactileSample::GRAVITY_COMPENSATED
+            } else {
+                TactileSample::ORIENTATION_STALE
+            };
+        let sat = u32::from(w.saturated_high | w.saturated_low);
+        if sat != 0 {
+            s.flags |= TactileSample::SATURATED;
+        }
+        s.saturated_mask = sat;
+        s.bad_frames = self.decoder.stats().dropped();
+        s.sensor_forces = w.sensor_forces;
+        s.force = w.force.into();
+        s.torque = w.torque.into();
+        s.line_point = w.line_point.map_or([0.0; 3], Into::into);
+        s.contact_point = w.contact_point.into();
+        s.force_world = (orientation * w.force).into();
+        s.orientation = [orientation.i, orientation.j, orientation.k, orientation.w];
+        self.samples.send(s)?;
+        self.last_reading_ns = now;
+        stage.end_cycle(started, s.header.cycle, false);
+        Ok(())
+    }
+
+    /// A STALE sample: no wrench, only the flag and the bad-frame count.
+    fn send_stale(&mut self) -> anyhow::Result<()> {
+        self.samples.send(TactileSample {
+            module: self.module_id,
+            flags: TactileSample::STALE,
+            bad_frames: self.decoder.stats().dropped(),
+            ..Default::default()
+        })?;
+        Ok(())
+    }
+}
+
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
     args.common.init_logging("tactile");
@@ -93,7 +182,7 @@ fn main() -> anyhow::Result<()> {
     };
     let mut stage = Stage::builder("tactile").namespace(ns.clone()).create()?;
     let node = stage.node();
-    let mut samples = topics::TACTILE.publisher(node, &ns)?;
+    let samples = topics::TACTILE.publisher(node, &ns)?;
     let joints = topics::JOINT_STATE.subscriber(node, &ns, 1)?;
 
     // The frame source: the sim bus is event-driven; socketcan and replay are polled.
@@ -110,7 +199,10 @@ fn main() -> anyhow::Result<()> {
             other = Some(Box::new(SocketCanSource::open(&args.interface)?));
         }
         SourceKind::Replay => {
-            let path = args.replay.clone().context("--source replay needs --replay FILE")?;
+            let path = args
+                .replay
+                .clone()
+                .context("--source replay needs --replay FILE")?;
             other = Some(Box::new(CandumpReplay::open(
                 &path,
                 ReplayOptions {
@@ -128,95 +220,45 @@ fn main() -> anyhow::Result<()> {
         None
     };
 
-    let mut decoder = Decoder::new(module.wire_format());
-    let estimator = WrenchEstimator::new(&module);
+    let mut path = TactilePath {
+        decoder: Decoder::new(module.wire_format()),
+        estimator: WrenchEstimator::new(&module),
+        samples,
+        chain,
+        link,
+        q: JointVector::zeros(),
+        module_id: args.module_id,
+        js_max_age_ns: (args.joint_state_max_age_ms * 1e6) as u64,
+        last_js: None,
+        last_reading_ns: monotonic_ns(),
+    };
     let max_age_ns = module.max_age().as_nanos() as u64;
-    let js_max_age_ns = (args.joint_state_max_age_ms * 1e6) as u64;
-    let mut last_js: Option<JointState> = None;
-    let mut last_reading_ns = monotonic_ns();
     let mut stale_reported = false;
-    let mut q = JointVector::zeros();
+    let mut next_stale_ns = 0u64;
     stage.set_state(StageState::Ready);
     tracing::info!(source = ?args.source, config = %config.display(), "tactile stage ready");
 
-    // Handles one frame; publishes a sample when a reading completes.
-    let mut handle = |raw: &RawFrame,
-                      stage: &mut Stage,
-                      last_js: &Option<JointState>,
-                      last_reading_ns: &mut u64,
-                      stale_reported: &mut bool|
-     -> anyhow::Result<()> {
-        let started = stage.begin_cycle();
-        let reading = match decoder.push(raw) {
-            Ok(Some(r)) => r,
-            Ok(None) | Err(_) => return Ok(()), // counted in the decoder's stats; never a force
-        };
-        let now = monotonic_ns();
-        let mut s = TactileSample {
-            module: args.module_id,
-            reading_counter: u32::from(reading.counter),
-            ..Default::default()
-        };
-        let (orientation, fresh) = match last_js {
-            Some(js) if now.saturating_sub(js.header.t_produced_ns) <= js_max_age_ns => {
-                let n = (js.count as usize).min(chain.dof());
-                for i in 0..n {
-                    q[i] = js.position[i];
-                }
-                s.header.cycle = js.header.cycle;
-                s.header.t_cycle_ns = js.header.t_cycle_ns;
-                (chain.forward(&q).isometry(&link).rotation, true)
-            }
-            _ => (UnitQuaternion::identity(), false),
-        };
-        let rot: Rotation3<f64> = orientation.to_rotation_matrix();
-        let Ok(w) = estimator.estimate(&reading, &rot) else {
-            return Ok(());
-        };
-        s.flags = TactileSample::VALID
-            | if fresh {
-                TactileSample::GRAVITY_COMPENSATED
-            } else {
-                TactileSample::ORIENTATION_STALE
-            };
-        let sat = u32::from(w.saturated_high | w.saturated_low);
-        if sat != 0 {
-            s.flags |= TactileSample::SATURATED;
-        }
-        s.saturated_mask = sat;
-        s.bad_frames = decoder.stats().dropped();
-        s.sensor_forces = w.sensor_forces;
-        s.force = w.force.into();
-        s.torque = w.torque.into();
-        s.line_point = w.line_point.map_or([0.0; 3], Into::into);
-        s.contact_point = w.contact_point.into();
-        s.force_world = (orientation * w.force).into();
-        s.orientation = [orientation.i, orientation.j, orientation.k, orientation.w];
-        samples.send(s)?;
-        *last_reading_ns = now;
-        *stale_reported = false;
-        stage.end_cycle(started, s.header.cycle, false);
-        Ok(())
-    };
-
     loop {
-        let deadline = last_reading_ns + max_age_ns;
-        match stage.wait(Some(deadline.max(monotonic_ns() + 1_000_000)))? {
+        let deadline = if stale_reported {
+            next_stale_ns
+        } else {
+            path.last_reading_ns + max_age_ns
+        };
+        match stage.wait(Some(deadline.max(monotonic_ns() + 100_000)))? {
             Wake::Terminate(sig) => {
                 tracing::info!(sig, "terminating");
                 break;
             }
             Wake::Ready(r) => {
                 if let Some(js) = joints.latest()? {
-                    last_js = Some(js);
+                    path.last_js = Some(js);
                 }
                 if r.contains(can_token) {
                     can_event.try_wait(|_| {})?;
                 }
                 if let Some(bus) = &sim_bus {
                     while let Some(f) = bus.frames.next()? {
-                        let raw = to_raw(&f);
-                        handle(&raw, &mut stage, &last_js, &mut last_reading_ns, &mut stale_reported)?;
+                        path.on_frame(&to_raw(&f), &mut stage)?;
                     }
                 }
                 if let (Some(src), Some(tok)) = (other.as_mut(), poll_token)
@@ -224,33 +266,35 @@ fn main() -> anyhow::Result<()> {
                 {
                     poll_timer.try_tick()?;
                     while let Some(raw) = src.recv(Duration::ZERO)? {
-                        handle(&raw, &mut stage, &last_js, &mut last_reading_ns, &mut stale_reported)?;
+                        path.on_frame(&raw, &mut stage)?;
                     }
                 }
             }
             Wake::Deadline => {}
         }
         let now = monotonic_ns();
-        if now.saturating_sub(last_reading_ns) > max_age_ns {
+        if now.saturating_sub(path.last_reading_ns) > max_age_ns {
             if !stale_reported {
-                tracing::warn!(age_ms = (now - last_reading_ns) as f64 / 1e6, "tactile data stale");
+                tracing::warn!(
+                    age_ms = (now - path.last_reading_ns) as f64 / 1e6,
+                    "tactile data stale"
+                );
                 stale_reported = true;
                 stage.set_state(StageState::Degraded);
             }
-            let s = TactileSample {
-                module: args.module_id,
-                flags: TactileSample::STALE,
-                bad_frames: decoder.stats().dropped(),
-                ..Default::default()
-            };
-            samples.send(s)?;
-            last_reading_ns = now; // next STALE sample after another max_age
-            // keep it stale until a real reading resets it
-            last_reading_ns -= 0;
-        } else if !stale_reported && stage.state() != StageState::Running {
+            if now >= next_stale_ns {
+                path.send_stale()?;
+                next_stale_ns = now + max_age_ns;
+            }
+        } else if path.decoder.stats().readings > 0 && stage.state() != StageState::Running {
+            if stale_reported {
+                tracing::info!("tactile data fresh again");
+            }
+            stale_reported = false;
             stage.set_state(StageState::Running);
         }
     }
+    let decoder = &path.decoder;
     let st = decoder.stats();
     tracing::info!(
         frames = st.frames,

@@ -1,0 +1,189 @@
+//! Launch files (`config/launch/*.toml`).
+
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Errors reading a launch file: always the file, the key and the reason.
+#[derive(Debug, thiserror::Error)]
+pub enum LaunchError {
+    /// The file cannot be read.
+    #[error("{file}: cannot read: {reason}")]
+    Read {
+        /// The file.
+        file: PathBuf,
+        /// Why.
+        reason: String,
+    },
+    /// A key is wrong.
+    #[error("{file}: {key}: {reason}")]
+    Invalid {
+        /// The file.
+        file: PathBuf,
+        /// The dotted key.
+        key: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// A launch file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Launch {
+    /// The stages, in start order.
+    #[serde(rename = "stage")]
+    pub stages: Vec<StageSpec>,
+    /// Power relay settings.
+    #[serde(default)]
+    pub power: PowerSpec,
+}
+
+/// One stage of a launch file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StageSpec {
+    /// The stage name (its heartbeat name).
+    pub name: String,
+    /// Executable: a touchplan binary name (found beside the supervisor) or any path.
+    pub command: String,
+    /// Arguments.
+    #[serde(default)]
+    pub args: Vec<String>,
+    /// Extra environment.
+    #[serde(default)]
+    pub env: BTreeMap<String, String>,
+    /// Seconds to wait for the stage to report Ready.
+    #[serde(default = "default_start_timeout")]
+    pub start_timeout_s: f64,
+    /// Restarts allowed before giving up (and cutting power).
+    #[serde(default = "default_max_restarts")]
+    pub max_restarts: u32,
+    /// Whether a failure of this stage cuts power at once.
+    #[serde(default)]
+    pub critical: bool,
+}
+
+fn default_start_timeout() -> f64 {
+    10.0
+}
+fn default_max_restarts() -> u32 {
+    3
+}
+
+/// The power relay.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PowerSpec {
+    /// The relay drops when no refresh comes within this time (ms).
+    #[serde(default = "default_timeout_ms")]
+    pub timeout_ms: u64,
+    /// Refresh period (ms).
+    #[serde(default = "default_refresh_ms")]
+    pub refresh_ms: u64,
+}
+
+fn default_timeout_ms() -> u64 {
+    50
+}
+fn default_refresh_ms() -> u64 {
+    10
+}
+
+impl Default for PowerSpec {
+    fn default() -> Self {
+        Self {
+            timeout_ms: default_timeout_ms(),
+            refresh_ms: default_refresh_ms(),
+        }
+    }
+}
+
+impl Launch {
+    /// Reads and validates a launch file.
+    pub fn load(path: &Path) -> Result<Self, LaunchError> {
+        let text = std::fs::read_to_string(path).map_err(|e| LaunchError::Read {
+            file: path.to_path_buf(),
+            reason: e.to_string(),
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses and validates launch-file text (`path` names it in errors).
+    pub fn parse(text: &str, path: &Path) -> Result<Self, LaunchError> {
+        let de = toml::Deserializer::parse(text).map_err(|e| LaunchError::Invalid {
+            file: path.to_path_buf(),
+            key: "(syntax)".into(),
+            reason: e.to_string(),
+        })?;
+        let launch: Launch =
+            serde_path_to_error::deserialize(de).map_err(|e| LaunchError::Invalid {
+                file: path.to_path_buf(),
+                key: e.path().to_string(),
+                reason: e.into_inner().message().to_string(),
+            })?;
+        let bad = |key: String, reason: &str| LaunchError::Invalid {
+            file: path.to_path_buf(),
+            key,
+            reason: reason.to_string(),
+        };
+        if launch.stages.is_empty() {
+            return Err(bad("stage".into(), "at least one stage is needed"));
+        }
+        let mut names = std::collections::HashSet::new();
+        for (i, s) in launch.stages.iter().enumerate() {
+            if s.name.is_empty() || !names.insert(s.name.clone()) {
+                return Err(bad(
+                    format!("stage[{i}].name"),
+                    "must be unique and non-empty",
+                ));
+            }
+            if !(s.start_timeout_s.is_finite() && s.start_timeout_s > 0.0) {
+                return Err(bad(format!("stage[{i}].start_timeout_s"), "must be > 0"));
+            }
+        }
+        if launch.power.refresh_ms == 0 || launch.power.timeout_ms <= launch.power.refresh_ms {
+            return Err(bad(
+                "power.timeout_ms".into(),
+                "must be larger than power.refresh_ms (> 0)",
+            ));
+        }
+        Ok(launch)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_launch_files_load() {
+        for f in ["sim.toml"] {
+            let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../../config/launch")
+                .join(f);
+            Launch::load(&p).unwrap_or_else(|e| panic!("{e}"));
+        }
+    }
+
+    #[test]
+    fn unknown_keys_name_file_and_key() {
+        let e = Launch::parse(
+            "[[stage]]\nname = \"a\"\ncommand = \"x\"\nbogus = 1\n",
+            Path::new("l.toml"),
+        )
+        .expect_err("unknown key accepted");
+        let msg = e.to_string();
+        assert!(msg.contains("l.toml") && msg.contains("bogus"), "{msg}");
+    }
+
+    #[test]
+    fn impossible_values_are_refused() {
+        let e = Launch::parse(
+            "[[stage]]\nname = \"a\"\ncommand = \"x\"\nstart_timeout_s = -1.0\n",
+            Path::new("l.toml"),
+        )
+        .expect_err("negative timeout accepted");
+        assert!(e.to_string().contains("stage[0].start_timeout_s"), "{e}");
+    }
+}

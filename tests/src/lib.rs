@@ -1,0 +1,216 @@
+//! # touchplan-tests: end-to-end test support
+//!
+//! Launches real touchplan processes in a [`Sandbox`] of their own (namespace, iceoryx2 root,
+//! file prefix), so tests run in parallel without seeing each other, and kills them and removes
+//! their files when the test ends, however it ends.
+//!
+//! The stage binaries are found in the target directory of the running test
+//! (`target/<profile>/`); [`bin`] builds them once per test process with the same cargo and
+//! profile if they are missing or older than the test binary, so `cargo test --workspace` needs no
+//! separate build step.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::OnceLock;
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+use touchplan_ipc::{IoxSettings, Namespace};
+
+static COUNTER: AtomicU32 = AtomicU32::new(0);
+
+/// The repository root.
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("tests/ has a parent")
+        .to_path_buf()
+}
+
+fn profile_dir() -> PathBuf {
+    // target/<profile>/deps/<test-binary>
+    let exe = std::env::current_exe().expect("current exe");
+    exe.parent()
+        .and_then(Path::parent)
+        .expect("target/<profile>/deps")
+        .to_path_buf()
+}
+
+/// The path of a workspace binary, built on first use if it is missing or stale.
+pub fn bin(name: &str) -> PathBuf {
+    static BUILT: OnceLock<Result<(), String>> = OnceLock::new();
+    let dir = profile_dir();
+    let path = dir.join(name);
+    let built = BUILT.get_or_init(|| {
+        let test_exe = std::env::current_exe().ok();
+        let fresh = |p: &Path| {
+            let (Ok(b), Some(t)) = (
+                std::fs::metadata(p).and_then(|m| m.modified()),
+                test_exe.as_ref(),
+            ) else {
+                return false;
+            };
+            std::fs::metadata(t)
+                .and_then(|m| m.modified())
+                .is_ok_and(|tm| b >= tm)
+        };
+        if fresh(&path) {
+            return Ok(());
+        }
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let release = dir.file_name().is_some_and(|n| n == "release");
+        let mut cmd = Command::new(cargo);
+        cmd.current_dir(repo_root())
+            .args(["build", "--workspace", "--bins"]);
+        if release {
+            cmd.arg("--release");
+        }
+        let target_dir = dir.parent().expect("target dir").to_path_buf();
+        cmd.env("CARGO_TARGET_DIR", target_dir);
+        match cmd.status() {
+            Ok(s) if s.success() => Ok(()),
+            Ok(s) => Err(format!("cargo build --bins failed: {s}")),
+            Err(e) => Err(format!("cannot run cargo: {e}")),
+        }
+    });
+    if let Err(e) = built {
+        panic!("{e}");
+    }
+    assert!(
+        path.exists(),
+        "{} does not exist after building",
+        path.display()
+    );
+    path
+}
+
+/// A test's own namespace, iceoryx2 root and file prefix.
+pub struct Sandbox {
+    /// iceoryx2 root and prefix.
+    pub settings: IoxSettings,
+    /// The namespace of every service.
+    pub namespace: Namespace,
+    /// The sandbox directory (removed on drop).
+    pub dir: PathBuf,
+    children: Vec<(String, Child)>,
+}
+
+impl Sandbox {
+    /// A fresh sandbox; `tag` names it in paths.
+    pub fn new(tag: &str) -> Self {
+        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+        let id = format!("{}x{n}", std::process::id());
+        let dir = std::env::temp_dir().join(format!("tp-e2e-{tag}-{id}"));
+        std::fs::create_dir_all(&dir).expect("sandbox dir");
+        Self {
+            settings: IoxSettings {
+                root: dir.join("iox2"),
+                prefix: format!("tpe{id}_"),
+            },
+            namespace: Namespace::new(&format!("e{id}")).expect("namespace"),
+            dir,
+            children: Vec::new(),
+        }
+    }
+
+    /// A command for a workspace binary with this sandbox's environment, run from the
+    /// repository root (configuration paths are relative to it).
+    pub fn command(&self, binary: &str) -> Command {
+        let mut c = Command::new(bin(binary));
+        c.current_dir(repo_root())
+            .env("TOUCHPLAN_IOX2_ROOT", &self.settings.root)
+            .env("TOUCHPLAN_IOX2_PREFIX", &self.settings.prefix)
+            .env("TOUCHPLAN_NAMESPACE", self.namespace.as_str())
+            .env(
+                "TOUCHPLAN_LOG",
+                std::env::var("TOUCHPLAN_TEST_LOG").unwrap_or("warn".into()),
+            )
+            .stdin(Stdio::null());
+        c
+    }
+
+    /// Spawns a process that is killed when the sandbox is dropped.
+    pub fn spawn(&mut self, name: &str, mut cmd: Command) -> u32 {
+        let child = cmd
+            .spawn()
+            .unwrap_or_else(|e| panic!("spawning {name}: {e}"));
+        let pid = child.id();
+        self.children.push((name.to_string(), child));
+        pid
+    }
+
+    /// Sends SIGTERM to a spawned process and waits (at most `timeout`) for its exit status.
+    pub fn terminate(&mut self, name: &str, timeout: Duration) -> Option<std::process::ExitStatus> {
+        let idx = self.children.iter().position(|(n, _)| n == name)?;
+        let (_, mut child) = self.children.remove(idx);
+        // SAFETY: signalling our own child.
+        unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+        let t0 = Instant::now();
+        while t0.elapsed() < timeout {
+            if let Ok(Some(st)) = child.try_wait() {
+                return Some(st);
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        let _ = child.kill();
+        let _ = child.wait();
+        None
+    }
+
+    /// Whether a spawned process is still alive.
+    pub fn is_alive(&mut self, name: &str) -> bool {
+        self.children
+            .iter_mut()
+            .find(|(n, _)| n == name)
+            .is_some_and(|(_, c)| matches!(c.try_wait(), Ok(None)))
+    }
+
+    /// A node of the test itself in this sandbox.
+    pub fn node(&self, name: &str) -> touchplan_ipc::IoxNode {
+        touchplan_ipc::create_node(name, &self.settings).expect("test node")
+    }
+
+    /// Files of the sandbox's domain still present, except iceoryx2's per-domain node counter
+    /// (`*.global_mgmt`, created once per domain and never removed by iceoryx2 by design).
+    pub fn leftovers(&self) -> Vec<PathBuf> {
+        let mut v = self.settings.root_files();
+        v.extend(self.settings.shm_files());
+        v.retain(|p| !p.to_string_lossy().ends_with(".global_mgmt"));
+        v
+    }
+}
+
+impl Drop for Sandbox {
+    fn drop(&mut self) {
+        for (_, c) in self.children.iter_mut().rev() {
+            // SAFETY: signalling our own child.
+            unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
+        }
+        let t0 = Instant::now();
+        for (_, c) in self.children.iter_mut() {
+            while t0.elapsed() < Duration::from_secs(2) {
+                if let Ok(Some(_)) = c.try_wait() {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+        for f in self.settings.shm_files() {
+            let _ = std::fs::remove_file(f);
+        }
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+/// Polls `f` until it returns `Some`, at most `timeout`.
+pub fn until<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
+    let t0 = Instant::now();
+    while t0.elapsed() < timeout {
+        if let Some(v) = f() {
+            return Some(v);
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    None
+}
