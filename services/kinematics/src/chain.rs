@@ -182,6 +182,20 @@ impl Chain {
         out.prismatic = self.prismatic;
         out.rotations[0] = Matrix3::identity();
         out.translations[0] = Vector3::zeros();
+        // All sines and cosines first: independent of the frame recursion, so the libm calls
+        // do not sit on its dependency chain.
+        let mut sc = [(0.0, 1.0); MAX_JOINTS];
+        for (i, (step, sc)) in self
+            .steps
+            .iter()
+            .zip(sc.iter_mut())
+            .enumerate()
+            .take(self.dof)
+        {
+            if self.prismatic & (1 << i) == 0 {
+                *sc = (step.sign * q[i]).sin_cos();
+            }
+        }
         let mut rot = Matrix3::identity();
         let mut pos = Vector3::zeros();
         for (i, step) in self.steps.iter().enumerate().take(self.dof) {
@@ -200,7 +214,7 @@ impl Chain {
             if self.prismatic & (1 << i) != 0 {
                 pos += axis_world * qi;
             } else {
-                let (s, c) = qi.sin_cos();
+                let (s, c) = sc[i];
                 match step.axis {
                     AxisKind::X => rotate_columns(&mut rot, 1, 2, c, s),
                     AxisKind::Y => rotate_columns(&mut rot, 2, 0, c, s),
