@@ -6,7 +6,8 @@
 //!
 //! - [`Chain::from_urdf_file`] walks a URDF tree from a base link to a tip link (prismatic,
 //!   revolute, continuous and fixed joints; fixed joints are folded into the moving frames).
-//! - [`Chain::forward`] returns [`LinkFrames`] (world = base link frame), a `Copy` value.
+//! - [`Chain::forward`] returns [`LinkFrames`] (world = base link frame), a `Copy` value;
+//!   [`Chain::forward_into`] updates one kept by the control loop (cheapest).
 //! - [`LinkFrames::point`] / [`LinkFrames::jacobian`] for any frame from [`Chain::link`].
 //!
 //! The hot path allocates nothing (an integration test proves it with a counting allocator).
