@@ -1,0 +1,288 @@
+//! `touchplan-planner`: the planner stage. Woken by the contact force of cycle k (with the joint
+//! state of cycle k), it runs one planner step (RMRC eq. (8) with the configured tactile
+//! controller) and publishes the joint command of cycle k and a planner status.
+//!
+//! If the contact force of a cycle does not come within `--contact-wait-us` of the cycle's
+//! start (the filter stage is slow or gone), the planner steps anyway with the contacts marked
+//! stale: it keeps the trajectory, flags CONTACT_STALE and invents no force. Starting (or
+//! restarting) mid-motion it takes the current joint state as its start, so the commanded
+//! velocity has no jump.
+
+use anyhow::Context;
+use clap::Parser;
+use nalgebra::Vector3;
+use std::path::PathBuf;
+use touchplan_ipc::{
+    Contact, ContactForce, JointCommand, JointState, MAX_JOINTS, Stage, StageState, Wake,
+    cli::CommonArgs, monotonic_ns, topics,
+};
+use touchplan_kinematics::Chain;
+use touchplan_planner::trajectory::Timing;
+use touchplan_planner::{ContactState, JointVector, Planner, PlannerConfig, PlannerInput};
+
+#[global_allocator]
+static ALLOC: touchplan_ipc::alloc::CyclicAlloc = touchplan_ipc::alloc::CyclicAlloc;
+
+#[derive(Parser)]
+#[command(
+    version,
+    about = "Planner stage: RMRC with tactile feedback, one step per cycle"
+)]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Robot model.
+    #[arg(long, default_value = "config/robot/crops9.urdf")]
+    urdf: PathBuf,
+    /// Base link of the chain.
+    #[arg(long, default_value = "base_link")]
+    base: String,
+    /// Tip link of the chain (the end effector).
+    #[arg(long, default_value = "tool0")]
+    tip: String,
+    /// How long after a cycle's start to wait for its contact force before stepping without it.
+    #[arg(long, default_value_t = 500)]
+    contact_wait_us: u64,
+}
+
+fn joints(js: &JointState) -> (JointVector, JointVector) {
+    let n = (js.count as usize).min(MAX_JOINTS);
+    let mut q = JointVector::zeros();
+    let mut qd = JointVector::zeros();
+    for i in 0..n {
+        q[i] = js.position[i];
+        qd[i] = js.velocity[i];
+    }
+    (q, qd)
+}
+
+struct Runner {
+    planner: Planner,
+    input: PlannerInput,
+    commands: touchplan_ipc::Publisher<JointCommand>,
+    status: touchplan_ipc::Publisher<touchplan_ipc::PlannerStatus>,
+    last_cycle: Option<u64>,
+    stale_runs: u64,
+}
+
+impl Runner {
+    /// One step for the joint state of cycle k, with its contact force if it came.
+    fn step(&mut self, js: &JointState, contacts: Option<&ContactForce>) -> anyhow::Result<()> {
+        let t0 = monotonic_ns();
+        let (q, q_dot) = joints(js);
+        let k = js.header.cycle;
+        if self.last_cycle.is_none() {
+            self.planner.start_from(&q, &q_dot);
+        }
+        let dt = match self.last_cycle {
+            Some(prev) if k > prev => (k - prev) as f64 * 1e-3,
+            _ => 1e-3,
+        };
+        self.last_cycle = Some(k);
+        self.input.dt = dt;
+        self.input.q = q;
+        self.input.q_dot = q_dot;
+        let mut stale = contacts.is_none();
+        for (i, slot) in self.input.contacts.iter_mut().enumerate() {
+            slot.force = Vector3::zeros();
+            slot.state = ContactState::Absent;
+            let Some(cf) = contacts else {
+                slot.state = ContactState::Stale;
+                continue;
+            };
+            if i >= cf.count as usize {
+                continue;
+            }
+            let c = &cf.contacts[i];
+            if c.flags & Contact::VALID != 0 {
+                slot.state = ContactState::Fresh;
+                slot.threshold_applied = c.flags & Contact::THRESHOLD_APPLIED != 0;
+                slot.force = if slot.threshold_applied {
+                    Vector3::from(c.force_p)
+                } else {
+                    Vector3::from(c.force_sen)
+                };
+            } else if c.flags & Contact::STALE != 0 {
+                slot.state = ContactState::Stale;
+                stale = true;
+            }
+        }
+        let out = self.planner.step(&self.input);
+        if stale {
+            self.stale_runs += 1;
+        }
+        let dof = self.planner.chain().dof();
+        let mut cmd = JointCommand {
+            count: dof as u32,
+            mode: JointCommand::VELOCITY,
+            ..Default::default()
+        };
+        cmd.header.cycle = k;
+        cmd.header.t_cycle_ns = js.header.t_cycle_ns;
+        for i in 0..dof {
+            cmd.velocity[i] = out.q_dot[i];
+            cmd.position[i] = out.q_cmd[i];
+        }
+        self.commands.send(cmd)?;
+
+        let st = &out.status;
+        let mut s = touchplan_ipc::PlannerStatus {
+            controller: st.mode as u32,
+            active_contacts: u32::from(st.active_contacts),
+            task_error: st.task_error,
+            w: out.w.into(),
+            w_d: out.w_d.into(),
+            q_dot_sq: out.q_dot.norm_squared(),
+            ..Default::default()
+        };
+        s.header.cycle = k;
+        s.header.t_cycle_ns = js.header.t_cycle_ns;
+        if stale {
+            s.flags |= touchplan_ipc::PlannerStatus::CONTACT_STALE;
+        }
+        if st.limiter_active {
+            s.flags |= touchplan_ipc::PlannerStatus::LIMITER_ACTIVE;
+        }
+        if st.trajectory_done {
+            s.flags |= touchplan_ipc::PlannerStatus::TRAJECTORY_DONE;
+        }
+        for (i, c) in st
+            .contacts
+            .iter()
+            .enumerate()
+            .take(touchplan_ipc::MAX_CONTACTS)
+        {
+            s.k_n[i] = c.k_n;
+            s.u_n[i] = c.u_n;
+            s.force[i] = c.force;
+            s.t_t[i] = c.t_t;
+        }
+        s.compute_ns = monotonic_ns().saturating_sub(t0);
+        self.status.send(s)?;
+        Ok(())
+    }
+}
+
+fn main() -> anyhow::Result<()> {
+    let args = Args::parse();
+    args.common.init_logging("planner");
+    let ns = args.common.namespace()?;
+    let path = args
+        .common
+        .config
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("config/planner/default.toml"));
+    let config = PlannerConfig::load(&path)?;
+    let chain = Chain::from_urdf_file(&args.urdf, &args.base, &args.tip)
+        .with_context(|| format!("loading {}", args.urdf.display()))?;
+    let planner = Planner::new(chain, &config).with_context(|| format!("{}", path.display()))?;
+
+    let mut stage = Stage::builder("planner").namespace(ns.clone()).create()?;
+    let node = stage.node();
+    let joint_state = topics::JOINT_STATE.subscriber(node, &ns, 1)?;
+    let contact = topics::CONTACT_FORCE.subscriber(node, &ns, 4)?;
+    let goals = topics::TASK_GOAL.subscriber(node, &ns, 8)?;
+    let cycle = topics::CYCLE.listener(node, &ns)?;
+    let contact_event = topics::CONTACT_FORCE_EVENT.listener(node, &ns)?;
+    let mut runner = Runner {
+        input: planner.input_template(),
+        planner,
+        commands: topics::JOINT_COMMAND.publisher(node, &ns)?,
+        status: topics::PLANNER_STATUS.publisher(node, &ns)?,
+        last_cycle: None,
+        stale_runs: 0,
+    };
+    let cycle_token = stage.attach(&cycle)?;
+    let contact_token = stage.attach(&contact_event)?;
+    stage.set_state(StageState::Ready);
+    tracing::info!(
+        config = %path.display(),
+        controller = ?runner.planner.mode(),
+        dof = runner.planner.chain().dof(),
+        "planner stage ready"
+    );
+
+    let wait_ns = args.contact_wait_us * 1_000;
+    // The joint state of the newest cycle still waiting for its contact force.
+    let mut pending: Option<JointState> = None;
+    let mut last_stale_runs = 0;
+    loop {
+        let deadline = pending.map(|js| js.header.t_cycle_ns + wait_ns);
+        let wake = stage.wait(deadline)?;
+        let started = stage.begin_cycle();
+        match wake {
+            Wake::Terminate(sig) => {
+                tracing::info!(sig, "terminating");
+                break;
+            }
+            Wake::Ready(r) => {
+                if r.contains(cycle_token) {
+                    cycle.try_wait(|_| {})?;
+                    if let Some(js) = joint_state.latest()? {
+                        if let Some(old) = pending.take() {
+                            // A new cycle before the old one's contact: step the old one stale.
+                            runner.step(&old, None)?;
+                        }
+                        pending = Some(js);
+                    }
+                }
+                if r.contains(contact_token) {
+                    contact_event.try_wait(|_| {})?;
+                }
+                if let Some(cf) = contact.latest()? {
+                    let js = match pending {
+                        Some(js) if js.header.cycle == cf.header.cycle => Some(js),
+                        _ => joint_state
+                            .latest()?
+                            .filter(|js| js.header.cycle == cf.header.cycle),
+                    };
+                    if let Some(js) = js {
+                        runner.step(&js, Some(&cf))?;
+                        pending = None;
+                        stage.end_cycle(started, js.header.cycle, false);
+                    }
+                }
+            }
+            Wake::Deadline => {
+                if let Some(js) = pending.take() {
+                    runner.step(&js, None)?;
+                    stage.end_cycle(started, js.header.cycle, true);
+                }
+            }
+        }
+        while let Some(g) = goals.next()? {
+            let n = (g.count as usize).min(touchplan_ipc::MAX_WAYPOINTS);
+            let mut wps = [Vector3::zeros(); touchplan_ipc::MAX_WAYPOINTS];
+            for (w, src) in wps.iter_mut().zip(g.waypoints.iter()).take(n) {
+                *w = Vector3::from(*src);
+            }
+            let timing = if n > 0 && g.durations[..n].iter().all(|d| *d > 0.0) {
+                Timing::Durations(&g.durations[..n])
+            } else {
+                Timing::Limits {
+                    max_speed: if g.max_speed > 0.0 {
+                        g.max_speed
+                    } else {
+                        config.trajectory.max_speed
+                    },
+                    max_accel: config.trajectory.max_accel,
+                }
+            };
+            match runner.planner.set_path(&wps[..n], timing) {
+                Ok(()) => tracing::info!(goal = g.goal_id, waypoints = n, "new goal"),
+                Err(e) => tracing::warn!(goal = g.goal_id, "goal refused: {e}"),
+            }
+        }
+        let degraded = runner.stale_runs != last_stale_runs;
+        last_stale_runs = runner.stale_runs;
+        if runner.last_cycle.is_some() {
+            stage.set_state(if degraded {
+                StageState::Degraded
+            } else {
+                StageState::Running
+            });
+        }
+    }
+    stage.shutdown();
+    Ok(())
+}
