@@ -33,6 +33,12 @@ thread_local! {
     // in the cache of an ending thread are leaked (at most CACHE_LEN * 64 bytes per thread).
     static CACHE: Cell<[*mut u8; CACHE_LEN]> = const { Cell::new([std::ptr::null_mut(); CACHE_LEN]) };
     static CACHED: Cell<usize> = const { Cell::new(0) };
+    static THREAD_SYSTEM_ALLOCS: Cell<u64> = const { Cell::new(0) };
+}
+
+fn count_system() {
+    SYSTEM_ALLOCS.fetch_add(1, Ordering::Relaxed);
+    THREAD_SYSTEM_ALLOCS.set(THREAD_SYSTEM_ALLOCS.get() + 1);
 }
 
 fn small_layout() -> Layout {
@@ -52,6 +58,12 @@ impl CyclicAlloc {
     /// Calls that reached the system allocator (alloc and realloc) since start.
     pub fn system_allocations() -> u64 {
         SYSTEM_ALLOCS.load(Ordering::Relaxed)
+    }
+
+    /// Calls from the calling thread that reached the system allocator (what a test of one
+    /// thread's cyclic path counts: other threads, e.g. a test harness's, do not disturb it).
+    pub fn thread_system_allocations() -> u64 {
+        THREAD_SYSTEM_ALLOCS.get()
     }
 
     /// Small allocations served from the free list since start.
@@ -75,11 +87,11 @@ unsafe impl GlobalAlloc for CyclicAlloc {
                 RECYCLED.fetch_add(1, Ordering::Relaxed);
                 return p;
             }
-            SYSTEM_ALLOCS.fetch_add(1, Ordering::Relaxed);
+            count_system();
             // SAFETY: non-zero size layout.
             return unsafe { System.alloc(small_layout()) };
         }
-        SYSTEM_ALLOCS.fetch_add(1, Ordering::Relaxed);
+        count_system();
         // SAFETY: forwarded with the caller's guarantees.
         unsafe { System.alloc(layout) }
     }
@@ -117,7 +129,7 @@ unsafe impl GlobalAlloc for CyclicAlloc {
                 return new;
             }
         }
-        SYSTEM_ALLOCS.fetch_add(1, Ordering::Relaxed);
+        count_system();
         // SAFETY: forwarded with the caller's guarantees.
         unsafe { System.realloc(ptr, layout, new_size) }
     }

@@ -58,12 +58,12 @@ fn the_cyclic_path_allocates_nothing() {
     for k in 0..1_000 {
         cycle(&mut stage, k);
     }
-    let sys0 = CyclicAlloc::system_allocations();
+    let sys0 = CyclicAlloc::thread_system_allocations();
     let rec0 = CyclicAlloc::recycled_allocations();
     for k in 1_000..11_000 {
         cycle(&mut stage, k);
     }
-    let sys = CyclicAlloc::system_allocations() - sys0;
+    let sys = CyclicAlloc::thread_system_allocations() - sys0;
     let rec = CyclicAlloc::recycled_allocations() - rec0;
     eprintln!("10,000 cycles: {sys} system allocations, {rec} iceoryx2 loan blocks recycled");
     assert_eq!(received, 11_000);
