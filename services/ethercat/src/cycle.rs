@@ -1,0 +1,877 @@
+//! One 1 kHz cycle of the stage, as a pure struct: no processes, no bus, no allocation.
+//!
+//! At tick k the stage calls [`Cycle::prepare`] with the newest `JointCommand` (if any), which
+//! produces the drive outputs; the backend exchanges them; [`Cycle::finish`] turns the drive
+//! inputs into `JointState` k. In detail:
+//!
+//! 1. **CiA 402**: each drive's state machine ([`crate::cia402`]) reads the statusword of the
+//!    last good exchange and yields the controlword.
+//! 2. **Deadline**: a command is *fresh* when `header.cycle == k - 1` (DESIGN.md: the planner's
+//!    command k is applied at tick k+1), `count` equals the number of drives, `mode` is known
+//!    and every value used is finite. Anything else (none, late, early, malformed, non-finite)
+//!    is a deadline miss. A non-finite or malformed command also sets `CLAMPED` and is counted in
+//!    [`Counters::rejected`]: it is never applied, not even partly.
+//! 3. **Hold**: for the first `miss_limit - 1` misses in a row the last applied velocity is kept
+//!    (zero-order hold). At `miss_limit` misses in a row the stage ramps every joint linearly
+//!    from its last applied velocity to zero within `hold_ramp_s` (all joints reach zero
+//!    together) and reports `HOLDING` (stage state Degraded). Misses are not counted before
+//!    the first fresh command ever (the stage is Ready, waiting for a planner, holding zero).
+//! 4. **Recovery**: the first fresh command after a hold is not applied with a jump: until the
+//!    applied velocity has caught up with the commanded one, the change per cycle is limited to
+//!    `max_velocity / hold_ramp_s * dt` per joint (the hold ramp's own slope at full speed).
+//!    Afterwards commands are applied directly (the planner's continuity).
+//! 5. **Limits**: the velocity is clamped to the joint's `max_velocity`, and motion that would
+//!    leave `[lower, upper]` within this cycle is cut so the position reference stays inside
+//!    (motion back into the range is allowed). Every clamp sets `CLAMPED` and is counted.
+//! 6. **Mode**: CSV sends the target velocity (and the actual position as target position);
+//!    CSP integrates the velocity into the target position (`p += v dt`); a POSITION-mode
+//!    command in CSP becomes the velocity `(p_cmd - p) / dt`, then goes through the same limits.
+//!    A drive that is not in Operation enabled gets velocity 0 and its actual position as
+//!    target, so enabling it never jumps.
+//! 7. **Scaling** ([`crate::scaling`]) to counts, rounded and saturated.
+//!
+//! A bad exchange (`working_counter_ok == false`) keeps the last good inputs, sets
+//! [`INPUTS_STALE`] in `JointState::flags` and counts a bus miss.
+
+use crate::cia402::{Cia402, DriveState, Target};
+use crate::config::{EthercatConfig, JointLimits, OperatingMode};
+use crate::scaling::Scaling;
+use touchplan_ipc::{
+    DriveInputs, DriveOutputs, JointCommand, JointState, MAX_JOINTS, StageState,
+};
+
+/// `JointState::flags` bit of this stage (outside the ipc-defined bits): the exchange of this
+/// cycle failed (bad working counter or no answer); positions and velocities are the last
+/// good ones.
+pub const INPUTS_STALE: u32 = 1 << 8;
+
+/// What the bus exchange reported.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ExchangeStatus {
+    /// The working counter matched: the inputs are fresh and the outputs arrived.
+    pub working_counter_ok: bool,
+    /// The drives have power (relay energized).
+    pub powered: bool,
+}
+
+/// The static parameters of a [`Cycle`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct CycleConfig {
+    /// Drive operating mode.
+    pub mode: OperatingMode,
+    /// Cycle period (s).
+    pub dt: f64,
+    /// Misses in a row before the hold ramp.
+    pub miss_limit: u32,
+    /// Ramp to zero within this time (s).
+    pub hold_ramp_s: f64,
+    /// Fault-reset attempts per drive.
+    pub fault_reset_retries: u32,
+    /// Per drive (bus order): the joint's limits.
+    pub limits: Vec<JointLimits>,
+    /// Per drive (bus order): the scaling.
+    pub scaling: Vec<Scaling>,
+}
+
+impl CycleConfig {
+    /// From the stage configuration and the joint limits of the robot model (bus order).
+    pub fn from_config(cfg: &EthercatConfig, limits: &[JointLimits]) -> Self {
+        Self {
+            mode: cfg.mode,
+            dt: cfg.period_s(),
+            miss_limit: cfg.miss_limit,
+            hold_ramp_s: cfg.hold_ramp_s,
+            fault_reset_retries: cfg.fault_reset_retries,
+            limits: limits.to_vec(),
+            scaling: cfg.drives.iter().map(|d| d.scaling()).collect(),
+        }
+    }
+}
+
+/// How the cycle is following the planner.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Following {
+    /// No fresh command yet since start: zero velocity, waiting.
+    Waiting,
+    /// Applying fresh commands.
+    Following,
+    /// Missing commands, fewer than `miss_limit` in a row: zero-order hold.
+    Missing,
+    /// `miss_limit` misses in a row: ramping to / holding zero velocity.
+    Holding,
+}
+
+/// Counters since start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Counters {
+    /// Command deadline misses (after the first fresh command) plus timer overruns.
+    pub deadline_misses: u64,
+    /// Timer overruns (ticks the stage woke too late for), included in `deadline_misses`.
+    pub overruns: u64,
+    /// Commands rejected: non-finite values, wrong count or mode (also deadline misses).
+    pub rejected: u64,
+    /// Cycles in which a value was clamped to the limits.
+    pub clamped_cycles: u64,
+    /// Exchanges with a bad working counter or no answer.
+    pub bus_misses: u64,
+    /// Holds entered.
+    pub holds: u64,
+}
+
+/// The cycle master's state: see the module docs.
+#[derive(Debug, Clone)]
+pub struct Cycle {
+    n: usize,
+    mode: OperatingMode,
+    dt: f64,
+    miss_limit: u32,
+    hold_ramp_s: f64,
+    limits: [JointLimits; MAX_JOINTS],
+    scaling: [Scaling; MAX_JOINTS],
+    sm: [Cia402; MAX_JOINTS],
+    /// The last good inputs.
+    inputs: [DriveInputs; MAX_JOINTS],
+    applied: [f64; MAX_JOINTS],
+    ramp_step: [f64; MAX_JOINTS],
+    target_pos: [f64; MAX_JOINTS],
+    following: Following,
+    recovering: bool,
+    consecutive: u32,
+    bus_consecutive: u32,
+    clamped: bool,
+    rejected_now: bool,
+    cmd_cycle: u64,
+    cmd_t_ns: u64,
+    counters: Counters,
+    transitions: [Option<(DriveState, DriveState)>; MAX_JOINTS],
+    latched: [bool; MAX_JOINTS],
+    powered: bool,
+}
+
+const NO_LIMITS: JointLimits = JointLimits {
+    lower: f64::NEG_INFINITY,
+    upper: f64::INFINITY,
+    max_velocity: 0.0,
+};
+
+/// Errors building a [`Cycle`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CycleError {
+    /// Wrong number of drives.
+    #[error("{0} drives: need 1..={MAX_JOINTS}, with as many limits as scalings")]
+    DriveCount(usize),
+    /// A parameter is out of range.
+    #[error("invalid cycle parameter {0}")]
+    Parameter(&'static str),
+}
+
+impl Cycle {
+    /// A cycle for `cfg.limits.len()` drives, target Enabled.
+    pub fn new(cfg: &CycleConfig) -> Result<Self, CycleError> {
+        let n = cfg.limits.len();
+        if n == 0 || n > MAX_JOINTS || cfg.scaling.len() != n {
+            return Err(CycleError::DriveCount(n));
+        }
+        if !(cfg.dt.is_finite() && cfg.dt > 0.0) {
+            return Err(CycleError::Parameter("dt"));
+        }
+        if !(cfg.hold_ramp_s.is_finite() && cfg.hold_ramp_s > 0.0) {
+            return Err(CycleError::Parameter("hold_ramp_s"));
+        }
+        if cfg.miss_limit == 0 {
+            return Err(CycleError::Parameter("miss_limit"));
+        }
+        if cfg
+            .limits
+            .iter()
+            .any(|l| !(l.max_velocity.is_finite() && l.max_velocity > 0.0) || l.lower > l.upper)
+        {
+            return Err(CycleError::Parameter("limits"));
+        }
+        let mut limits = [NO_LIMITS; MAX_JOINTS];
+        limits[..n].copy_from_slice(&cfg.limits);
+        let mut scaling = [Scaling::default(); MAX_JOINTS];
+        scaling[..n].copy_from_slice(&cfg.scaling);
+        let mut sm = [Cia402::new(cfg.fault_reset_retries); MAX_JOINTS];
+        for s in &mut sm[..n] {
+            s.set_target(Target::Enabled);
+        }
+        Ok(Self {
+            n,
+            mode: cfg.mode,
+            dt: cfg.dt,
+            miss_limit: cfg.miss_limit,
+            hold_ramp_s: cfg.hold_ramp_s,
+            limits,
+            scaling,
+            sm,
+            inputs: [DriveInputs::default(); MAX_JOINTS],
+            applied: [0.0; MAX_JOINTS],
+            ramp_step: [0.0; MAX_JOINTS],
+            target_pos: [0.0; MAX_JOINTS],
+            following: Following::Waiting,
+            recovering: false,
+            consecutive: 0,
+            bus_consecutive: 0,
+            clamped: false,
+            rejected_now: false,
+            cmd_cycle: 0,
+            cmd_t_ns: 0,
+            counters: Counters::default(),
+            transitions: [None; MAX_JOINTS],
+            latched: [false; MAX_JOINTS],
+            powered: false,
+        })
+    }
+
+    /// Number of drives.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    /// Always false (a cycle has at least one drive).
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// Sets every drive's CiA 402 target (default Enabled).
+    pub fn set_target(&mut self, target: Target) {
+        for s in &mut self.sm[..self.n] {
+            s.set_target(target);
+        }
+    }
+
+    /// Re-arms the fault-reset attempts of every drive.
+    pub fn rearm_fault_resets(&mut self) {
+        for s in &mut self.sm[..self.n] {
+            s.rearm();
+        }
+    }
+
+    /// Counts timer overruns as deadline misses.
+    pub fn add_overruns(&mut self, n: u64) {
+        self.counters.overruns += n;
+        self.counters.deadline_misses += n;
+    }
+
+    /// The counters.
+    pub fn counters(&self) -> &Counters {
+        &self.counters
+    }
+
+    /// How the cycle follows the planner.
+    pub fn following(&self) -> Following {
+        self.following
+    }
+
+    /// The velocities applied in the last [`Cycle::prepare`] (SI), per drive.
+    pub fn applied_velocity(&self) -> &[f64] {
+        &self.applied[..self.n]
+    }
+
+    /// The CiA 402 state of each drive, from the last good inputs.
+    pub fn drive_state(&self, i: usize) -> DriveState {
+        self.sm[i].state()
+    }
+
+    /// The state transition drive `i` made in the last `prepare`, if any.
+    pub fn transition(&self, i: usize) -> Option<(DriveState, DriveState)> {
+        self.transitions[i]
+    }
+
+    /// Whether drive `i` used up its fault resets.
+    pub fn fault_latched(&self, i: usize) -> bool {
+        self.latched[i]
+    }
+
+    /// The last good inputs of the drives.
+    pub fn inputs(&self) -> &[DriveInputs] {
+        &self.inputs[..self.n]
+    }
+
+    /// All drives in Operation enabled.
+    pub fn all_enabled(&self) -> bool {
+        self.sm[..self.n]
+            .iter()
+            .all(|s| s.state() == DriveState::OperationEnabled)
+    }
+
+    /// Some drive in Fault or Fault reaction active.
+    pub fn any_fault(&self) -> bool {
+        self.sm[..self.n].iter().any(|s| s.state().is_fault())
+    }
+
+    /// The heartbeat state this cycle implies: Fault (a drive fault), Degraded (holding after
+    /// commands stopped, or `miss_limit` bad exchanges in a row), Running (following), Ready
+    /// (the clock runs, no planner yet).
+    pub fn stage_state(&self) -> StageState {
+        if self.any_fault() {
+            StageState::Fault
+        } else if self.following == Following::Holding || self.bus_consecutive >= self.miss_limit
+        {
+            StageState::Degraded
+        } else if self.following == Following::Waiting {
+            StageState::Ready
+        } else {
+            StageState::Running
+        }
+    }
+
+    fn fresh<'a>(&self, k: u64, cmd: Option<&'a JointCommand>) -> (Option<&'a JointCommand>, bool) {
+        let Some(c) = cmd else {
+            return (None, false);
+        };
+        let n = self.n;
+        let valid = c.count as usize == n
+            && match (c.mode, self.mode) {
+                (JointCommand::VELOCITY, _) | (JointCommand::POSITION, OperatingMode::Csv) => {
+                    c.velocity[..n].iter().all(|v| v.is_finite())
+                }
+                (JointCommand::POSITION, OperatingMode::Csp) => c.position[..n]
+                    .iter()
+                    .chain(&c.velocity[..n])
+                    .all(|v| v.is_finite()),
+                _ => false,
+            };
+        if !valid {
+            return (None, true);
+        }
+        if k == 0 || c.header.cycle != k - 1 {
+            return (None, false);
+        }
+        (Some(c), false)
+    }
+
+    /// Computes the outputs of tick `k` from the newest command (see the module docs) into
+    /// `out[..len()]`. Allocates nothing.
+    pub fn prepare(&mut self, k: u64, cmd: Option<&JointCommand>, out: &mut [DriveOutputs]) {
+        let n = self.n;
+        self.clamped = false;
+        self.cmd_cycle = 0;
+        self.cmd_t_ns = 0;
+        let (fresh, rejected) = self.fresh(k, cmd);
+        self.rejected_now = rejected;
+        if rejected {
+            self.counters.rejected += 1;
+            self.clamped = true;
+        }
+        // -- deadline and hold
+        let mut desired = [0.0; MAX_JOINTS];
+        match fresh {
+            Some(c) => {
+                if self.following == Following::Holding {
+                    self.recovering = true;
+                }
+                self.following = Following::Following;
+                self.consecutive = 0;
+                self.cmd_cycle = c.header.cycle;
+                self.cmd_t_ns = c.header.t_produced_ns;
+                let position_cmd =
+                    c.mode == JointCommand::POSITION && self.mode == OperatingMode::Csp;
+                for i in 0..n {
+                    desired[i] = if position_cmd {
+                        (c.position[i] - self.target_pos[i]) / self.dt
+                    } else {
+                        c.velocity[i]
+                    };
+                }
+            }
+            None if self.following == Following::Waiting => {}
+            None => {
+                self.consecutive = self.consecutive.saturating_add(1);
+                self.counters.deadline_misses += 1;
+                if self.following != Following::Holding && self.consecutive >= self.miss_limit {
+                    self.following = Following::Holding;
+                    self.recovering = false;
+                    self.counters.holds += 1;
+                    for i in 0..n {
+                        self.ramp_step[i] = self.applied[i].abs() * self.dt / self.hold_ramp_s;
+                    }
+                } else if self.following == Following::Following {
+                    self.following = Following::Missing;
+                }
+                for i in 0..n {
+                    desired[i] = if self.following == Following::Holding {
+                        let v = self.applied[i];
+                        let s = self.ramp_step[i];
+                        if v > s {
+                            v - s
+                        } else if v < -s {
+                            v + s
+                        } else {
+                            0.0
+                        }
+                    } else {
+                        self.applied[i]
+                    };
+                }
+            }
+        }
+        // -- recovery rate limit
+        if self.recovering {
+            let mut caught_up = true;
+            for (i, d) in desired[..n].iter_mut().enumerate() {
+                let a = self.limits[i].max_velocity / self.hold_ramp_s * self.dt;
+                let dv = *d - self.applied[i];
+                if dv.abs() > a {
+                    *d = self.applied[i] + a.copysign(dv);
+                    caught_up = false;
+                }
+            }
+            if caught_up {
+                self.recovering = false;
+            }
+        }
+        // -- CiA 402, limits, scaling
+        for i in 0..n {
+            let step = self.sm[i].update(self.inputs[i].statusword);
+            self.transitions[i] = step.transition;
+            self.latched[i] = step.fault_latched;
+            let actual = self.scaling[i].position_from_counts(self.inputs[i].position_actual);
+            let enabled = step.state == DriveState::OperationEnabled;
+            let mut v = desired[i];
+            if !enabled || self.mode == OperatingMode::Csv {
+                // CSV: the position reference is the measurement; not enabled: track it so
+                // enabling never jumps.
+                self.target_pos[i] = actual;
+            }
+            if !enabled {
+                v = 0.0;
+            }
+            let lim = self.limits[i];
+            let before = v;
+            v = v.clamp(-lim.max_velocity, lim.max_velocity);
+            let p = self.target_pos[i];
+            if v > 0.0 && p + v * self.dt > lim.upper {
+                v = ((lim.upper - p) / self.dt).max(0.0).min(v);
+            } else if v < 0.0 && p + v * self.dt < lim.lower {
+                v = ((lim.lower - p) / self.dt).min(0.0).max(v);
+            }
+            if !v.is_finite() {
+                v = 0.0; // unreachable with finite inputs; a NaN never reaches a drive
+            }
+            if v != before && enabled {
+                self.clamped = true;
+            }
+            self.applied[i] = v;
+            if self.mode == OperatingMode::Csp && enabled {
+                self.target_pos[i] = (p + v * self.dt).clamp(lim.lower, lim.upper);
+            }
+            let o = &mut out[i];
+            o.controlword = step.controlword;
+            o.mode = self.mode.code();
+            o.pad = 0;
+            o.target_velocity = self.scaling[i].velocity_to_counts(v);
+            o.target_position = if self.mode == OperatingMode::Csp && enabled {
+                self.scaling[i].position_to_counts(self.target_pos[i])
+            } else {
+                self.inputs[i].position_actual
+            };
+        }
+        if self.clamped {
+            self.counters.clamped_cycles += 1;
+        }
+    }
+
+    /// Takes the inputs of tick `k`'s exchange and builds `JointState` k (`header.cycle = k`,
+    /// `t_cycle_ns`; `seq` and `t_produced_ns` are the publisher's). Allocates nothing.
+    pub fn finish(
+        &mut self,
+        k: u64,
+        t_cycle_ns: u64,
+        inputs: &[DriveInputs],
+        status: ExchangeStatus,
+    ) -> JointState {
+        let n = self.n;
+        self.powered = status.powered;
+        let mut flags = 0;
+        if status.working_counter_ok && inputs.len() >= n {
+            self.inputs[..n].copy_from_slice(&inputs[..n]);
+            self.bus_consecutive = 0;
+        } else {
+            self.counters.bus_misses += 1;
+            self.bus_consecutive = self.bus_consecutive.saturating_add(1);
+            flags |= INPUTS_STALE;
+        }
+        let mut js = JointState::default();
+        js.header.cycle = k;
+        js.header.t_cycle_ns = t_cycle_ns;
+        js.count = n as u32;
+        let mut enabled = true;
+        let mut fault = false;
+        for i in 0..n {
+            let d = &self.inputs[i];
+            js.position[i] = self.scaling[i].position_from_counts(d.position_actual);
+            js.velocity[i] = self.scaling[i].velocity_from_counts(d.velocity_actual);
+            js.statusword[i] = d.statusword;
+            let s = DriveState::from_statusword(d.statusword);
+            enabled &= s == DriveState::OperationEnabled;
+            fault |= s.is_fault();
+        }
+        if status.powered {
+            flags |= JointState::POWERED;
+        }
+        if enabled {
+            flags |= JointState::ENABLED;
+        }
+        if fault {
+            flags |= JointState::FAULT;
+        }
+        if matches!(self.following, Following::Holding | Following::Waiting) {
+            flags |= JointState::HOLDING;
+        }
+        if self.clamped {
+            flags |= JointState::CLAMPED;
+        }
+        js.flags = flags;
+        js.cmd_cycle = self.cmd_cycle;
+        js.cmd_t_produced_ns = self.cmd_t_ns;
+        js.deadline_misses = self.counters.deadline_misses;
+        js.consecutive_misses = self.consecutive;
+        js
+    }
+
+    /// Whether the last `prepare` rejected a malformed or non-finite command.
+    pub fn rejected_last(&self) -> bool {
+        self.rejected_now
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cia402::controlword;
+
+    const DT: f64 = 0.001;
+    const SW_ENABLED: u16 = 0x0237;
+
+    fn config(n: usize, mode: OperatingMode) -> CycleConfig {
+        CycleConfig {
+            mode,
+            dt: DT,
+            miss_limit: 3,
+            hold_ramp_s: 0.1,
+            fault_reset_retries: 3,
+            limits: (0..n)
+                .map(|_| JointLimits {
+                    lower: -1.0,
+                    upper: 1.0,
+                    max_velocity: 2.0,
+                })
+                .collect(),
+            scaling: (0..n)
+                .map(|i| Scaling::new(1e5, if i % 2 == 0 { 1 } else { -1 }, 0.0))
+                .collect(),
+        }
+    }
+
+    /// A perfect drive: follows the controlword, integrates the target velocity (CSV) or takes
+    /// the target position (CSP).
+    struct FakeBus {
+        inputs: [DriveInputs; MAX_JOINTS],
+        mode: OperatingMode,
+    }
+
+    impl FakeBus {
+        fn new(mode: OperatingMode) -> Self {
+            let mut inputs = [DriveInputs::default(); MAX_JOINTS];
+            for d in &mut inputs {
+                d.statusword = 0x0250; // switch on disabled
+            }
+            Self { inputs, mode }
+        }
+        fn exchange(&mut self, out: &[DriveOutputs]) {
+            for (d, o) in self.inputs.iter_mut().zip(out) {
+                let state = DriveState::from_statusword(d.statusword);
+                d.statusword = match (state, o.controlword) {
+                    (DriveState::Fault, cw) if cw & controlword::FAULT_RESET == 0 => d.statusword,
+                    (DriveState::Fault, _) => 0x0250,
+                    (_, controlword::DISABLE_VOLTAGE) => 0x0250,
+                    (DriveState::SwitchOnDisabled, controlword::SHUTDOWN) => 0x0231,
+                    (DriveState::ReadyToSwitchOn, controlword::SWITCH_ON) => 0x0233,
+                    (DriveState::SwitchedOn, controlword::ENABLE_OPERATION) => SW_ENABLED,
+                    (DriveState::OperationEnabled, controlword::ENABLE_OPERATION) => SW_ENABLED,
+                    _ => d.statusword,
+                };
+                if DriveState::from_statusword(d.statusword) == DriveState::OperationEnabled {
+                    match self.mode {
+                        OperatingMode::Csv => {
+                            d.velocity_actual = o.target_velocity;
+                            d.position_actual += (f64::from(o.target_velocity) * DT).round() as i32;
+                        }
+                        OperatingMode::Csp => {
+                            d.velocity_actual =
+                                ((f64::from(o.target_position - d.position_actual)) / DT) as i32;
+                            d.position_actual = o.target_position;
+                        }
+                    }
+                } else {
+                    d.velocity_actual = 0;
+                }
+            }
+        }
+    }
+
+    struct Rig {
+        cycle: Cycle,
+        bus: FakeBus,
+        out: [DriveOutputs; MAX_JOINTS],
+        k: u64,
+        last: JointState,
+    }
+
+    impl Rig {
+        fn new(n: usize, mode: OperatingMode) -> Self {
+            Self {
+                cycle: Cycle::new(&config(n, mode)).expect("cycle"),
+                bus: FakeBus::new(mode),
+                out: [DriveOutputs::default(); MAX_JOINTS],
+                k: 0,
+                last: JointState::default(),
+            }
+        }
+        fn tick(&mut self, cmd: Option<&JointCommand>) -> JointState {
+            self.k += 1;
+            self.cycle.prepare(self.k, cmd, &mut self.out);
+            self.bus.exchange(&self.out[..self.cycle.len()]);
+            let inputs = self.bus.inputs;
+            self.last = self.cycle.finish(
+                self.k,
+                self.k * 1_000_000,
+                &inputs[..self.cycle.len()],
+                ExchangeStatus {
+                    working_counter_ok: true,
+                    powered: true,
+                },
+            );
+            self.last
+        }
+        fn command(&self, v: f64) -> JointCommand {
+            let mut c = JointCommand::default();
+            c.header.cycle = self.k; // computed from JointState k, applied at k+1
+            c.count = self.cycle.len() as u32;
+            c.mode = JointCommand::VELOCITY;
+            for x in &mut c.velocity[..self.cycle.len()] {
+                *x = v;
+            }
+            c
+        }
+        fn enable(&mut self) {
+            for _ in 0..10 {
+                self.tick(None);
+            }
+            assert!(self.cycle.all_enabled());
+            assert_ne!(self.last.flags & JointState::ENABLED, 0);
+        }
+        fn follow(&mut self, v: f64, cycles: usize) {
+            for _ in 0..cycles {
+                let c = self.command(v);
+                self.tick(Some(&c));
+            }
+        }
+    }
+
+    #[test]
+    fn enables_drives_then_waits_ready_and_holding_without_misses() {
+        let mut r = Rig::new(3, OperatingMode::Csv);
+        r.enable();
+        assert_eq!(r.cycle.stage_state(), StageState::Ready);
+        assert_ne!(r.last.flags & JointState::HOLDING, 0);
+        assert_eq!(r.cycle.counters().deadline_misses, 0);
+        assert!(r.out[..3].iter().all(|o| o.target_velocity == 0 && o.mode == 9));
+    }
+
+    #[test]
+    fn fresh_commands_are_applied_and_scaled() {
+        let mut r = Rig::new(3, OperatingMode::Csv);
+        r.enable();
+        r.follow(0.5, 5);
+        assert_eq!(r.cycle.stage_state(), StageState::Running);
+        assert_eq!(r.out[0].target_velocity, 50_000);
+        assert_eq!(r.out[1].target_velocity, -50_000); // sign -1
+        assert!((r.last.velocity[1] - 0.5).abs() < 1e-9);
+        assert_eq!(r.last.cmd_cycle, r.k - 1);
+        assert_eq!(r.last.flags & (JointState::HOLDING | JointState::CLAMPED), 0);
+        assert!(r.last.position[0] > 0.0);
+    }
+
+    #[test]
+    fn late_or_missing_commands_hold_then_ramp_to_zero_linearly() {
+        let mut r = Rig::new(2, OperatingMode::Csv);
+        r.enable();
+        r.follow(1.0, 10);
+        // a late command (cycle k-2) counts as a miss
+        let mut late = r.command(1.0);
+        late.header.cycle -= 1;
+        r.tick(Some(&late));
+        assert_eq!(r.cycle.following(), Following::Missing);
+        assert_eq!(r.cycle.applied_velocity()[0], 1.0, "zero-order hold");
+        r.tick(None);
+        assert_eq!(r.last.consecutive_misses, 2);
+        assert_eq!(r.last.flags & JointState::HOLDING, 0);
+        let s = r.tick(None); // third miss: hold
+        assert_ne!(s.flags & JointState::HOLDING, 0);
+        assert_eq!(r.cycle.stage_state(), StageState::Degraded);
+        let mut v = vec![r.cycle.applied_velocity()[0]];
+        for _ in 0..150 {
+            r.tick(None);
+            v.push(r.cycle.applied_velocity()[0]);
+        }
+        // linear: 1.0 -> 0 in 0.1 s = 100 cycles, step 0.01
+        assert!((v[0] - 0.99).abs() < 1e-12, "{}", v[0]);
+        for w in v.windows(2) {
+            assert!(w[1] <= w[0] && w[0] - w[1] <= 0.01 + 1e-12);
+        }
+        let zero_at = v.iter().position(|x| *x == 0.0).expect("reaches zero");
+        assert!((98..=100).contains(&zero_at), "{zero_at}");
+        assert_eq!(r.out[0].target_velocity, 0);
+        assert_eq!(r.cycle.counters().holds, 1);
+        assert_eq!(r.cycle.counters().deadline_misses, 153);
+    }
+
+    #[test]
+    fn recovery_after_hold_is_rate_limited() {
+        let mut r = Rig::new(1, OperatingMode::Csv);
+        r.enable();
+        r.follow(0.0, 2);
+        for _ in 0..5 {
+            r.tick(None);
+        }
+        assert_eq!(r.cycle.following(), Following::Holding);
+        r.follow(1.5, 1);
+        assert_eq!(r.cycle.stage_state(), StageState::Running);
+        // a = 2.0 / 0.1 = 20 rad/s^2 -> 0.02 per cycle
+        assert!((r.cycle.applied_velocity()[0] - 0.02).abs() < 1e-12);
+        r.follow(1.5, 80);
+        assert!((r.cycle.applied_velocity()[0] - 1.5).abs() < 1e-12);
+        r.follow(0.3, 1);
+        assert_eq!(r.cycle.applied_velocity()[0], 0.3, "direct after catching up");
+    }
+
+    #[test]
+    fn non_finite_commands_never_reach_the_drive() {
+        let mut r = Rig::new(3, OperatingMode::Csv);
+        r.enable();
+        r.follow(0.4, 3);
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let mut c = r.command(0.4);
+            c.velocity[1] = bad;
+            let s = r.tick(Some(&c));
+            assert_ne!(s.flags & JointState::CLAMPED, 0);
+            assert!(r.cycle.rejected_last());
+            // the whole command is dropped: zero-order hold (then the hold ramp at the 3rd)
+            assert!((39_600..=40_000).contains(&r.out[0].target_velocity));
+            assert_eq!(r.out[1].target_velocity, -r.out[0].target_velocity);
+            assert_eq!(s.cmd_cycle, 0);
+        }
+        assert_eq!(r.cycle.counters().rejected, 3);
+        assert_eq!(r.cycle.following(), Following::Holding);
+        let mut c = r.command(0.4);
+        c.count = 2;
+        r.tick(Some(&c));
+        assert!(r.cycle.rejected_last(), "wrong count");
+        let mut c = r.command(0.4);
+        c.mode = 7;
+        r.tick(Some(&c));
+        assert!(r.cycle.rejected_last(), "unknown mode");
+    }
+
+    #[test]
+    fn velocity_and_position_limits_are_enforced() {
+        let mut r = Rig::new(2, OperatingMode::Csv);
+        r.enable();
+        r.follow(5.0, 1);
+        assert_eq!(r.cycle.applied_velocity()[0], 2.0);
+        assert_ne!(r.last.flags & JointState::CLAMPED, 0);
+        let clamped = r.cycle.counters().clamped_cycles;
+        // drive up to the upper limit and stay inside
+        r.follow(2.0, 800);
+        for s in &r.last.position[..2] {
+            assert!(*s <= 1.0 + 1e-5, "{s}");
+            assert!(*s > 0.99);
+        }
+        assert!(r.cycle.counters().clamped_cycles > clamped);
+        assert!(r.out[0].target_velocity.abs() <= 1);
+        // moving back in is allowed
+        r.follow(-1.0, 1);
+        assert_eq!(r.cycle.applied_velocity()[0], -1.0);
+        assert_eq!(r.last.flags & JointState::CLAMPED, 0);
+    }
+
+    #[test]
+    fn csp_integrates_and_follows_position_commands() {
+        let mut r = Rig::new(2, OperatingMode::Csp);
+        r.enable();
+        assert!(r.out[..2].iter().all(|o| o.mode == 8));
+        r.follow(0.5, 100);
+        // 0.5 rad/s for 0.1 s
+        assert!((r.last.position[0] - 0.05).abs() < 1e-4, "{}", r.last.position[0]);
+        assert_eq!(r.out[0].target_position, 5_000);
+        assert_eq!(r.out[1].target_position, -5_000);
+        // a position command: a jump is limited to max_velocity * dt
+        let mut c = r.command(0.0);
+        c.mode = JointCommand::POSITION;
+        c.position[0] = 0.9;
+        c.position[1] = 0.05;
+        r.tick(Some(&c));
+        assert_eq!(r.out[0].target_position, 5_000 + 200);
+        assert_eq!(r.out[1].target_position, -5_000);
+        assert_ne!(r.last.flags & JointState::CLAMPED, 0);
+        // a NaN position is rejected in CSP
+        let mut c = r.command(0.0);
+        c.mode = JointCommand::POSITION;
+        c.position[0] = f64::NAN;
+        r.tick(Some(&c));
+        assert!(r.cycle.rejected_last());
+    }
+
+    #[test]
+    fn bad_exchanges_keep_the_last_inputs_and_are_flagged() {
+        let mut r = Rig::new(2, OperatingMode::Csv);
+        r.enable();
+        r.follow(0.5, 3);
+        let before = r.last;
+        r.k += 1;
+        r.cycle.prepare(r.k, None, &mut r.out);
+        let garbage = [DriveInputs {
+            statusword: 0x0008,
+            position_actual: 12345,
+            ..Default::default()
+        }; 2];
+        let s = r.cycle.finish(r.k, 0, &garbage, ExchangeStatus::default());
+        assert_ne!(s.flags & INPUTS_STALE, 0);
+        assert_eq!(s.position[..2], before.position[..2]);
+        assert_eq!(s.flags & (JointState::POWERED | JointState::FAULT), 0);
+        assert_eq!(r.cycle.counters().bus_misses, 1);
+    }
+
+    #[test]
+    fn a_faulted_drive_reports_fault_and_gets_zero_velocity() {
+        let mut r = Rig::new(2, OperatingMode::Csv);
+        r.enable();
+        r.follow(0.5, 3);
+        r.bus.inputs[1].statusword = 0x0218; // fault
+        let c = r.command(0.5);
+        r.tick(Some(&c));
+        let c = r.command(0.5);
+        let s = r.tick(Some(&c));
+        assert_ne!(s.flags & JointState::FAULT, 0);
+        assert_eq!(s.flags & JointState::ENABLED, 0);
+        assert_eq!(r.cycle.stage_state(), StageState::Fault);
+        assert_eq!(r.out[1].target_velocity, 0);
+        assert_eq!(r.out[1].controlword, controlword::DISABLE_VOLTAGE);
+        assert_eq!(r.out[0].target_velocity, 50_000);
+    }
+
+    #[test]
+    fn rejects_bad_parameters() {
+        let mut c = config(2, OperatingMode::Csv);
+        c.scaling.pop();
+        assert!(Cycle::new(&c).is_err());
+        let mut c = config(2, OperatingMode::Csv);
+        c.limits[0].max_velocity = f64::NAN;
+        assert!(Cycle::new(&c).is_err());
+        assert!(Cycle::new(&config(0, OperatingMode::Csv)).is_err());
+        assert!(Cycle::new(&config(17, OperatingMode::Csv)).is_err());
+    }
+}

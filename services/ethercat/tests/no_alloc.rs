@@ -1,0 +1,77 @@
+//! The cycle (CiA 402, deadline/hold, limits, scaling, JointState) allocates nothing.
+
+use std::path::Path;
+use touchplan_ethercat::config::EthercatConfig;
+use touchplan_ethercat::cycle::{Cycle, CycleConfig, ExchangeStatus};
+use touchplan_ethercat::pdo::ImageLayout;
+use touchplan_ipc::alloc::CyclicAlloc;
+use touchplan_ipc::{DriveInputs, DriveOutputs, JointCommand, MAX_JOINTS};
+
+#[global_allocator]
+static ALLOC: CyclicAlloc = CyclicAlloc;
+
+#[test]
+fn the_cycle_allocates_nothing() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let cfg = EthercatConfig::load_with_base(root.join("config/ethercat/sim.toml"), &root)
+        .expect("config");
+    let limits = cfg.joint_limits().expect("limits");
+    let mut cycle = Cycle::new(&CycleConfig::from_config(&cfg, &limits)).expect("cycle");
+    let layout = ImageLayout::new(&cfg.drives);
+    let n = cycle.len();
+    let mut out = [DriveOutputs::default(); MAX_JOINTS];
+    let mut inputs = [DriveInputs::default(); MAX_JOINTS];
+    let mut image = [0u8; 64];
+    let mut cmd = JointCommand::default();
+    cmd.count = n as u32;
+    cmd.mode = JointCommand::VELOCITY;
+    let mut run = |k: u64, cycle: &mut Cycle| {
+        // commands for 200 cycles, a NaN now and then, then 100 missing (hold), repeat
+        let phase = k % 300;
+        cmd.header.cycle = k - 1;
+        for (i, v) in cmd.velocity[..n].iter_mut().enumerate() {
+            *v = if phase % 37 == 0 && i == 2 {
+                f64::NAN
+            } else {
+                0.3 * ((k as f64) * 0.01 + i as f64).sin()
+            };
+        }
+        let c = (phase < 200).then_some(&cmd);
+        cycle.prepare(k, c, &mut out);
+        for i in 0..n {
+            // a drive that enables step by step and integrates the velocity
+            let d = &mut inputs[i];
+            d.statusword = match out[i].controlword {
+                0x0006 => 0x0231,
+                0x0007 => 0x0233,
+                0x000F => 0x0237,
+                _ => 0x0250,
+            };
+            d.velocity_actual = out[i].target_velocity;
+            d.position_actual = d.position_actual.wrapping_add(out[i].target_velocity / 1000);
+            layout.drive(i).encode_outputs(&out[i], &mut image);
+            layout.drive(i).decode_inputs(&image, &mut DriveInputs::default());
+        }
+        let js = cycle.finish(
+            k,
+            k * 1_000_000,
+            &inputs[..n],
+            ExchangeStatus {
+                working_counter_ok: k % 101 != 0,
+                powered: true,
+            },
+        );
+        std::hint::black_box(js);
+    };
+    for k in 1..1000 {
+        run(k, &mut cycle);
+    }
+    let before = CyclicAlloc::system_allocations();
+    for k in 1000..21_000 {
+        run(k, &mut cycle);
+    }
+    let after = CyclicAlloc::system_allocations();
+    assert_eq!(after, before, "{} allocations in 20000 cycles", after - before);
+    assert!(cycle.counters().holds > 0 && cycle.counters().rejected > 0);
+    assert!(cycle.counters().bus_misses > 0);
+}
