@@ -1,0 +1,480 @@
+//! [`Sim`]: one exchange of process data = one 1 ms physics step of drives, robot, band and
+//! tactile module. No clock of its own: the same seed and the same requests give the same
+//! bits.
+
+use nalgebra::{Rotation3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use touchplan_ipc::{
+    CanFrame, DriveOutputs, MAX_JOINTS, PowerCommand, ProcessDataIn, ProcessDataOut, RelayState,
+    SimControl,
+};
+use touchplan_kinematics::{Chain, JointVector, LinkRef};
+use touchplan_tactile::{Load, SensorModel, WireFormat};
+
+use crate::band::{Band, BandContact};
+use crate::config::SimConfig;
+use crate::drive::{Drive, DriveParams};
+use crate::relay::Relay;
+
+/// Physics step per exchange (s).
+pub const DT: f64 = 1e-3;
+
+/// Errors of [`Sim::new`] and [`Sim::control`].
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum SimError {
+    /// A drive's joint is not in the chain.
+    #[error("drive {0}: joint not in the chain")]
+    UnknownJoint(usize),
+    /// The SimControl operation code is unknown.
+    #[error("unknown SimControl op {0}")]
+    UnknownOp(u32),
+    /// A SimControl target does not exist.
+    #[error("SimControl op {op}: target {target} does not exist")]
+    BadTarget {
+        /// The op.
+        op: u32,
+        /// The target.
+        target: u32,
+    },
+    /// A SimControl value is not finite or out of range.
+    #[error("SimControl op {0}: value not finite or out of range")]
+    BadValue(u32),
+}
+
+/// The CAN frames of one exchange: none, or the module's two frames minus dropped ones.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct CanBurst {
+    frames: [CanFrame; 2],
+    len: usize,
+    /// Both frames of a reading were produced and none was dropped.
+    complete: bool,
+}
+
+impl CanBurst {
+    /// The frames to send, in order.
+    pub fn frames(&self) -> &[CanFrame] {
+        &self.frames[..self.len]
+    }
+
+    /// No frame this exchange.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Both frames of a reading (none dropped), frame A first.
+    pub fn pair(&self) -> Option<[CanFrame; 2]> {
+        self.complete.then_some(self.frames)
+    }
+
+    fn push(&mut self, f: CanFrame) {
+        if self.len < 2 {
+            self.frames[self.len] = f;
+            self.len += 1;
+        }
+    }
+}
+
+/// Counters of the simulated CAN side.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct CanStats {
+    /// Readings synthesized.
+    pub readings: u64,
+    /// Frames sent.
+    pub sent: u64,
+    /// Frames dropped by fault injection.
+    pub dropped: u64,
+    /// Frames corrupted by fault injection.
+    pub corrupted: u64,
+    /// Readings not produced because the stall was on.
+    pub stalled: u64,
+    /// Readings that failed to synthesize or encode (non-finite pose or load).
+    pub errors: u64,
+}
+
+/// An external force on the cover set by SimControl COVER_FORCE (module frame).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CoverForce {
+    /// Force (N).
+    pub force: Vector3<f64>,
+    /// Point of application (m).
+    pub point: Vector3<f64>,
+}
+
+/// The simulator: drives, robot, band, tactile module, relay, fault injection.
+#[derive(Clone, Debug)]
+pub struct Sim {
+    chain: Chain,
+    cover: LinkRef,
+    drives: [Drive; MAX_JOINTS],
+    joint_of: [usize; MAX_JOINTS],
+    count: usize,
+    q: JointVector,
+    relay: Relay,
+    band: Band,
+    cover_force: Option<CoverForce>,
+    load: Load,
+    orientation: Rotation3<f64>,
+    sensor: SensorModel,
+    wire: WireFormat,
+    tactile_enabled: bool,
+    tactile_period: u64,
+    noise_rng: ChaCha8Rng,
+    fault_rng: ChaCha8Rng,
+    can_drop: f64,
+    can_corrupt: f64,
+    can_stall: bool,
+    counter: u8,
+    exchanges: u64,
+    last_exchange_ns: Option<u64>,
+    can_stats: CanStats,
+}
+
+impl Sim {
+    /// A simulator from a loaded configuration; `seed` seeds every random draw
+    /// (`ChaCha8Rng::seed_from_u64(seed)` for the sensor noise, stream 1 of the same seed for
+    /// CAN faults).
+    pub fn new(config: &SimConfig, seed: u64) -> Result<Self, SimError> {
+        let chain = config.chain.clone();
+        let q0 = match &config.file.initial_q {
+            Some(q) => {
+                let mut v = JointVector::zeros();
+                for (i, &x) in q.iter().enumerate().take(MAX_JOINTS) {
+                    v[i] = x;
+                }
+                v
+            }
+            None => chain.mid_configuration(),
+        };
+        let dynamics = config.file.drive;
+        let mut joint_of = [0usize; MAX_JOINTS];
+        let placeholder = DriveParams {
+            counts_per_unit: 1.0,
+            sign: 1.0,
+            offset: 0.0,
+            tau_s: 0.0,
+            lower: 0.0,
+            upper: 0.0,
+            max_velocity: 0.0,
+            quick_stop_decel: 1.0,
+            watchdog_ns: 0,
+            velocity_window: 0.0,
+            position_window: 0.0,
+        };
+        let mut drives = [Drive::new(placeholder, 0.0, DT); MAX_JOINTS];
+        for (i, d) in config.drives.iter().enumerate().take(MAX_JOINTS) {
+            let j = chain
+                .joint_index(&d.joint)
+                .ok_or(SimError::UnknownJoint(i))?;
+            let joint = &chain.joints()[j];
+            joint_of[i] = j;
+            let params = DriveParams {
+                counts_per_unit: d.counts_per_unit,
+                sign: f64::from(d.sign),
+                offset: d.offset,
+                tau_s: dynamics.tau_ms * 1e-3,
+                lower: joint.lower,
+                upper: joint.upper,
+                max_velocity: joint.max_velocity,
+                quick_stop_decel: dynamics.quick_stop_decel,
+                watchdog_ns: (d.sm_watchdog_ms * 1e6) as u64,
+                velocity_window: dynamics.velocity_window,
+                position_window: dynamics.position_window,
+            };
+            drives[i] = Drive::new(params, q0[j], DT);
+        }
+        let count = config.drives.len().min(MAX_JOINTS);
+        for &i in &config.file.faults.drive_fault {
+            if i < count {
+                drives[i].inject_fault();
+            }
+        }
+        let cover = chain
+            .link(&config.scene.cover.link)
+            .ok_or(SimError::UnknownJoint(usize::MAX))?;
+        let mut sensor = SensorModel::new(&config.module);
+        if let Some(n) = config.file.tactile.noise_std_n {
+            sensor = sensor.with_noise_std(n);
+        }
+        let mut fault_rng = ChaCha8Rng::seed_from_u64(seed);
+        fault_rng.set_stream(1);
+        let mut sim = Self {
+            cover,
+            drives,
+            joint_of,
+            count,
+            q: q0,
+            relay: Relay::new(&config.file.power),
+            band: Band::new(&config.scene.band, &config.scene.cover),
+            cover_force: None,
+            load: Load::none(),
+            orientation: Rotation3::identity(),
+            sensor,
+            wire: config.module.wire_format(),
+            tactile_enabled: config.file.tactile.enabled,
+            tactile_period: u64::from(config.file.tactile.period_exchanges),
+            noise_rng: ChaCha8Rng::seed_from_u64(seed),
+            fault_rng,
+            can_drop: config.file.faults.can_drop,
+            can_corrupt: config.file.faults.can_corrupt,
+            can_stall: config.file.faults.can_stall,
+            counter: 0,
+            exchanges: 0,
+            last_exchange_ns: None,
+            can_stats: CanStats::default(),
+            chain,
+        };
+        for i in 0..count {
+            sim.q[joint_of[i]] = sim.drives[i].position();
+        }
+        sim.update_scene();
+        Ok(sim)
+    }
+
+    /// Number of drives.
+    pub fn drive_count(&self) -> usize {
+        self.count
+    }
+
+    /// Drive `i` (bus order).
+    pub fn drive(&self, i: usize) -> Option<&Drive> {
+        self.drives[..self.count].get(i)
+    }
+
+    /// The robot model.
+    pub fn chain(&self) -> &Chain {
+        &self.chain
+    }
+
+    /// The true joint positions in chain order (not quantized).
+    pub fn joint_positions(&self) -> &JointVector {
+        &self.q
+    }
+
+    /// The band's force on the cover in the world frame (N); zero without contact.
+    pub fn contact_force(&self) -> Vector3<f64> {
+        self.band.contact().force_world
+    }
+
+    /// The band's contact of the last step.
+    pub fn band_contact(&self) -> &BandContact {
+        self.band.contact()
+    }
+
+    /// The whole external load on the cover (band + COVER_FORCE), module frame, as given to
+    /// the sensor model.
+    pub fn cover_load(&self) -> &Load {
+        &self.load
+    }
+
+    /// The module frame's orientation (module -> world) of the last step.
+    pub fn module_orientation(&self) -> &Rotation3<f64> {
+        &self.orientation
+    }
+
+    /// CAN counters.
+    pub fn can_stats(&self) -> &CanStats {
+        &self.can_stats
+    }
+
+    /// Exchanges done.
+    pub fn exchanges(&self) -> u64 {
+        self.exchanges
+    }
+
+    /// The relay is energized.
+    pub fn powered(&self) -> bool {
+        self.relay.energized()
+    }
+
+    /// A power command received at `now_ns`; true if the relay changed.
+    pub fn power_command(&mut self, cmd: &PowerCommand, now_ns: u64) -> bool {
+        self.relay.command(cmd, now_ns)
+    }
+
+    /// The relay's dead-man check at `now_ns` (call it on a timer too); true if it dropped.
+    pub fn poll_relay(&mut self, now_ns: u64) -> bool {
+        self.relay.check(now_ns)
+    }
+
+    /// The relay's state (header left to the publisher).
+    pub fn relay_state(&self) -> RelayState {
+        self.relay.state()
+    }
+
+    /// Applies a SimControl command. Bad commands change nothing.
+    pub fn control(&mut self, c: &SimControl) -> Result<(), SimError> {
+        let finite = c.value.iter().all(|v| v.is_finite());
+        match c.op {
+            SimControl::COVER_FORCE => {
+                if c.target != 0 {
+                    return Err(SimError::BadTarget {
+                        op: c.op,
+                        target: c.target,
+                    });
+                }
+                if !finite {
+                    return Err(SimError::BadValue(c.op));
+                }
+                self.cover_force = Some(CoverForce {
+                    force: Vector3::new(c.value[0], c.value[1], c.value[2]),
+                    point: Vector3::new(c.value[3], c.value[4], c.value[5]),
+                });
+            }
+            SimControl::CLEAR_COVER_FORCE => self.cover_force = None,
+            SimControl::CAN_DROP | SimControl::CAN_CORRUPT => {
+                let p = c.value[0];
+                if !(0.0..=1.0).contains(&p) {
+                    return Err(SimError::BadValue(c.op));
+                }
+                if c.op == SimControl::CAN_DROP {
+                    self.can_drop = p;
+                } else {
+                    self.can_corrupt = p;
+                }
+            }
+            SimControl::CAN_STALL => self.can_stall = c.value[0] != 0.0,
+            SimControl::DRIVE_FAULT => {
+                let i = c.target as usize;
+                if i >= self.count {
+                    return Err(SimError::BadTarget {
+                        op: c.op,
+                        target: c.target,
+                    });
+                }
+                self.drives[i].inject_fault();
+            }
+            SimControl::CLEAR_FAULTS => {
+                self.can_drop = 0.0;
+                self.can_corrupt = 0.0;
+                self.can_stall = false;
+                for d in &mut self.drives[..self.count] {
+                    d.clear_fault();
+                }
+            }
+            SimControl::OBSTACLE => self.band.set_enabled(c.value[0] != 0.0),
+            op => return Err(SimError::UnknownOp(op)),
+        }
+        Ok(())
+    }
+
+    /// One exchange at `now_ns` (CLOCK_MONOTONIC, used only for the watchdog and the relay):
+    /// the drives take `out`, the world advances [`DT`], and the answer is returned with the
+    /// module's frames when a reading falls due. Allocates nothing.
+    pub fn step(&mut self, out: &ProcessDataOut, now_ns: u64) -> (ProcessDataIn, CanBurst) {
+        self.relay.check(now_ns);
+        let powered = self.relay.energized();
+        if let Some(last) = self.last_exchange_ns {
+            let gap = now_ns.saturating_sub(last);
+            for d in &mut self.drives[..self.count] {
+                let wd = d.params().watchdog_ns;
+                if wd > 0 && gap > wd {
+                    d.watchdog_expired();
+                }
+            }
+        }
+        self.last_exchange_ns = Some(now_ns);
+
+        let mut pd = ProcessDataIn {
+            count: self.count as u32,
+            working_counter: (3 * self.count) as u16,
+            flags: if powered { ProcessDataIn::POWERED } else { 0 },
+            ..ProcessDataIn::default()
+        };
+        pd.header.cycle = out.header.cycle;
+        pd.header.t_cycle_ns = out.header.t_cycle_ns;
+        let requested = (out.count as usize).min(MAX_JOINTS);
+        for i in 0..self.count {
+            // A drive without outputs in this request sees controlword 0 (disable voltage).
+            let o = if i < requested {
+                out.drives[i]
+            } else {
+                DriveOutputs::default()
+            };
+            pd.drives[i] = self.drives[i].step(&o, powered);
+            self.q[self.joint_of[i]] = self.drives[i].position();
+        }
+        self.update_scene();
+
+        let mut burst = CanBurst::default();
+        if self.tactile_enabled && self.exchanges % self.tactile_period == 0 {
+            self.tactile(out, &mut burst);
+        }
+        self.exchanges += 1;
+        (pd, burst)
+    }
+
+    /// Kinematics and the band at the current q.
+    fn update_scene(&mut self) {
+        let frames = self.chain.forward(&self.q);
+        let pose = frames.isometry(&self.cover);
+        self.orientation = pose.rotation.to_rotation_matrix();
+        let c = *self.band.step(&pose, DT);
+        let mut force = Vector3::zeros();
+        let mut couple = Vector3::zeros();
+        if c.active {
+            force += c.force_module;
+            couple += c.point_module.cross(&c.force_module);
+        }
+        if let Some(f) = self.cover_force {
+            force += f.force;
+            couple += f.point.cross(&f.force);
+        }
+        self.load = Load {
+            force,
+            point: Vector3::zeros(),
+            couple,
+        };
+    }
+
+    /// One reading of the module: synthesize, encode, inject CAN faults.
+    fn tactile(&mut self, out: &ProcessDataOut, burst: &mut CanBurst) {
+        let counter = self.counter;
+        self.counter = self.counter.wrapping_add(1);
+        if self.can_stall {
+            self.can_stats.stalled += 1;
+            return;
+        }
+        let frames = match self
+            .sensor
+            .synthesize(&self.load, &self.orientation, counter, &mut self.noise_rng)
+            .ok()
+            .and_then(|r| self.wire.encode_reading(&r).ok())
+        {
+            Some(f) => f,
+            None => {
+                self.can_stats.errors += 1;
+                return;
+            }
+        };
+        self.can_stats.readings += 1;
+        let mut complete = true;
+        for raw in &frames {
+            if self.can_drop > 0.0 && self.fault_rng.random::<f64>() < self.can_drop {
+                self.can_stats.dropped += 1;
+                complete = false;
+                continue;
+            }
+            let mut f = CanFrame {
+                id: raw.id,
+                flags: if raw.extended { CanFrame::EXTENDED } else { 0 },
+                len: raw.len,
+                ..CanFrame::default()
+            };
+            f.header.cycle = out.header.cycle;
+            f.header.t_cycle_ns = out.header.t_cycle_ns;
+            let n = usize::from(raw.len).min(f.data.len());
+            f.data[..n].copy_from_slice(&raw.data[..n]);
+            if n > 0 && self.can_corrupt > 0.0 && self.fault_rng.random::<f64>() < self.can_corrupt
+            {
+                let at = self.fault_rng.random_range(0..n);
+                let flip = self.fault_rng.random_range(1..=255u8);
+                f.data[at] ^= flip;
+                self.can_stats.corrupted += 1;
+            }
+            burst.push(f);
+            self.can_stats.sent += 1;
+        }
+        burst.complete = complete;
+    }
+}
