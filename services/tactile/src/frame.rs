@@ -4,7 +4,9 @@
 //! [`Decoder`](crate::wire::Decoder) takes them, so the decoding code is the same for
 //! SocketCAN, a replayed `candump -L` log and the simulator's bus.
 
-use socketcan::{CanAnyFrame, CanDataFrame, CanFdFrame, CanFrame, CanRemoteFrame, EmbeddedFrame, Frame};
+use socketcan::{
+    CanAnyFrame, CanDataFrame, CanFdFrame, CanFrame, CanRemoteFrame, EmbeddedFrame, Frame,
+};
 
 /// Largest payload of any frame (CAN FD); classic frames use at most 8 bytes.
 pub const MAX_DATA_LEN: usize = 64;

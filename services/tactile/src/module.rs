@@ -105,7 +105,10 @@ impl Module {
         };
 
         if config.frame.trim().is_empty() {
-            return Err(bad("frame", "must name the URDF frame of the module".into()));
+            return Err(bad(
+                "frame",
+                "must name the URDF frame of the module".into(),
+            ));
         }
         let gravity = finite3("gravity", &config.gravity)?;
 
@@ -134,7 +137,10 @@ impl Module {
         if !(1..=12).contains(&config.adc.bits) {
             return Err(bad(
                 "adc.bits",
-                format!("{} must be 1..=12 (the wire format carries 12-bit counts)", config.adc.bits),
+                format!(
+                    "{} must be 1..=12 (the wire format carries 12-bit counts)",
+                    config.adc.bits
+                ),
             ));
         }
         let max_count = (1u16 << config.adc.bits) - 1;
@@ -149,16 +155,26 @@ impl Module {
         {
             return Err(bad(
                 "sensor.saturation_margin_n",
-                format!("{} must be in 0..{} (half the range)", s.saturation_margin_n, range / 2.0),
+                format!(
+                    "{} must be in 0..{} (half the range)",
+                    s.saturation_margin_n,
+                    range / 2.0
+                ),
             ));
         }
         if !(s.noise_std_n.is_finite() && s.noise_std_n >= 0.0) {
-            return Err(bad("sensor.noise_std_n", format!("{} must be >= 0", s.noise_std_n)));
+            return Err(bad(
+                "sensor.noise_std_n",
+                format!("{} must be >= 0", s.noise_std_n),
+            ));
         }
 
         // [cover]
         if !(config.cover.mass_kg.is_finite() && config.cover.mass_kg >= 0.0) {
-            return Err(bad("cover.mass_kg", format!("{} must be >= 0", config.cover.mass_kg)));
+            return Err(bad(
+                "cover.mass_kg",
+                format!("{} must be >= 0", config.cover.mass_kg),
+            ));
         }
         let com = finite3("cover.com", &config.cover.com)?;
 
@@ -170,7 +186,10 @@ impl Module {
         if config.sensors.len() != SENSORS {
             return Err(bad(
                 "sensors",
-                format!("has {} entries; the module has exactly {SENSORS} sensors", config.sensors.len()),
+                format!(
+                    "has {} entries; the module has exactly {SENSORS} sensors",
+                    config.sensors.len()
+                ),
             ));
         }
         let mut positions = [Vector3::zeros(); SENSORS];
@@ -196,7 +215,10 @@ impl Module {
             {
                 return Err(bad(
                     &key("offset_counts"),
-                    format!("{} must be within the ADC's 0..={max_count}", e.offset_counts),
+                    format!(
+                        "{} must be within the ADC's 0..={max_count}",
+                        e.offset_counts
+                    ),
                 ));
             }
             let gain = positive(&key("gain_n_per_count"), e.gain_n_per_count)?;
@@ -242,8 +264,12 @@ impl Module {
             .as_mut_slice()
             .sort_unstable_by(|x, y| y.total_cmp(x));
         let (smax, smin) = (singular_values[0], singular_values[5]);
-        if !(smin > RANK_TOLERANCE * smax) {
-            let rank = singular_values.iter().filter(|&&v| v > RANK_TOLERANCE * smax).count();
+        // Written so that a NaN singular value also fails.
+        if smin.is_nan() || smin <= RANK_TOLERANCE * smax {
+            let rank = singular_values
+                .iter()
+                .filter(|&&v| v > RANK_TOLERANCE * smax)
+                .count();
             return Err(bad(
                 "sensors",
                 format!(
@@ -262,7 +288,10 @@ impl Module {
 
         let residual = a * preload;
         let scale = preload.abs().sum();
-        let (fres, tres) = (residual.fixed_rows::<3>(0).norm(), residual.fixed_rows::<3>(3).norm());
+        let (fres, tres) = (
+            residual.fixed_rows::<3>(0).norm(),
+            residual.fixed_rows::<3>(3).norm(),
+        );
         if fres > PRELOAD_TOLERANCE * scale || tres > PRELOAD_TOLERANCE * scale {
             return Err(bad(
                 "sensors.preload_n",
@@ -409,7 +438,10 @@ impl Module {
 }
 
 /// `A = [n_i; r_i x n_i]`, column i for sensor i.
-pub fn wrench_map(positions: &[Vector3<f64>; SENSORS], axes: &[Vector3<f64>; SENSORS]) -> WrenchMap {
+pub fn wrench_map(
+    positions: &[Vector3<f64>; SENSORS],
+    axes: &[Vector3<f64>; SENSORS],
+) -> WrenchMap {
     let mut a = WrenchMap::zeros();
     for i in 0..SENSORS {
         let t = positions[i].cross(&axes[i]);

@@ -57,7 +57,11 @@ impl Load {
     }
 
     fn is_finite(&self) -> bool {
-        self.force.iter().chain(self.point.iter()).chain(self.couple.iter()).all(|x| x.is_finite())
+        self.force
+            .iter()
+            .chain(self.point.iter())
+            .chain(self.couple.iter())
+            .all(|x| x.is_finite())
     }
 }
 
@@ -106,7 +110,11 @@ impl SensorModel {
 
     /// Replaces the noise standard deviation (N); 0 disables noise. Negative or NaN counts as 0.
     pub fn with_noise_std(mut self, std_n: f64) -> Self {
-        self.noise_std = if std_n.is_finite() && std_n > 0.0 { std_n } else { 0.0 };
+        self.noise_std = if std_n.is_finite() && std_n > 0.0 {
+            std_n
+        } else {
+            0.0
+        };
         self
     }
 
@@ -117,7 +125,11 @@ impl SensorModel {
 
     /// Unclipped sensor forces: `preload + A^+ [F + F_G; tau + r_G x F_G]`, with the cover's
     /// weight F_G for the module at `orientation` (module -> world).
-    pub fn ideal_forces(&self, load: &Load, orientation: &Rotation3<f64>) -> Result<[f64; SENSORS], WrenchError> {
+    pub fn ideal_forces(
+        &self,
+        load: &Load,
+        orientation: &Rotation3<f64>,
+    ) -> Result<[f64; SENSORS], WrenchError> {
         if !load.is_finite() {
             return Err(WrenchError::NonFiniteLoad);
         }
@@ -134,7 +146,11 @@ impl SensorModel {
     }
 
     /// Sensor forces clipped to the one-sided range `0..=range`.
-    pub fn sensor_forces(&self, load: &Load, orientation: &Rotation3<f64>) -> Result<SensorForces, WrenchError> {
+    pub fn sensor_forces(
+        &self,
+        load: &Load,
+        orientation: &Rotation3<f64>,
+    ) -> Result<SensorForces, WrenchError> {
         let mut forces = self.ideal_forces(load, orientation)?;
         let range = self.module.range();
         let mut clipped = 0u8;

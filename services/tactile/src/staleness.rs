@@ -27,7 +27,10 @@ pub struct Staleness {
 impl Staleness {
     /// A tracker that says stale once the last reading is older than `max_age`.
     pub fn new(max_age: Duration) -> Self {
-        Self { max_age, last: None }
+        Self {
+            max_age,
+            last: None,
+        }
     }
 
     /// The configured maximum age.

@@ -159,7 +159,11 @@ impl WrenchEstimator {
 
     /// The wrench of one reading. `orientation` rotates module-frame vectors into the world
     /// frame (from the joint state and forward kinematics of link 4).
-    pub fn estimate(&self, reading: &Reading, orientation: &Rotation3<f64>) -> Result<Wrench, WrenchError> {
+    pub fn estimate(
+        &self,
+        reading: &Reading,
+        orientation: &Rotation3<f64>,
+    ) -> Result<Wrench, WrenchError> {
         let s = self.calibrate(&reading.counts);
         self.estimate_from_forces(&s, orientation, reading.counter)
     }
@@ -231,7 +235,11 @@ impl WrenchEstimator {
 /// of a single force always is); when a measured tau has a component along F (noise, or a
 /// couple), this is the point of the wrench axis closest to O, and it stays defined for
 /// tau = 0 (r_hat = 0) where eq. (5) is 0/0. `None` if |F| < `min_force`.
-pub fn line_point(force: &Vector3<f64>, torque: &Vector3<f64>, min_force: f64) -> Option<Vector3<f64>> {
+pub fn line_point(
+    force: &Vector3<f64>,
+    torque: &Vector3<f64>,
+    min_force: f64,
+) -> Option<Vector3<f64>> {
     let f2 = force.norm_squared();
     if f2 < min_force * min_force || f2 == 0.0 {
         return None;
@@ -292,7 +300,8 @@ impl Tare {
         let weight = orientation.inverse_transform_vector(&estimator.weight_world);
         let tau_g = m.cover_com().cross(&weight);
         self.sum_s += s;
-        self.sum_w += SVector::<f64, 6>::new(weight.x, weight.y, weight.z, tau_g.x, tau_g.y, tau_g.z);
+        self.sum_w +=
+            SVector::<f64, 6>::new(weight.x, weight.y, weight.z, tau_g.x, tau_g.y, tau_g.z);
         self.seen += 1;
         if self.seen < self.samples {
             return Ok(None);

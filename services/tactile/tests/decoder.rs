@@ -2,8 +2,8 @@
 //! decode; a bounded proptest fuzz over arbitrary frames.
 
 use proptest::prelude::*;
-use touchplan_tactile::wire::{DecodeStats, Decoder, FrameError, Reading, WireFormat};
 use touchplan_tactile::RawFrame;
+use touchplan_tactile::wire::{DecodeStats, Decoder, FrameError, Reading, WireFormat};
 
 fn wire() -> WireFormat {
     WireFormat::new([0x310, 0x311]).expect("valid ids")
@@ -45,7 +45,11 @@ fn around(bad: &[RawFrame], expect: FrameError) -> DecodeStats {
     assert_eq!(s.frames, 6 + bad.len() as u64);
     assert_eq!(s.counter_gap, 0);
     assert_eq!(s.incomplete, 0);
-    assert_eq!(s.dropped(), bad.len() as u64, "only the bad frames are dropped: {s:?}");
+    assert_eq!(
+        s.dropped(),
+        bad.len() as u64,
+        "only the bad frames are dropped: {s:?}"
+    );
     s
 }
 
@@ -56,7 +60,10 @@ fn wrong_length() {
     assert_eq!(around(&[short], FrameError::WrongLength(7)).wrong_length, 1);
     let mut empty = frames(1)[1];
     empty.len = 0;
-    assert_eq!(around(&[empty, empty], FrameError::WrongLength(0)).wrong_length, 2);
+    assert_eq!(
+        around(&[empty, empty], FrameError::WrongLength(0)).wrong_length,
+        2
+    );
 }
 
 #[test]
@@ -84,7 +91,10 @@ fn checksum() {
     // A frame of A with the identifier of B (one id bit flipped) fails the CRC too.
     let mut swapped = frames(1)[0];
     swapped.id = 0x311;
-    assert!(matches!(Decoder::new(wire()).push(&swapped), Err(FrameError::Checksum { .. })));
+    assert!(matches!(
+        Decoder::new(wire()).push(&swapped),
+        Err(FrameError::Checksum { .. })
+    ));
 }
 
 #[test]
@@ -117,7 +127,10 @@ fn repeated_counter() {
     assert!(dec.push(&b).expect("good").is_some());
     good(&mut dec, 3);
     let s = dec.stats();
-    assert_eq!((s.repeated, s.readings, s.counter_gap, s.incomplete), (3, 4, 0, 0));
+    assert_eq!(
+        (s.repeated, s.readings, s.counter_gap, s.incomplete),
+        (3, 4, 0, 0)
+    );
     assert_eq!(s.dropped(), 3);
 }
 
@@ -129,7 +142,10 @@ fn counter_gap() {
     good(&mut dec, 5); // 2, 3, 4 lost
     good(&mut dec, 6);
     let s = dec.stats();
-    assert_eq!((s.counter_gap, s.lost_readings, s.readings, s.dropped()), (1, 3, 4, 0));
+    assert_eq!(
+        (s.counter_gap, s.lost_readings, s.readings, s.dropped()),
+        (1, 3, 4, 0)
+    );
 }
 
 #[test]
@@ -141,7 +157,10 @@ fn reading_with_one_half_lost() {
     assert_eq!(dec.push(&frames(3)[1]), Ok(None)); // A of reading 3 is lost (B first)
     good(&mut dec, 4);
     let s = dec.stats();
-    assert_eq!((s.incomplete, s.counter_gap, s.readings, s.dropped()), (2, 0, 3, 0));
+    assert_eq!(
+        (s.incomplete, s.counter_gap, s.readings, s.dropped()),
+        (2, 0, 3, 0)
+    );
     assert_eq!(s.frames, 2 * s.readings + s.incomplete);
 }
 

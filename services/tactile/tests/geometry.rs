@@ -15,7 +15,12 @@ fn arrangement_has_full_rank_and_matches_the_oracle() {
     let want: Vec<f64> = serde_json::from_value(data["singular_values"].clone()).expect("6");
     let sv = m.singular_values();
     for i in 0..6 {
-        assert!((sv[i] - want[i]).abs() < 1e-9, "singular value {i}: {} vs numpy {}", sv[i], want[i]);
+        assert!(
+            (sv[i] - want[i]).abs() < 1e-9,
+            "singular value {i}: {} vs numpy {}",
+            sv[i],
+            want[i]
+        );
     }
     assert!(sv[5] > 0.05, "rank 6 with margin");
     let cond = m.condition_number();
@@ -41,7 +46,10 @@ fn preload_is_positive_and_self_equilibrated() {
         let mut e = nalgebra::SVector::<f64, 6>::zeros();
         e[k] = if k < 3 { 5.0 } else { 0.25 };
         let s = m.preload() + m.wrench_map_pinv() * e;
-        assert!(s.iter().all(|&x| x > 0.0 && x < m.range()), "axis {k}: {s:?}");
+        assert!(
+            s.iter().all(|&x| x > 0.0 && x < m.range()),
+            "axis {k}: {s:?}"
+        );
     }
 }
 
@@ -69,14 +77,24 @@ fn load_edited(from: &str, to: &str) -> ConfigError {
 fn assert_names(e: &ConfigError, key: &str, reason_part: &str) {
     let msg = e.to_string();
     match e {
-        ConfigError::Invalid { file, key: k, reason } => {
+        ConfigError::Invalid {
+            file,
+            key: k,
+            reason,
+        } => {
             assert_eq!(file, "link4-edited.toml", "{msg}");
             assert_eq!(k, key, "{msg}");
-            assert!(reason.contains(reason_part), "reason {reason:?} lacks {reason_part:?}");
+            assert!(
+                reason.contains(reason_part),
+                "reason {reason:?} lacks {reason_part:?}"
+            );
         }
         other => panic!("expected Invalid, got {other:?}"),
     }
-    assert!(msg.contains("link4-edited.toml") && msg.contains(key), "{msg}");
+    assert!(
+        msg.contains("link4-edited.toml") && msg.contains(key),
+        "{msg}"
+    );
 }
 
 #[test]

@@ -9,8 +9,12 @@ use std::time::{Duration, Instant};
 use nalgebra::{Rotation3, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use touchplan_tactile::source::{CanSource, CandumpReplay, Pacing, ReplayOptions, SocketCanSource, SourceError};
-use touchplan_tactile::{DecodeStats, Decoder, Load, RawFrame, SensorModel, WrenchEstimator, candump_line};
+use touchplan_tactile::source::{
+    CanSource, CandumpReplay, Pacing, ReplayOptions, SocketCanSource, SourceError,
+};
+use touchplan_tactile::{
+    DecodeStats, Decoder, Load, RawFrame, SensorModel, WrenchEstimator, candump_line,
+};
 
 const READINGS: u8 = 40;
 const CYCLE_US: u64 = 4000;
@@ -21,7 +25,10 @@ fn log_path() -> PathBuf {
 
 /// The load of reading k: a force growing to 4 N, pushing down on the top of the cover.
 fn load(k: u8) -> Load {
-    Load::force_at(Vector3::new(0.0, 0.0, -0.1 * f64::from(k)), Vector3::new(0.05, 0.0, 0.05))
+    Load::force_at(
+        Vector3::new(0.0, 0.0, -0.1 * f64::from(k)),
+        Vector3::new(0.05, 0.0, 0.05),
+    )
 }
 
 /// The log: 40 readings every 4 ms (frame B 150 us after A), with bad frames mixed in.
@@ -38,10 +45,12 @@ fn generate_log() -> String {
     let t0 = 1_765_000_000_000_000u64;
     for k in 0..READINGS {
         let t = t0 + u64::from(k) * CYCLE_US;
-        let reading = model.synthesize(&load(k), &Rotation3::identity(), k, &mut rng).expect("finite");
+        let reading = model
+            .synthesize(&load(k), &Rotation3::identity(), k, &mut rng)
+            .expect("finite");
         let [mut a, b] = wire.encode_reading(&reading).expect("12-bit");
         match k {
-            20 | 21 => continue, // two whole readings lost: one counter gap
+            20 | 21 => continue,    // two whole readings lost: one counter gap
             8 => a.data[2] ^= 0x40, // checksum; B alone then is an incomplete reading
             _ => {}
         }
@@ -58,7 +67,11 @@ fn generate_log() -> String {
             3 => line(extra, "can0", &RawFrame::data_frame(0x120, &[1, 2, 3, 4])),
             25 => line(extra, "can0", &RawFrame::remote_frame(0x310, 8)),
             27 => line(extra, "can0", &RawFrame::data_frame(0x311, &b.data[..6])),
-            29 => line(extra, "can0", &RawFrame::data_frame(0x18FF_0310, &b.data[..8])),
+            29 => line(
+                extra,
+                "can0",
+                &RawFrame::data_frame(0x18FF_0310, &b.data[..8]),
+            ),
             31 => {
                 let mut e = RawFrame::data_frame(0x004, &[0, 0x08, 0, 0, 0, 0, 0, 0]);
                 e.error = true;
@@ -120,7 +133,9 @@ fn replayed_log_decodes_to_the_applied_loads() {
         match replay.recv(Duration::ZERO) {
             Ok(Some(frame)) => {
                 if let Ok(Some(reading)) = dec.push(&frame) {
-                    let w = est.estimate(&reading, &Rotation3::identity()).expect("finite");
+                    let w = est
+                        .estimate(&reading, &Rotation3::identity())
+                        .expect("finite");
                     let want = load(reading.counter);
                     assert!(
                         (w.force - want.force).norm() < 0.1,
@@ -138,7 +153,9 @@ fn replayed_log_decodes_to_the_applied_loads() {
         }
     }
     assert_eq!(*dec.stats(), expected_stats());
-    let want: Vec<u8> = (0..READINGS).filter(|k| ![8, 12, 20, 21].contains(k)).collect();
+    let want: Vec<u8> = (0..READINGS)
+        .filter(|k| ![8, 12, 20, 21].contains(k))
+        .collect();
     assert_eq!(counters, want, "bad readings never come out");
     assert_eq!(replay.remaining(), 0);
     replay.rewind();
@@ -158,7 +175,14 @@ fn paced_replay_follows_the_timestamps() {
     };
     let mut replay = CandumpReplay::from_text(log, "inline", options).expect("parses");
     let start = Instant::now();
-    assert_eq!(replay.recv(Duration::ZERO).expect("ok").expect("first at once").data[0], 1);
+    assert_eq!(
+        replay
+            .recv(Duration::ZERO)
+            .expect("ok")
+            .expect("first at once")
+            .data[0],
+        1
+    );
     // The second frame is due 20 ms later: a zero timeout returns nothing.
     assert_eq!(replay.recv(Duration::ZERO).expect("ok"), None);
     let mut got = Vec::new();
@@ -170,14 +194,18 @@ fn paced_replay_follows_the_timestamps() {
     assert_eq!(got, [2, 3]);
     // A lower bound only (sleep never returns early); no upper bound on a loaded VM.
     assert!(start.elapsed() >= Duration::from_millis(40));
-    assert!(matches!(replay.recv(Duration::ZERO), Err(SourceError::EndOfLog)));
+    assert!(matches!(
+        replay.recv(Duration::ZERO),
+        Err(SourceError::EndOfLog)
+    ));
 }
 
 #[test]
 fn fd_frames_keep_their_byte_length() {
     // A 12-byte FD frame: DLC code 9. The replay keeps 12 bytes (data().len()).
     let log = "(0.000000) can0 310##0112233445566778899AABBCC\n";
-    let mut replay = CandumpReplay::from_text(log, "inline", ReplayOptions::default()).expect("parses");
+    let mut replay =
+        CandumpReplay::from_text(log, "inline", ReplayOptions::default()).expect("parses");
     let f = replay.recv(Duration::ZERO).expect("ok").expect("frame");
     assert!(f.fd);
     assert_eq!(f.len, 12);
@@ -193,9 +221,15 @@ fn bad_log_line_names_file_and_line() {
     let log = "(0.000000) can0 310#01\nthis is not candump\n";
     let e = CandumpReplay::from_text(log, "bad.log", ReplayOptions::default()).expect_err("line 2");
     let msg = e.to_string();
-    assert!(msg.starts_with("bad.log:2: not a candump -L record"), "{msg}");
-    let e = CandumpReplay::open(&log_path().with_file_name("missing.log"), ReplayOptions::default())
-        .expect_err("no file");
+    assert!(
+        msg.starts_with("bad.log:2: not a candump -L record"),
+        "{msg}"
+    );
+    let e = CandumpReplay::open(
+        &log_path().with_file_name("missing.log"),
+        ReplayOptions::default(),
+    )
+    .expect_err("no file");
     assert!(e.to_string().contains("missing.log"), "{e}");
 }
 
@@ -205,8 +239,14 @@ fn socketcan_open_fails_with_a_clear_error() {
     let e = SocketCanSource::open("tpnocan7").expect_err("no interface tpnocan7");
     let msg = e.to_string();
     assert!(matches!(e, SourceError::Open { .. }), "{msg}");
-    assert!(msg.contains("cannot open SocketCAN interface `tpnocan7`"), "{msg}");
-    assert!(msg.contains("AF_CAN"), "the message hints at the kernel support: {msg}");
+    assert!(
+        msg.contains("cannot open SocketCAN interface `tpnocan7`"),
+        "{msg}"
+    );
+    assert!(
+        msg.contains("AF_CAN"),
+        "the message hints at the kernel support: {msg}"
+    );
     println!("{msg}");
     // The configured interface: works on target, fails clearly here.
     match SocketCanSource::open("can0") {

@@ -83,13 +83,19 @@ impl CandumpReplay {
                 .next_record()
                 .map_err(|e| parse_err(e.to_string()))?
                 .ok_or_else(|| parse_err("empty record".into()))?;
-            if options.device.as_deref().is_some_and(|d| d != record.device) {
+            if options
+                .device
+                .as_deref()
+                .is_some_and(|d| d != record.device)
+            {
                 continue;
             }
             frames.push((record.t_us, RawFrame::from_socketcan(&record.frame)));
         }
         let pacing = match options.pacing {
-            Pacing::Timestamps { speed } if !(speed.is_finite() && speed > 0.0) => Pacing::AsFastAsPossible,
+            Pacing::Timestamps { speed } if !(speed.is_finite() && speed > 0.0) => {
+                Pacing::AsFastAsPossible
+            }
             p => p,
         };
         Ok(Self {

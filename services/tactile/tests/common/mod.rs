@@ -31,7 +31,9 @@ pub fn module_with(edit: impl FnOnce(&mut ModuleConfig)) -> Module {
 /// Orientations of the module frame in the world: level, upside down, link vertical both
 /// ways, on its side, and a few oblique ones.
 pub fn orientations() -> Vec<Rotation3<f64>> {
-    let r = |axis: Vector3<f64>, deg: f64| Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), deg.to_radians());
+    let r = |axis: Vector3<f64>, deg: f64| {
+        Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), deg.to_radians())
+    };
     vec![
         Rotation3::identity(),
         r(Vector3::x(), 180.0),
