@@ -41,6 +41,8 @@ mod sos;
 mod threshold;
 mod vector;
 
+pub mod stage;
+
 pub use config::{ConfigError, ContactFilterConfig, ValidationError};
 pub use contact::{ContactFilter, ContactForces};
 pub use design::{DesignError, FilterKind, FilterSpec};

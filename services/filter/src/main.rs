@@ -9,13 +9,10 @@
 
 use anyhow::Context;
 use clap::Parser;
-use nalgebra::Vector3;
 use std::path::PathBuf;
-use touchplan_filter::{ContactFilter, ContactFilterConfig};
-use touchplan_ipc::{
-    Contact, ContactForce, MAX_CONTACTS, Stage, StageState, TactileSample, Wake, cli::CommonArgs,
-    monotonic_ns, topics,
-};
+use touchplan_filter::ContactFilterConfig;
+use touchplan_filter::stage::ContactStage;
+use touchplan_ipc::{Stage, StageState, Wake, cli::CommonArgs, monotonic_ns, topics};
 
 #[global_allocator]
 static ALLOC: touchplan_ipc::alloc::CyclicAlloc = touchplan_ipc::alloc::CyclicAlloc;
@@ -36,14 +33,6 @@ struct Args {
     stale_ms: f64,
 }
 
-/// One module's state: its filter and the newest sample (zero-order hold).
-struct ModuleState {
-    filter: ContactFilter,
-    newest: Option<TactileSample>,
-    arrived_ns: u64,
-    primed: bool,
-}
-
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
     args.common.init_logging("filter");
@@ -55,18 +44,9 @@ fn main() -> anyhow::Result<()> {
         .unwrap_or_else(|| PathBuf::from("config/filter/default.toml"));
     let config = ContactFilterConfig::from_toml_file(&path)
         .with_context(|| format!("loading the filter configuration {}", path.display()))?;
-    let n_modules = (args.modules as usize).clamp(1, MAX_CONTACTS);
-    let mut modules = Vec::with_capacity(n_modules);
-    for _ in 0..n_modules {
-        modules.push(ModuleState {
-            filter: ContactFilter::new(&config).with_context(|| path.display().to_string())?,
-            newest: None,
-            arrived_ns: 0,
-            primed: false,
-        });
-    }
     let stale_ns = (args.stale_ms * 1e6) as u64;
-
+    let mut contacts = ContactStage::new(&config, args.modules as usize, stale_ns)
+        .with_context(|| path.display().to_string())?;
     let mut stage = Stage::builder("filter").namespace(ns.clone()).create()?;
     let node = stage.node();
     let tactile = topics::TACTILE.subscriber(node, &ns, 16)?;
@@ -76,7 +56,7 @@ fn main() -> anyhow::Result<()> {
     let ready = topics::CONTACT_FORCE_EVENT.notifier(node, &ns)?;
     let token = stage.attach(&cycle)?;
     stage.set_state(StageState::Ready);
-    tracing::info!(config = %path.display(), modules = n_modules, "filter stage ready");
+    tracing::info!(config = %path.display(), modules = args.modules, "filter stage ready");
 
     let mut degraded = false;
     loop {
@@ -91,55 +71,8 @@ fn main() -> anyhow::Result<()> {
                 let Some(js) = joints.latest()? else {
                     continue;
                 };
-                let now = monotonic_ns();
-                tactile.for_each(|s| {
-                    if let Some(m) = modules.get_mut(s.module as usize) {
-                        m.newest = Some(*s);
-                        m.arrived_ns = now;
-                    }
-                })?;
-                let mut msg = ContactForce {
-                    count: n_modules as u32,
-                    ..Default::default()
-                };
-                msg.header.cycle = js.header.cycle;
-                msg.header.t_cycle_ns = js.header.t_cycle_ns;
-                let mut any_stale = false;
-                for (i, m) in modules.iter_mut().enumerate() {
-                    let c = &mut msg.contacts[i];
-                    c.module = i as u32;
-                    let fresh = m.newest.filter(|s| {
-                        s.flags & TactileSample::VALID != 0
-                            && now.saturating_sub(s.header.t_produced_ns) <= stale_ns
-                    });
-                    let Some(s) = fresh else {
-                        // No fresh data: no contact, flagged; the filter restarts warm later.
-                        c.flags = Contact::STALE;
-                        if m.primed {
-                            m.filter.reset();
-                            m.primed = false;
-                        }
-                        any_stale = true;
-                        continue;
-                    };
-                    let f = m.filter.step(Vector3::from(s.force_world));
-                    m.primed = true;
-                    c.source_seq = s.header.seq;
-                    c.source_t_ns = s.header.t_produced_ns;
-                    c.force_sen = f.f_sen.into();
-                    c.force_p = f.f_p.into();
-                    c.contact_point = s.contact_point;
-                    c.flags = Contact::VALID;
-                    if config.apply_threshold {
-                        c.flags |= Contact::THRESHOLD_APPLIED;
-                    }
-                    if f.f_sen.norm() > config.threshold_n {
-                        c.flags |= Contact::IN_CONTACT;
-                    }
-                    if s.flags & TactileSample::SATURATED != 0 {
-                        c.flags |= Contact::SATURATED;
-                    }
-                }
+                tactile.for_each(|s| contacts.hold(s))?;
+                let (msg, any_stale) = contacts.cycle(&js, monotonic_ns());
                 out.send(msg)?;
                 ready.notify()?;
                 stage.end_cycle(started, js.header.cycle, false);

@@ -1,0 +1,165 @@
+//! The filter stage's cycle, without processes: the newest tactile sample of every module
+//! (zero-order hold) through its [`ContactFilter`] into the [`ContactForce`] of cycle k.
+//!
+//! Stale or missing tactile data gives a contact flagged STALE with zero forces (never an old
+//! force as a new one) and resets that module's filter, which warm-starts again on the next
+//! fresh sample (no start-up transient, also after a restart of the tactile stage).
+
+use crate::{ContactFilter, ContactFilterConfig, ValidationError};
+use nalgebra::Vector3;
+use touchplan_ipc::{Contact, ContactForce, JointState, MAX_CONTACTS, TactileSample};
+
+struct Module {
+    filter: ContactFilter,
+    newest: Option<TactileSample>,
+    primed: bool,
+}
+
+/// Per-module filters with a zero-order hold of their newest samples.
+pub struct ContactStage {
+    modules: [Option<Module>; MAX_CONTACTS],
+    count: usize,
+    stale_ns: u64,
+    threshold_n: f64,
+    apply_threshold: bool,
+}
+
+impl ContactStage {
+    /// `modules` contact modules (ids `0..modules`, at most [`MAX_CONTACTS`]); a sample older
+    /// than `stale_ns` is stale.
+    pub fn new(
+        config: &ContactFilterConfig,
+        modules: usize,
+        stale_ns: u64,
+    ) -> Result<Self, ValidationError> {
+        let count = modules.clamp(1, MAX_CONTACTS);
+        let mut slots: [Option<Module>; MAX_CONTACTS] = Default::default();
+        for slot in slots.iter_mut().take(count) {
+            *slot = Some(Module {
+                filter: ContactFilter::new(config)?,
+                newest: None,
+                primed: false,
+            });
+        }
+        Ok(Self {
+            modules: slots,
+            count,
+            stale_ns,
+            threshold_n: config.threshold_n,
+            apply_threshold: config.apply_threshold,
+        })
+    }
+
+    /// Holds `sample` as its module's newest (samples of unknown modules are ignored).
+    pub fn hold(&mut self, sample: &TactileSample) {
+        if let Some(Some(m)) = self.modules.get_mut(sample.module as usize) {
+            m.newest = Some(*sample);
+        }
+    }
+
+    /// The contact forces of the cycle of `js` at time `now_ns`; `true` in the second value
+    /// when a module had no fresh data. Allocates nothing.
+    pub fn cycle(&mut self, js: &JointState, now_ns: u64) -> (ContactForce, bool) {
+        let mut msg = ContactForce {
+            count: self.count as u32,
+            ..Default::default()
+        };
+        msg.header.cycle = js.header.cycle;
+        msg.header.t_cycle_ns = js.header.t_cycle_ns;
+        let mut any_stale = false;
+        for (i, slot) in self.modules.iter_mut().enumerate().take(self.count) {
+            let Some(m) = slot else { continue };
+            let c = &mut msg.contacts[i];
+            c.module = i as u32;
+            let stale_ns = self.stale_ns;
+            let fresh = m.newest.filter(|s| {
+                s.flags & TactileSample::VALID != 0
+                    && now_ns.saturating_sub(s.header.t_produced_ns) <= stale_ns
+            });
+            let Some(s) = fresh else {
+                c.flags = Contact::STALE;
+                if m.primed {
+                    m.filter.reset();
+                    m.primed = false;
+                }
+                any_stale = true;
+                continue;
+            };
+            let f = m.filter.step(Vector3::from(s.force_world));
+            m.primed = true;
+            c.source_seq = s.header.seq;
+            c.source_t_ns = s.header.t_produced_ns;
+            c.force_sen = f.f_sen.into();
+            c.force_p = f.f_p.into();
+            c.contact_point = s.contact_point;
+            c.flags = Contact::VALID;
+            if self.apply_threshold {
+                c.flags |= Contact::THRESHOLD_APPLIED;
+            }
+            if f.f_sen.norm() > self.threshold_n {
+                c.flags |= Contact::IN_CONTACT;
+            }
+            if s.flags & TactileSample::SATURATED != 0 {
+                c.flags |= Contact::SATURATED;
+            }
+        }
+        (msg, any_stale)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(f: [f64; 3], t: u64) -> TactileSample {
+        let mut s = TactileSample {
+            flags: TactileSample::VALID,
+            force_world: f,
+            ..Default::default()
+        };
+        s.header.t_produced_ns = t;
+        s
+    }
+
+    #[test]
+    fn holds_the_newest_sample_and_warm_starts() {
+        let mut st =
+            ContactStage::new(&ContactFilterConfig::default(), 1, 12_000_000).expect("stage");
+        let mut js = JointState::default();
+        st.hold(&sample([0.0, 5.0, 0.0], 0));
+        for k in 0..10 {
+            js.header.cycle = k;
+            let (c, stale) = st.cycle(&js, k * 1_000_000);
+            assert!(!stale);
+            assert_eq!(c.header.cycle, k);
+            // warm start: the steady state at once, no transient
+            assert!((c.contacts[0].force_sen[1] - 5.0).abs() < 1e-9);
+            assert!(
+                (c.contacts[0].force_p[1] - 3.0).abs() < 1e-9,
+                "eq. (35): 5 N - 2 N"
+            );
+        }
+    }
+
+    #[test]
+    fn stale_data_is_no_contact_never_an_old_force() {
+        let mut st =
+            ContactStage::new(&ContactFilterConfig::default(), 2, 12_000_000).expect("stage");
+        let js = JointState::default();
+        st.hold(&sample([0.0, 9.0, 0.0], 0));
+        let (_, _) = st.cycle(&js, 1_000_000);
+        let (c, stale) = st.cycle(&js, 13_000_001);
+        assert!(stale);
+        assert_eq!(c.contacts[0].flags, Contact::STALE);
+        assert_eq!(c.contacts[0].force_p, [0.0; 3]);
+        assert_eq!(
+            c.contacts[1].flags,
+            Contact::STALE,
+            "a module never heard of is stale"
+        );
+        // A fresh sample after the gap: warm start again at its value.
+        st.hold(&sample([0.0, 4.0, 0.0], 20_000_000));
+        let (c, _) = st.cycle(&js, 20_500_000);
+        assert!((c.contacts[0].force_sen[1] - 4.0).abs() < 1e-9);
+    }
+}

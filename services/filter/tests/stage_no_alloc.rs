@@ -1,0 +1,41 @@
+//! The filter stage's cycle (hold + 1 kHz filter step per module + message) allocates nothing.
+
+use touchplan_filter::ContactFilterConfig;
+use touchplan_filter::stage::ContactStage;
+use touchplan_ipc::alloc::CyclicAlloc;
+use touchplan_ipc::{JointState, TactileSample};
+
+#[global_allocator]
+static GLOBAL: CyclicAlloc = CyclicAlloc;
+
+#[test]
+fn a_filter_cycle_allocates_nothing() {
+    let mut st = ContactStage::new(&ContactFilterConfig::default(), 4, 12_000_000).expect("stage");
+    let mut js = JointState::default();
+    let mut run = |k: u64, st: &mut ContactStage| {
+        js.header.cycle = k;
+        let now = k * 1_000_000;
+        if k % 4 == 0 {
+            for m in 0..4 {
+                let mut s = TactileSample {
+                    module: m,
+                    flags: TactileSample::VALID,
+                    force_world: [(k % 7) as f64, 3.0 + m as f64, -1.0],
+                    ..Default::default()
+                };
+                s.header.t_produced_ns = now;
+                st.hold(&s);
+            }
+        }
+        let (c, _) = st.cycle(&js, now);
+        assert_eq!(c.header.cycle, k);
+    };
+    for k in 0..1000 {
+        run(k, &mut st);
+    }
+    let before = CyclicAlloc::thread_system_allocations();
+    for k in 1000..11_000 {
+        run(k, &mut st);
+    }
+    assert_eq!(CyclicAlloc::thread_system_allocations() - before, 0);
+}
