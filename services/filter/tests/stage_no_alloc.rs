@@ -15,7 +15,7 @@ fn a_filter_cycle_allocates_nothing() {
     let mut run = |k: u64, st: &mut ContactStage| {
         js.header.cycle = k;
         let now = k * 1_000_000;
-        if k % 4 == 0 {
+        if k.is_multiple_of(4) {
             for m in 0..4 {
                 let mut s = TactileSample {
                     module: m,
