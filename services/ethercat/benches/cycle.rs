@@ -16,9 +16,11 @@ fn setup() -> (Cycle, JointCommand, [DriveInputs; MAX_JOINTS]) {
         .expect("config");
     let limits = cfg.joint_limits().expect("limits");
     let cycle = Cycle::new(&CycleConfig::from_config(&cfg, &limits)).expect("cycle");
-    let mut cmd = JointCommand::default();
-    cmd.count = cycle.len() as u32;
-    cmd.mode = JointCommand::VELOCITY;
+    let mut cmd = JointCommand {
+        count: cycle.len() as u32,
+        mode: JointCommand::VELOCITY,
+        ..Default::default()
+    };
     for (i, v) in cmd.velocity[..cycle.len()].iter_mut().enumerate() {
         *v = 0.1 * (i as f64 - 4.0);
     }

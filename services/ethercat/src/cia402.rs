@@ -293,7 +293,10 @@ mod tests {
     ];
 
     fn sw_of(s: DriveState) -> u16 {
-        SW.iter().find(|(_, d)| *d == s).map(|(w, _)| *w).unwrap_or(0)
+        SW.iter()
+            .find(|(_, d)| *d == s)
+            .map(|(w, _)| *w)
+            .unwrap_or(0)
     }
 
     #[test]
@@ -457,7 +460,10 @@ mod tests {
         assert_eq!(sm.update(sw_of(OperationEnabled)).controlword, QUICK_STOP);
         assert_eq!(sm.update(sw_of(QuickStopActive)).controlword, QUICK_STOP);
         sm.set_target(Target::Enabled);
-        assert_eq!(sm.update(sw_of(QuickStopActive)).controlword, DISABLE_VOLTAGE);
+        assert_eq!(
+            sm.update(sw_of(QuickStopActive)).controlword,
+            DISABLE_VOLTAGE
+        );
         assert_eq!(sm.update(sw_of(SwitchOnDisabled)).controlword, SHUTDOWN);
     }
 }

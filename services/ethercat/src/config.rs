@@ -732,8 +732,9 @@ mod tests {
     #[test]
     fn the_shipped_configs_load() {
         for f in ["sim.toml", "target.toml"] {
-            let cfg = EthercatConfig::load_with_base(root().join("config/ethercat").join(f), root())
-                .expect(f);
+            let cfg =
+                EthercatConfig::load_with_base(root().join("config/ethercat").join(f), root())
+                    .expect(f);
             assert_eq!(cfg.drives.len(), 9);
             let limits = cfg.joint_limits().expect("limits");
             assert_eq!(limits.len(), 9);
@@ -821,22 +822,24 @@ inputs = [ { index = 0x6041, bits = 16 }, { index = 0x6064, bits = 32 } ]
         assert_eq!(d[0].pdo.input_bytes(), 6);
         assert_eq!(d[0].sm_watchdog_ms, 100.0);
         let e = drive_err(&custom.replace("{ index = 0x6060, bits = 8 }, ", ""));
-        assert!(e.contains("drive[0].pdo.outputs") && e.contains("0x6060"), "{e}");
-        let e = drive_err(&custom.replace("{ index = 0x6064, bits = 32 }", "{ index = 0x6064, bits = 16 }"));
+        assert!(
+            e.contains("drive[0].pdo.outputs") && e.contains("0x6060"),
+            "{e}"
+        );
+        let e = drive_err(&custom.replace(
+            "{ index = 0x6064, bits = 32 }",
+            "{ index = 0x6064, bits = 16 }",
+        ));
         assert!(e.contains("drive[0].pdo.inputs[1].bits"), "{e}");
     }
 
     #[test]
     fn drives_must_match_the_chain() {
-        let cfg =
-            EthercatConfig::load_with_base(root().join("config/ethercat/sim.toml"), root())
-                .expect("cfg");
-        let chain = touchplan_kinematics::Chain::from_urdf_file(
-            &cfg.robot.urdf,
-            "base_link",
-            "tool0",
-        )
-        .expect("chain");
+        let cfg = EthercatConfig::load_with_base(root().join("config/ethercat/sim.toml"), root())
+            .expect("cfg");
+        let chain =
+            touchplan_kinematics::Chain::from_urdf_file(&cfg.robot.urdf, "base_link", "tool0")
+                .expect("chain");
         let mut drives = cfg.drives.clone();
         drives[4].joint = "tactile_joint4".into();
         let e = limits_for(Path::new("d.toml"), &drives, &chain)

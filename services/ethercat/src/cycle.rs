@@ -36,9 +36,7 @@
 use crate::cia402::{Cia402, DriveState, Target};
 use crate::config::{EthercatConfig, JointLimits, OperatingMode};
 use crate::scaling::Scaling;
-use touchplan_ipc::{
-    DriveInputs, DriveOutputs, JointCommand, JointState, MAX_JOINTS, StageState,
-};
+use touchplan_ipc::{DriveInputs, DriveOutputs, JointCommand, JointState, MAX_JOINTS, StageState};
 
 /// `JointState::flags` bit of this stage (outside the ipc-defined bits): the exchange of this
 /// cycle failed (bad working counter or no answer); positions and velocities are the last
@@ -307,8 +305,7 @@ impl Cycle {
     pub fn stage_state(&self) -> StageState {
         if self.any_fault() {
             StageState::Fault
-        } else if self.following == Following::Holding || self.bus_consecutive >= self.miss_limit
-        {
+        } else if self.following == Following::Holding || self.bus_consecutive >= self.miss_limit {
             StageState::Degraded
         } else if self.following == Following::Waiting {
             StageState::Ready
@@ -368,8 +365,8 @@ impl Cycle {
                 self.cmd_t_ns = c.header.t_produced_ns;
                 let position_cmd =
                     c.mode == JointCommand::POSITION && self.mode == OperatingMode::Csp;
-                for i in 0..n {
-                    desired[i] = if position_cmd {
+                for (i, d) in desired[..n].iter_mut().enumerate() {
+                    *d = if position_cmd {
                         (c.position[i] - self.target_pos[i]) / self.dt
                     } else {
                         c.velocity[i]
@@ -390,8 +387,8 @@ impl Cycle {
                 } else if self.following == Following::Following {
                     self.following = Following::Missing;
                 }
-                for i in 0..n {
-                    desired[i] = if self.following == Following::Holding {
+                for (i, d) in desired[..n].iter_mut().enumerate() {
+                    *d = if self.following == Following::Holding {
                         let v = self.applied[i];
                         let s = self.ramp_step[i];
                         if v > s {
@@ -647,10 +644,12 @@ mod tests {
             self.last
         }
         fn command(&self, v: f64) -> JointCommand {
-            let mut c = JointCommand::default();
+            let mut c = JointCommand {
+                count: self.cycle.len() as u32,
+                mode: JointCommand::VELOCITY,
+                ..Default::default()
+            };
             c.header.cycle = self.k; // computed from JointState k, applied at k+1
-            c.count = self.cycle.len() as u32;
-            c.mode = JointCommand::VELOCITY;
             for x in &mut c.velocity[..self.cycle.len()] {
                 *x = v;
             }
@@ -678,7 +677,11 @@ mod tests {
         assert_eq!(r.cycle.stage_state(), StageState::Ready);
         assert_ne!(r.last.flags & JointState::HOLDING, 0);
         assert_eq!(r.cycle.counters().deadline_misses, 0);
-        assert!(r.out[..3].iter().all(|o| o.target_velocity == 0 && o.mode == 9));
+        assert!(
+            r.out[..3]
+                .iter()
+                .all(|o| o.target_velocity == 0 && o.mode == 9)
+        );
     }
 
     #[test]
@@ -691,7 +694,10 @@ mod tests {
         assert_eq!(r.out[1].target_velocity, -50_000); // sign -1
         assert!((r.last.velocity[1] - 0.5).abs() < 1e-9);
         assert_eq!(r.last.cmd_cycle, r.k - 1);
-        assert_eq!(r.last.flags & (JointState::HOLDING | JointState::CLAMPED), 0);
+        assert_eq!(
+            r.last.flags & (JointState::HOLDING | JointState::CLAMPED),
+            0
+        );
         assert!(r.last.position[0] > 0.0);
     }
 
@@ -745,7 +751,11 @@ mod tests {
         r.follow(1.5, 80);
         assert!((r.cycle.applied_velocity()[0] - 1.5).abs() < 1e-12);
         r.follow(0.3, 1);
-        assert_eq!(r.cycle.applied_velocity()[0], 0.3, "direct after catching up");
+        assert_eq!(
+            r.cycle.applied_velocity()[0],
+            0.3,
+            "direct after catching up"
+        );
     }
 
     #[test]
@@ -805,7 +815,11 @@ mod tests {
         assert!(r.out[..2].iter().all(|o| o.mode == 8));
         r.follow(0.5, 100);
         // 0.5 rad/s for 0.1 s
-        assert!((r.last.position[0] - 0.05).abs() < 1e-4, "{}", r.last.position[0]);
+        assert!(
+            (r.last.position[0] - 0.05).abs() < 1e-4,
+            "{}",
+            r.last.position[0]
+        );
         assert_eq!(r.out[0].target_position, 5_000);
         assert_eq!(r.out[1].target_position, -5_000);
         // a position command: a jump is limited to max_velocity * dt

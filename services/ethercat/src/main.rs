@@ -17,7 +17,10 @@ use touchplan_ipc::{
 static ALLOC: touchplan_ipc::alloc::CyclicAlloc = touchplan_ipc::alloc::CyclicAlloc;
 
 #[derive(Parser)]
-#[command(version, about = "touchplan's 1 kHz cycle master: CiA 402 drives over EtherCAT or the sim bus")]
+#[command(
+    version,
+    about = "touchplan's 1 kHz cycle master: CiA 402 drives over EtherCAT or the sim bus"
+)]
 struct Args {
     #[command(flatten)]
     common: CommonArgs,
@@ -35,12 +38,14 @@ fn main() -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(|| DEFAULT_CONFIG.into());
     let cfg = EthercatConfig::load(&path).context("loading the ethercat configuration")?;
-    let limits = cfg.joint_limits().context("matching drives to the robot model")?;
+    let limits = cfg
+        .joint_limits()
+        .context("matching drives to the robot model")?;
     if let Err(e) = cfg.rt.apply() {
         tracing::warn!(error = %e, "real-time settings not applied; continuing without them");
     }
-    let mut cycle = Cycle::new(&CycleConfig::from_config(&cfg, &limits))
-        .context("building the cycle")?;
+    let mut cycle =
+        Cycle::new(&CycleConfig::from_config(&cfg, &limits)).context("building the cycle")?;
     let n = cycle.len();
 
     let mut stage = Stage::builder("ethercat")
@@ -112,11 +117,20 @@ fn main() -> anyhow::Result<()> {
                         last_logged_fault = k;
                         for i in 0..n {
                             let d = cycle.inputs()[i];
-                            tracing::warn!(drive = i, state = cycle.drive_state(i).as_str(), error_code = d.error_code, "drive");
+                            tracing::warn!(
+                                drive = i,
+                                state = cycle.drive_state(i).as_str(),
+                                error_code = d.error_code,
+                                "drive"
+                            );
                         }
                     }
                     if state == StageState::Fault {
-                        let code = cycle.inputs().iter().map(|d| d.error_code).find(|c| *c != 0);
+                        let code = cycle
+                            .inputs()
+                            .iter()
+                            .map(|d| d.error_code)
+                            .find(|c| *c != 0);
                         stage.set_error_code(u32::from(code.unwrap_or(0)));
                     }
                     stage.set_state(state);

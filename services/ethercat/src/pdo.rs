@@ -285,11 +285,21 @@ mod tests {
         assert_eq!(img.output_len, 11);
         assert_eq!(img.input_len, 11);
         assert_eq!(
-            (img.controlword, img.target_velocity, img.target_position, img.mode),
+            (
+                img.controlword,
+                img.target_velocity,
+                img.target_position,
+                img.mode
+            ),
             (Some(0), Some(2), Some(6), Some(10))
         );
         assert_eq!(
-            (img.statusword, img.position_actual, img.velocity_actual, img.mode_display),
+            (
+                img.statusword,
+                img.position_actual,
+                img.velocity_actual,
+                img.mode_display
+            ),
             (Some(0), Some(2), Some(6), Some(10))
         );
         assert_eq!(img.error_code, None);
@@ -309,7 +319,9 @@ mod tests {
         img.encode_outputs(&o, &mut buf);
         assert_eq!(
             buf,
-            [0x0F, 0x00, 0x04, 0x03, 0x02, 0x01, 0xFE, 0xFF, 0xFF, 0xFF, 9, 0xAA]
+            [
+                0x0F, 0x00, 0x04, 0x03, 0x02, 0x01, 0xFE, 0xFF, 0xFF, 0xFF, 9, 0xAA
+            ]
         );
         let inp = [0x37, 0x02, 0x10, 0, 0, 0, 0xF0, 0xFF, 0xFF, 0xFF, 9];
         let mut d = DriveInputs::default();
@@ -376,7 +388,10 @@ mod tests {
             }
         );
         // assignment comes after the mappings
-        let assign = w.iter().position(|x| *x == s(0x1C12, 0, U8(1))).expect("assign");
+        let assign = w
+            .iter()
+            .position(|x| *x == s(0x1C12, 0, U8(1)))
+            .expect("assign");
         assert!(assign > 13);
     }
 }

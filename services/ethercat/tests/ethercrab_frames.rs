@@ -9,11 +9,11 @@
 //! too low). NOT exercised: discovery, SII/EEPROM, mailbox SDO writes, state transitions, DC
 //! (that needs a SubDevice emulation).
 
+use ethercrab::{MainDevice, MainDeviceConfig, PduStorage, Timeouts};
 use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU16, Ordering};
 use std::time::Duration;
-use ethercrab::{MainDevice, MainDeviceConfig, PduStorage, Timeouts};
 use touchplan_ethercat::backend::ethercrab::{flat, lrw_exchange};
 use touchplan_ethercat::config::EthercatConfig;
 use touchplan_ethercat::pdo::ImageLayout;
@@ -51,7 +51,11 @@ fn answer(frame: &[u8], layout: &ImageLayout, wkc_shortfall: u16) -> Vec<u8> {
                 out.target_position = i32::from_le_bytes([raw[6], raw[7], raw[8], raw[9]]);
                 out.mode = raw[10] as i8;
                 // the drive: statusword from the controlword, velocity echoed, position + 1
-                let sw: u16 = if out.controlword == 0x000F { 0x0237 } else { 0x0250 };
+                let sw: u16 = if out.controlword == 0x000F {
+                    0x0237
+                } else {
+                    0x0250
+                };
                 let inp = &mut img[i_at..i_at + d.input_len];
                 inp[0..2].copy_from_slice(&sw.to_le_bytes());
                 inp[2..6].copy_from_slice(&(out.target_position + 1).to_le_bytes());

@@ -22,15 +22,17 @@ fn the_cycle_allocates_nothing() {
     let mut out = [DriveOutputs::default(); MAX_JOINTS];
     let mut inputs = [DriveInputs::default(); MAX_JOINTS];
     let mut image = [0u8; 64];
-    let mut cmd = JointCommand::default();
-    cmd.count = n as u32;
-    cmd.mode = JointCommand::VELOCITY;
+    let mut cmd = JointCommand {
+        count: n as u32,
+        mode: JointCommand::VELOCITY,
+        ..Default::default()
+    };
     let mut run = |k: u64, cycle: &mut Cycle| {
         // commands for 200 cycles, a NaN now and then, then 100 missing (hold), repeat
         let phase = k % 300;
         cmd.header.cycle = k - 1;
         for (i, v) in cmd.velocity[..n].iter_mut().enumerate() {
-            *v = if phase % 37 == 0 && i == 2 {
+            *v = if phase.is_multiple_of(37) && i == 2 {
                 f64::NAN
             } else {
                 0.3 * ((k as f64) * 0.01 + i as f64).sin()
@@ -48,16 +50,20 @@ fn the_cycle_allocates_nothing() {
                 _ => 0x0250,
             };
             d.velocity_actual = out[i].target_velocity;
-            d.position_actual = d.position_actual.wrapping_add(out[i].target_velocity / 1000);
+            d.position_actual = d
+                .position_actual
+                .wrapping_add(out[i].target_velocity / 1000);
             layout.drive(i).encode_outputs(&out[i], &mut image);
-            layout.drive(i).decode_inputs(&image, &mut DriveInputs::default());
+            layout
+                .drive(i)
+                .decode_inputs(&image, &mut DriveInputs::default());
         }
         let js = cycle.finish(
             k,
             k * 1_000_000,
             &inputs[..n],
             ExchangeStatus {
-                working_counter_ok: k % 101 != 0,
+                working_counter_ok: !k.is_multiple_of(101),
                 powered: true,
             },
         );
@@ -71,7 +77,12 @@ fn the_cycle_allocates_nothing() {
         run(k, &mut cycle);
     }
     let after = CyclicAlloc::system_allocations();
-    assert_eq!(after, before, "{} allocations in 20000 cycles", after - before);
+    assert_eq!(
+        after,
+        before,
+        "{} allocations in 20000 cycles",
+        after - before
+    );
     assert!(cycle.counters().holds > 0 && cycle.counters().rejected > 0);
     assert!(cycle.counters().bus_misses > 0);
 }

@@ -17,8 +17,8 @@ use touchplan_ethercat::config::{EthercatConfig, JointLimits};
 use touchplan_ethercat::cycle::INPUTS_STALE;
 use touchplan_ethercat::scaling::Scaling;
 use touchplan_ipc::{
-    DriveInputs, Heartbeat, JointCommand, JointState, ProcessDataIn, StageState,
-    Waiter, Wake, create_node, topics,
+    DriveInputs, Heartbeat, JointCommand, JointState, ProcessDataIn, StageState, Waiter, Wake,
+    create_node, topics,
 };
 
 struct Drive {
@@ -71,10 +71,16 @@ fn stage_against_a_fake_sim() {
     let sb = Sandbox::new("ecat");
     let node = create_node("fakesim", &sb.settings).expect("node");
     let ns = &sb.namespace;
-    let pd_out = topics::PROCESS_DATA_OUT.subscriber(&node, ns, 2).expect("sub");
-    let pd_out_ev = topics::PROCESS_DATA_OUT_EVENT.listener(&node, ns).expect("listener");
+    let pd_out = topics::PROCESS_DATA_OUT
+        .subscriber(&node, ns, 2)
+        .expect("sub");
+    let pd_out_ev = topics::PROCESS_DATA_OUT_EVENT
+        .listener(&node, ns)
+        .expect("listener");
     let mut pd_in = topics::PROCESS_DATA_IN.publisher(&node, ns).expect("pub");
-    let pd_in_ev = topics::PROCESS_DATA_IN_EVENT.notifier(&node, ns).expect("notifier");
+    let pd_in_ev = topics::PROCESS_DATA_IN_EVENT
+        .notifier(&node, ns)
+        .expect("notifier");
     let js_sub = topics::JOINT_STATE.subscriber(&node, ns, 16).expect("js");
     let hb_sub = topics::HEARTBEAT.subscriber(&node, ns, 256).expect("hb");
     let mut cmd_pub = topics::JOINT_COMMAND.publisher(&node, ns).expect("cmd");
@@ -105,7 +111,10 @@ fn stage_against_a_fake_sim() {
     let mut phase_first_state = [0usize; 3];
     let start = Instant::now();
     while phase < 3 {
-        assert!(start.elapsed() < Duration::from_secs(60), "test took too long");
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "test took too long"
+        );
         let deadline = touchplan_ipc::monotonic_ns() + 2_000_000;
         if let Wake::Ready(r) = waiter.wait(Some(deadline)).expect("wait") {
             if r.contains(token) {
@@ -118,12 +127,13 @@ fn stage_against_a_fake_sim() {
         while let Some(out) = pd_out.next().expect("pd out") {
             seen.outs += 1;
             assert_eq!(out.count as usize, n);
-            let mut answer = ProcessDataIn::default();
-            answer.header.cycle = out.header.cycle;
-            answer.header.t_cycle_ns = out.header.t_cycle_ns;
-            answer.count = out.count;
-            answer.working_counter = (3 * n) as u16;
-            answer.flags = ProcessDataIn::POWERED;
+            let mut answer = ProcessDataIn {
+                header: out.header,
+                count: out.count,
+                working_counter: (3 * n) as u16,
+                flags: ProcessDataIn::POWERED,
+                ..Default::default()
+            };
             for i in 0..n {
                 let o = out.drives[i];
                 let v = scaling[i].velocity_from_counts(o.target_velocity);
@@ -149,15 +159,17 @@ fn stage_against_a_fake_sim() {
             last_cycle = Some(js.header.cycle);
             seen.states.push(js);
             if phase == 1 {
-                let mut c = JointCommand::default();
+                let mut c = JointCommand {
+                    count: n as u32,
+                    mode: JointCommand::VELOCITY,
+                    ..Default::default()
+                };
                 c.header.cycle = js.header.cycle;
-                c.count = n as u32;
-                c.mode = JointCommand::VELOCITY;
                 for (i, v) in c.velocity[..n].iter_mut().enumerate() {
                     // joint 1 (index 0) runs past its velocity limit: must be clamped
                     *v = if i == 0 { 0.8 } else { 0.3 };
                 }
-                if seen.states.len() % 50 == 0 {
+                if seen.states.len().is_multiple_of(50) {
                     c.velocity[3] = f64::NAN;
                     nan_sent += 1;
                 }
@@ -198,7 +210,11 @@ fn stage_against_a_fake_sim() {
     );
     // Gaps are timer overruns of the stage (no SCHED_FIFO in tests, a loaded 2-core VM): a
     // few are expected; a systematic gap (every other cycle) would be a bug.
-    assert!(seen.gaps * 4 <= total, "too many gaps: {} in {total}", seen.gaps);
+    assert!(
+        seen.gaps * 4 <= total,
+        "too many gaps: {} in {total}",
+        seen.gaps
+    );
 
     // phase 0: enabled, holding zero, stage ready
     let p0 = &states[phase_len[0] - 50..phase_len[0]];
@@ -210,10 +226,21 @@ fn stage_against_a_fake_sim() {
     // phase 1: the drives move; joint 1 is clamped to its 0.5 m/s
     let p1_end = phase_first_state[2];
     let p1 = &states[phase_first_state[1]..p1_end];
-    let moving = p1.iter().filter(|s| s.flags & JointState::HOLDING == 0).count();
-    assert!(moving * 2 > p1.len(), "following in {moving} of {} cycles", p1.len());
+    let moving = p1
+        .iter()
+        .filter(|s| s.flags & JointState::HOLDING == 0)
+        .count();
+    assert!(
+        moving * 2 > p1.len(),
+        "following in {moving} of {} cycles",
+        p1.len()
+    );
     let last_p1 = states[p1_end - 1];
-    assert!(last_p1.position[2] > 0.05, "joint 3 moved: {}", last_p1.position[2]);
+    assert!(
+        last_p1.position[2] > 0.05,
+        "joint 3 moved: {}",
+        last_p1.position[2]
+    );
     assert!(p1.iter().any(|s| s.flags & JointState::CLAMPED != 0));
     assert!((seen.max_abs_velocity_ratio - 1.0).abs() < 1e-3);
     assert!(seen.heartbeats.contains(&(StageState::Running as u32)));
@@ -222,15 +249,18 @@ fn stage_against_a_fake_sim() {
     // phase 2: holding, velocities ramped to zero, Degraded
     let tail = &states[states.len() - 100..];
     assert!(tail.iter().all(|s| s.flags & JointState::HOLDING != 0));
-    assert!(tail
-        .iter()
-        .filter(|s| s.flags & INPUTS_STALE == 0)
-        .all(|s| s.velocity[..n].iter().all(|v| *v == 0.0)));
+    assert!(
+        tail.iter()
+            .filter(|s| s.flags & INPUTS_STALE == 0)
+            .all(|s| s.velocity[..n].iter().all(|v| *v == 0.0))
+    );
     assert!(tail.last().map(|s| s.deadline_misses).unwrap_or(0) > 100);
     assert!(seen.heartbeats.contains(&(StageState::Degraded as u32)));
 
     // no files of the stage left (ours are dropped first)
-    drop((pd_out, pd_out_ev, pd_in, pd_in_ev, js_sub, hb_sub, cmd_pub, waiter, cycle_ev, node));
+    drop((
+        pd_out, pd_out_ev, pd_in, pd_in_ev, js_sub, hb_sub, cmd_pub, waiter, cycle_ev, node,
+    ));
     let left = sb.leftovers();
     assert!(left.is_empty(), "left over: {left:?}");
 }

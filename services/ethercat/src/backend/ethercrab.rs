@@ -30,8 +30,7 @@ use crate::config::{DriveConfig, EthercrabConfig};
 use crate::pdo::{ImageLayout, SdoValue, StartupWrite, preop_writes};
 use ethercrab::subdevice_group::Op;
 use ethercrab::{
-    DefaultLock, MainDevice, MainDeviceConfig, PduStorage, SubDeviceGroup, SubDeviceState,
-    Timeouts,
+    DefaultLock, MainDevice, MainDeviceConfig, PduStorage, SubDeviceGroup, SubDeviceState, Timeouts,
 };
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
@@ -207,7 +206,12 @@ impl Backend for EthercrabBackend {
         outputs: &[DriveOutputs],
         inputs: &mut [DriveInputs],
     ) -> Result<ExchangeStatus, BackendError> {
-        let n = self.layout.len().min(outputs.len()).min(inputs.len()).min(MAX_JOINTS);
+        let n = self
+            .layout
+            .len()
+            .min(outputs.len())
+            .min(inputs.len())
+            .min(MAX_JOINTS);
         for (i, sd) in self.group.iter(self.maindevice).enumerate().take(n) {
             let mut out = sd.outputs_raw_mut();
             self.layout.drive(i).encode_outputs(&outputs[i], &mut out);
