@@ -49,25 +49,81 @@ fn bench(c: &mut Criterion) {
     }
     group.finish();
 
-    // single-step distribution (includes the ~20 ns timer overhead)
-    let (mut planner, input) = setup("nullspace");
-    let mut samples = Vec::with_capacity(200_000);
-    for _ in 0..10_000 {
-        black_box(planner.step(black_box(&input)));
+    // single-step distributions (each sample includes the ~20-30 ns timer overhead); on a
+    // loaded machine the median is robust where criterion's mean is not
+    for kind in ["nullspace", "baseline"] {
+        let (mut planner, input) = setup(kind);
+        report(kind, || {
+            black_box(planner.step(black_box(&input)));
+        });
     }
-    for _ in 0..200_000 {
+    let (planner, input) = setup("nullspace");
+    parts(&planner, &input);
+    let chain = planner.chain().clone();
+    let tip = chain.tip();
+    let contact = input.contacts[0].link;
+    report("kinematics only (FK + 2 Jacobians)", || {
+        let frames = chain.forward(black_box(&input.q));
+        black_box(frames.point_jacobian(&tip, &Vector3::zeros()));
+        black_box(frames.point_jacobian(&contact, &Vector3::zeros()));
+    });
+}
+
+fn parts(planner: &Planner, input: &PlannerInput) {
+    use touchplan_planner::framework::{ContactProjection, SystemInputs, joint_velocity};
+    use touchplan_planner::rmrc::{Damping, Resolved};
+    let chain = planner.chain().clone();
+    let frames = chain.forward(&input.q);
+    let (_, jw) = frames.point_jacobian(&chain.tip(), &Vector3::zeros());
+    let (_, jp) = frames.point_jacobian(&input.contacts[0].link, &Vector3::zeros());
+    let w_inv = touchplan_planner::active_mask(9);
+    let d = Damping::default();
+    report("empty (timer overhead)", || {});
+    report("Resolved::new", || {
+        black_box(Resolved::new(black_box(&jw), &w_inv, &d).unwrap());
+    });
+    let r = Resolved::new(&jw, &w_inv, &d).unwrap();
+    let a = nalgebra::Matrix3::<f64>::identity() * 0.3 + jw * jw.transpose();
+    report("sym3 eig", || {
+        black_box(touchplan_planner::rmrc::sym3_min_eigenvalue(black_box(&a)));
+    });
+    let qt = r.apply_pinv(&Vector3::new(0.1, 0.0, 0.0));
+    let dir = Vector3::new(0.0, 0.0, 1.0);
+    report("projection", || {
+        black_box(ContactProjection::new(&r, &jw, black_box(&jp), &dir, &qt));
+    });
+    let inp = SystemInputs::default();
+    report("joint_velocity", || {
+        black_box(joint_velocity(
+            &r,
+            black_box(&Vector3::new(0.1, 0.0, 0.0)),
+            &inp,
+        ));
+    });
+    report("project", || {
+        black_box(r.project(black_box(&qt)));
+    });
+}
+
+fn report(name: &str, mut f: impl FnMut()) {
+    const N: usize = 200_000;
+    let mut samples = Vec::with_capacity(N);
+    for _ in 0..10_000 {
+        f();
+    }
+    for _ in 0..N {
         let t0 = Instant::now();
-        black_box(planner.step(black_box(&input)));
+        f();
         samples.push(t0.elapsed().as_nanos() as u64);
     }
     samples.sort_unstable();
     let pct = |p: f64| samples[((samples.len() - 1) as f64 * p) as usize];
     println!(
-        "nullspace step, 200000 single steps: median {} ns, p99 {} ns, p99.9 {} ns, max {} ns",
+        "{name}: {N} single calls: median {} ns, p99 {} ns, p99.9 {} ns, max {} ns",
         pct(0.5),
         pct(0.99),
         pct(0.999),
-        samples[samples.len() - 1]
+        samples[N - 1]
     );
 }
 

@@ -189,8 +189,9 @@ pub struct PlannerStatus {
     pub limiter_scale: f64,
     /// The factor applied to the whole command for the joint velocity limits (1 = none).
     pub velocity_scale: f64,
-    /// Smallest singular value of `J W^-1/2`.
-    pub sigma_min: f64,
+    /// Manipulability `sqrt(det(J W^-1 J^T))` of the tip (cheap; the smallest singular value
+    /// is in [`Resolved::sigma_min`]).
+    pub manipulability: f64,
     /// DLS damping `lambda^2` in effect.
     pub damping: f64,
     /// The trajectory has reached its last waypoint.
@@ -548,7 +549,7 @@ impl Planner {
                 limiter_active: false,
                 limiter_scale: 1.0,
                 velocity_scale: 0.0,
-                sigma_min: f64::NAN,
+                manipulability: f64::NAN,
                 damping: f64::NAN,
                 trajectory_done: self.trajectory.is_done(),
                 fault: Some(fault),
@@ -749,7 +750,7 @@ impl Planner {
                 limiter_active: scale < 1.0,
                 limiter_scale: scale,
                 velocity_scale,
-                sigma_min: resolved.sigma_min(),
+                manipulability: resolved.manipulability(),
                 damping: resolved.lambda_sq(),
                 trajectory_done: self.trajectory.is_done(),
                 fault: None,

@@ -50,8 +50,10 @@
 //! (`J J_w# = I`, `J N_w = 0`); below, `|J_w#| <= 1 / (2 lambda)` stays bounded at the price of a
 //! task-space error in the singular direction and a small leak `J N_w != 0` of the nullspace
 //! motion into task space. `sigma_min^2` is the smallest eigenvalue of the 3 x 3 matrix
-//! `J W^-1 J^T` (closed-form symmetric eigenvalues); the 3 x 3 inverse is a fixed-size Cholesky
-//! factorisation.
+//! `J W^-1 J^T` (closed-form symmetric eigenvalues, evaluated only when a cheap
+//! positive-definiteness test of `J W^-1 J^T - epsilon^2 I` says damping may be due); the
+//! 3 x 3 inverse is explicit on fixed-size types (adjugate of the symmetric positive definite
+//! matrix, refused when it is not positive definite).
 //!
 //! # Example
 //!
@@ -72,9 +74,9 @@
 //! assert!((j * n).norm() < 1e-12);
 //! ```
 
-use nalgebra::{Cholesky, Matrix3, Vector3};
+use nalgebra::{Matrix3, Vector3};
 
-use crate::types::{JointMatrix, JointVector, PositionJacobian, PseudoInverse};
+use crate::types::{JointMatrix, JointVector, MAX_JOINTS, PositionJacobian, PseudoInverse};
 
 /// Damped-least-squares settings for [`Resolved`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -124,11 +126,11 @@ pub enum RmrcError {
 #[derive(Clone, Copy, Debug)]
 pub struct Resolved {
     w_inv: JointVector,
-    jacobian: PositionJacobian,
     /// `J W^-1` (3 x n).
     j_winv: PositionJacobian,
     pinv: PseudoInverse,
-    sigma_min: f64,
+    /// `J W^-1 J^T` (undamped).
+    a: Matrix3<f64>,
     lambda_sq: f64,
 }
 
@@ -136,31 +138,62 @@ impl Resolved {
     /// Computes `J_w# = W^-1 J^T (J W^-1 J^T + lambda^2 I)^-1` (eq. (8)).
     ///
     /// `w_inv` is the diagonal of `W^-1`: positive for active joints, zero for inactive ones.
+    /// The smallest singular value is only computed (closed-form 3 x 3 eigenvalue) when the
+    /// cheap test "`J W^-1 J^T - epsilon^2 I` is positive definite" fails, i.e. when damping may
+    /// be needed; the 3 x 3 inverse is explicit (adjugate of the symmetric positive definite
+    /// matrix).
     pub fn new(
         jacobian: &PositionJacobian,
         w_inv: &JointVector,
         damping: &Damping,
     ) -> Result<Self, RmrcError> {
-        let mut j_winv = *jacobian;
-        for (c, mut col) in j_winv.column_iter_mut().enumerate() {
-            col *= w_inv[c];
+        // columns with W^-1 = 0 (inactive joints) contribute nothing: stop after the last active
+        let n = (0..MAX_JOINTS)
+            .rev()
+            .find(|&c| w_inv[c] != 0.0)
+            .map_or(0, |c| c + 1);
+        let mut j_winv = PositionJacobian::zeros();
+        let (mut a00, mut a01, mut a02, mut a11, mut a12, mut a22) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        for c in 0..n {
+            let w = w_inv[c];
+            let (jx, jy, jz) = (jacobian[(0, c)], jacobian[(1, c)], jacobian[(2, c)]);
+            let (x, y, z) = (jx * w, jy * w, jz * w);
+            j_winv[(0, c)] = x;
+            j_winv[(1, c)] = y;
+            j_winv[(2, c)] = z;
+            a00 += x * jx;
+            a01 += x * jy;
+            a02 += x * jz;
+            a11 += y * jy;
+            a12 += y * jz;
+            a22 += z * jz;
         }
-        let a: Matrix3<f64> = j_winv * jacobian.transpose();
-        let sigma_min = sym3_min_eigenvalue(&a).max(0.0).sqrt();
-        let lambda_sq = damping.lambda_sq(sigma_min);
+        let a = Matrix3::new(a00, a01, a02, a01, a11, a12, a02, a12, a22);
+        let eps2 = damping.threshold * damping.threshold;
+        let lambda_sq = if damping.threshold > 0.0
+            && !is_positive_definite(&(a - Matrix3::from_diagonal_element(eps2)))
+        {
+            damping.lambda_sq(sym3_min_eigenvalue(&a).max(0.0).sqrt())
+        } else {
+            0.0
+        };
         let damped = a + Matrix3::from_diagonal_element(lambda_sq);
-        let chol = Cholesky::new(damped).ok_or(RmrcError::Singular { sigma_min })?;
-        let a_inv = chol.inverse();
-        let pinv: PseudoInverse = j_winv.transpose() * a_inv;
-        if !pinv.iter().all(|x| x.is_finite()) {
-            return Err(RmrcError::Singular { sigma_min });
+        let a_inv = spd3_inverse(&damped).ok_or(RmrcError::Singular {
+            sigma_min: sym3_min_eigenvalue(&a).max(0.0).sqrt(),
+        })?;
+        let mut pinv = PseudoInverse::zeros();
+        for c in 0..n {
+            let (x, y, z) = (j_winv[(0, c)], j_winv[(1, c)], j_winv[(2, c)]);
+            for k in 0..3 {
+                pinv[(c, k)] = x * a_inv[(0, k)] + y * a_inv[(1, k)] + z * a_inv[(2, k)];
+            }
         }
+        // a non-finite J makes `a` non-finite, which spd3_inverse refuses: pinv is finite here
         Ok(Self {
             w_inv: *w_inv,
-            jacobian: *jacobian,
             j_winv,
             pinv,
-            sigma_min,
+            a,
             lambda_sq,
         })
     }
@@ -168,11 +201,6 @@ impl Resolved {
     /// The weighted (damped) pseudoinverse `J_w#`.
     pub fn pinv(&self) -> &PseudoInverse {
         &self.pinv
-    }
-
-    /// The Jacobian this solution was formed for.
-    pub fn jacobian(&self) -> &PositionJacobian {
-        &self.jacobian
     }
 
     /// The diagonal of `W^-1`.
@@ -198,22 +226,53 @@ impl Resolved {
         JointMatrix::from_diagonal(&self.w_inv) - self.pinv * self.j_winv
     }
 
-    /// The paper's literal `W^-1 (I - J_w# J)` (for the documentation test that shows why it is
-    /// not used: it does not annihilate `J` for `W != I`).
-    pub fn nullspace_literal(&self) -> JointMatrix {
-        let inner = JointMatrix::identity() - self.pinv * self.jacobian;
+    /// The paper's literal `W^-1 (I - J_w# J)` for the Jacobian `jacobian` this solution was
+    /// formed for (for the test that shows why it is not used: it does not annihilate `J` for
+    /// `W != I`).
+    pub fn nullspace_literal(&self, jacobian: &PositionJacobian) -> JointMatrix {
+        let inner = JointMatrix::identity() - self.pinv * jacobian;
         JointMatrix::from_diagonal(&self.w_inv) * inner
     }
 
-    /// The smallest singular value of `J W^-1/2`.
+    /// The smallest singular value of `J W^-1/2` (computed on demand).
     pub fn sigma_min(&self) -> f64 {
-        self.sigma_min
+        sym3_min_eigenvalue(&self.a).max(0.0).sqrt()
+    }
+
+    /// The manipulability `sqrt(det(J W^-1 J^T))` (cheap).
+    pub fn manipulability(&self) -> f64 {
+        self.a.determinant().max(0.0).sqrt()
     }
 
     /// The damping `lambda^2` in effect (0 away from singularities).
     pub fn lambda_sq(&self) -> f64 {
         self.lambda_sq
     }
+}
+
+/// Sylvester's criterion for a symmetric 3 x 3 matrix.
+fn is_positive_definite(a: &Matrix3<f64>) -> bool {
+    let m2 = a[(0, 0)] * a[(1, 1)] - a[(0, 1)] * a[(0, 1)];
+    a[(0, 0)] > 0.0 && m2 > 0.0 && a.determinant() > 0.0
+}
+
+/// Inverse of a symmetric positive definite 3 x 3 matrix by its adjugate; `None` if it is not
+/// positive definite (or not finite).
+fn spd3_inverse(a: &Matrix3<f64>) -> Option<Matrix3<f64>> {
+    let (a00, a01, a02) = (a[(0, 0)], a[(0, 1)], a[(0, 2)]);
+    let (a11, a12, a22) = (a[(1, 1)], a[(1, 2)], a[(2, 2)]);
+    let c00 = a11 * a22 - a12 * a12;
+    let c01 = a02 * a12 - a01 * a22;
+    let c02 = a01 * a12 - a02 * a11;
+    let c11 = a00 * a22 - a02 * a02;
+    let c12 = a01 * a02 - a00 * a12;
+    let c22 = a00 * a11 - a01 * a01;
+    let det = a00 * c00 + a01 * c01 + a02 * c02;
+    if !(det > 0.0 && det.is_finite() && a00 > 0.0 && c22 > 0.0) {
+        return None;
+    }
+    let s = 1.0 / det;
+    Some(Matrix3::new(c00, c01, c02, c01, c11, c12, c02, c12, c22) * s)
 }
 
 /// The drift-compensated task velocity `w_dot_d,eff = w_dot_d + beta (w_d - w)` of eq. (8).
@@ -290,7 +349,7 @@ mod tests {
             // project() agrees with the explicit matrix
             assert!((r.project(&g) - n * g).norm() < 1e-12);
             // the paper's literal factor order leaks into task space for W != I
-            assert!((j * r.nullspace_literal()).norm() > 1e-6);
+            assert!((j * r.nullspace_literal(&j)).norm() > 1e-6);
         }
     }
 
@@ -300,7 +359,7 @@ mod tests {
         let j = random_jacobian(&mut rng, DOF);
         let w_inv = crate::types::active_mask(DOF);
         let r = Resolved::new(&j, &w_inv, &Damping::default()).expect("regular");
-        assert!((r.nullspace() - r.nullspace_literal()).norm() < 1e-12);
+        assert!((r.nullspace() - r.nullspace_literal(&j)).norm() < 1e-12);
     }
 
     #[test]
