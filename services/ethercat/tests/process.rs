@@ -210,10 +210,27 @@ fn stage_against_a_fake_sim() {
     );
     // Gaps are timer overruns of the stage (no SCHED_FIFO in tests, a loaded 2-core VM): a
     // few are expected; a systematic gap (every other cycle) would be a bug.
+    // On this VM under a load of ~13 we saw 9-22% of the ticks overrun; assert the gaps are
+    // not systematic: at most half, and long gap-free runs exist.
     assert!(
-        seen.gaps * 4 <= total,
+        seen.gaps * 2 <= total,
         "too many gaps: {} in {total}",
         seen.gaps
+    );
+    let mut run = 0usize;
+    let mut longest = 0usize;
+    for w in seen.states.windows(2) {
+        run = if w[1].header.cycle == w[0].header.cycle + 1 {
+            run + 1
+        } else {
+            0
+        };
+        longest = longest.max(run);
+    }
+    eprintln!("longest gap-free run: {longest} cycles");
+    assert!(
+        longest >= 50,
+        "no run of 50 gap-free cycles (longest {longest})"
     );
 
     // phase 0: enabled, holding zero, stage ready
