@@ -176,10 +176,12 @@ impl WrenchEstimator {
         orientation: &Rotation3<f64>,
         counter: u8,
     ) -> Result<Wrench, WrenchError> {
-        if !orientation.matrix().iter().all(|x| x.is_finite()) {
+        // A sum is finite only if every term is (NaN and inf propagate): one branch each.
+        if !orientation.matrix().sum().is_finite() {
             return Err(WrenchError::NonFiniteOrientation);
         }
-        if let Some(i) = forces.iter().position(|f| !f.is_finite()) {
+        if !forces.iter().sum::<f64>().is_finite() {
+            let i = forces.iter().position(|f| !f.is_finite()).unwrap_or(0);
             return Err(WrenchError::NonFiniteForce(i));
         }
         let m = &self.module;
@@ -197,7 +199,11 @@ impl WrenchEstimator {
         let s = SensorVector::from(*forces) - self.tare;
 
         // Compression-space wrench A s = [sum s_i n_i; sum s_i r_i x n_i] = -[F_res; tau_res].
-        let a_s: SVector<f64, 6> = m.wrench_map() * s;
+        let a = m.wrench_map();
+        let mut a_s = SVector::<f64, 6>::zeros();
+        for i in 0..SENSORS {
+            a_s += a.column(i) * s[i];
+        }
         // eq. (1): F_res = sum F_S,i with F_S,i = -s_i n_i (sensor i on the cover).
         let resultant_force = -a_s.fixed_rows::<3>(0).into_owned();
         // eq. (2): tau_res = sum r_i x F_S,i.
