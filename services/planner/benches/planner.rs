@@ -69,9 +69,10 @@ fn bench(c: &mut Criterion) {
     });
 }
 
+/// Where the time of a step goes: the building blocks on their own.
 fn parts(planner: &Planner, input: &PlannerInput) {
     use touchplan_planner::framework::{ContactProjection, SystemInputs, joint_velocity};
-    use touchplan_planner::rmrc::{Damping, Resolved};
+    use touchplan_planner::rmrc::{Damping, Resolved, sym3_min_eigenvalue};
     let chain = planner.chain().clone();
     let frames = chain.forward(&input.q);
     let (_, jw) = frames.point_jacobian(&chain.tip(), &Vector3::zeros());
@@ -79,28 +80,28 @@ fn parts(planner: &Planner, input: &PlannerInput) {
     let w_inv = touchplan_planner::active_mask(9);
     let d = Damping::default();
     report("empty (timer overhead)", || {});
-    report("Resolved::new", || {
-        black_box(Resolved::new(black_box(&jw), &w_inv, &d).unwrap());
+    report("Resolved::new (eq. 8)", || {
+        black_box(Resolved::new(black_box(&jw), &w_inv, &d).expect("regular"));
     });
-    let r = Resolved::new(&jw, &w_inv, &d).unwrap();
-    let a = nalgebra::Matrix3::<f64>::identity() * 0.3 + jw * jw.transpose();
-    report("sym3 eig", || {
-        black_box(touchplan_planner::rmrc::sym3_min_eigenvalue(black_box(&a)));
+    let r = Resolved::new(&jw, &w_inv, &d).expect("regular");
+    let a = jw * jw.transpose();
+    report("sym3_min_eigenvalue (only near singularities)", || {
+        black_box(sym3_min_eigenvalue(black_box(&a)));
     });
     let qt = r.apply_pinv(&Vector3::new(0.1, 0.0, 0.0));
     let dir = Vector3::new(0.0, 0.0, 1.0);
-    report("projection", || {
+    report("ContactProjection::new (eqs. 24-27)", || {
         black_box(ContactProjection::new(&r, &jw, black_box(&jp), &dir, &qt));
     });
     let inp = SystemInputs::default();
-    report("joint_velocity", || {
+    report("joint_velocity (eq. 15)", || {
         black_box(joint_velocity(
             &r,
             black_box(&Vector3::new(0.1, 0.0, 0.0)),
             &inp,
         ));
     });
-    report("project", || {
+    report("N_w g", || {
         black_box(r.project(black_box(&qt)));
     });
 }

@@ -9,7 +9,7 @@
 //!
 //! * `MidRange` (Liegeois 1977): `l = sum ((q_i - m_i) / (u_i - l_i))^2`, the normalised distance
 //!   to mid-range `m_i`. Smooth everywhere, a gentle pull to the middle.
-//! * `Barrier` (Zghal et al. 1990, the kind of cost [28] uses, growing near the limits):
+//! * `Barrier` (Zghal et al. 1990, the kind of cost ref. \[28\] of the paper uses, growing near the limits):
 //!   `l = sum ( (u_i - l_i)^2 / (4 (u_i - q_i)(q_i - l_i)) - 1 )`, zero at mid-range and infinite
 //!   at a limit. Beyond `1e-3` of the range from a limit (or outside the range) the gradient is
 //!   held at its value there, so it stays finite and points back inside.
