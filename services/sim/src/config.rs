@@ -55,11 +55,14 @@ pub enum ConfigError {
         /// The URDF file.
         file: PathBuf,
         /// The loader's error.
-        source: touchplan_kinematics::ModelError,
+        source: Box<touchplan_kinematics::ModelError>,
     },
+    /// The drive table did not load.
+    #[error("drive table: {0}")]
+    Drives(Box<touchplan_ethercat::config::ConfigError>),
     /// The tactile module did not load.
     #[error("tactile module: {0}")]
-    Tactile(#[from] touchplan_tactile::ConfigError),
+    Tactile(Box<touchplan_tactile::ConfigError>),
 }
 
 fn invalid(file: &Path, key: impl Into<String>, reason: impl Into<String>) -> ConfigError {
@@ -301,9 +304,9 @@ pub struct SceneConfig {
     pub cover: CoverShape,
 }
 
-/// One drive of the shared drive table (`config/ethercat/drives.toml`, `[[drive]]`), the
-/// keys the simulator needs.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+/// One drive of the shared drive table (`config/ethercat/drives.toml`, read with
+/// `touchplan_ethercat::config::load_drives`, so both sides agree): the keys the simulator uses.
+#[derive(Debug, Clone, PartialEq)]
 pub struct DriveEntry {
     /// URDF joint name.
     pub joint: String,
@@ -312,74 +315,28 @@ pub struct DriveEntry {
     /// Counts per m or rad.
     pub counts_per_unit: f64,
     /// +1 or -1.
-    #[serde(default = "one")]
     pub sign: i8,
     /// Joint position at zero counts.
-    #[serde(default)]
     pub offset: f64,
     /// Process data watchdog (ms).
-    #[serde(default = "default_wd")]
     pub sm_watchdog_ms: f64,
 }
 
-fn one() -> i8 {
-    1
-}
-fn default_wd() -> f64 {
-    100.0
-}
-
-#[derive(Deserialize)]
-struct DriveTable {
-    drive: Vec<DriveEntry>,
-}
-
-/// Reads the drive table, sorted by bus position (which must be 0..n without gaps).
+/// Reads the drive table with the ethercat stage's loader (validated, in bus order).
 pub fn load_drive_table(path: &Path) -> Result<Vec<DriveEntry>, ConfigError> {
-    let text = read(path)?;
-    let mut table: DriveTable = parse(path, &text)?;
-    table.drive.sort_by_key(|d| d.bus_position);
-    if table.drive.is_empty() || table.drive.len() > touchplan_ipc::MAX_JOINTS {
-        return Err(invalid(
-            path,
-            "drive",
-            format!("1..={} drives expected", touchplan_ipc::MAX_JOINTS),
-        ));
-    }
-    for (i, d) in table.drive.iter().enumerate() {
-        if usize::from(d.bus_position) != i {
-            return Err(invalid(
-                path,
-                format!("drive[{i}].bus_position"),
-                "bus positions must be 0..n without gaps or repeats",
-            ));
-        }
-        if !(d.counts_per_unit.is_finite() && d.counts_per_unit > 0.0) {
-            return Err(invalid(
-                path,
-                format!("drive[{i}].counts_per_unit"),
-                "must be finite and > 0",
-            ));
-        }
-        if d.sign != 1 && d.sign != -1 {
-            return Err(invalid(path, format!("drive[{i}].sign"), "must be 1 or -1"));
-        }
-        if !d.offset.is_finite() {
-            return Err(invalid(
-                path,
-                format!("drive[{i}].offset"),
-                "must be finite",
-            ));
-        }
-        if !(d.sm_watchdog_ms.is_finite() && d.sm_watchdog_ms >= 0.0) {
-            return Err(invalid(
-                path,
-                format!("drive[{i}].sm_watchdog_ms"),
-                "must be finite and >= 0",
-            ));
-        }
-    }
-    Ok(table.drive)
+    let drives = touchplan_ethercat::config::load_drives(path)
+        .map_err(|e| ConfigError::Drives(Box::new(e)))?;
+    Ok(drives
+        .into_iter()
+        .map(|d| DriveEntry {
+            joint: d.joint,
+            bus_position: d.bus_position,
+            counts_per_unit: d.counts_per_unit,
+            sign: d.sign,
+            offset: d.offset,
+            sm_watchdog_ms: d.sm_watchdog_ms,
+        })
+        .collect())
 }
 
 /// The file `config/sim/*.toml` as written.
@@ -521,7 +478,7 @@ impl SimConfig {
             touchplan_kinematics::Chain::from_urdf_file(&urdf, &file.base_link, &file.tip_link)
                 .map_err(|source| ConfigError::Robot {
                     file: urdf.clone(),
-                    source,
+                    source: Box::new(source),
                 })?;
         let drives_path = at(&file.drives);
         let drives = load_drive_table(&drives_path)?;
@@ -571,7 +528,8 @@ impl SimConfig {
             }
         }
 
-        let module = touchplan_tactile::Module::load(&at(&file.tactile_module))?;
+        let module = touchplan_tactile::Module::load(&at(&file.tactile_module))
+            .map_err(|e| ConfigError::Tactile(Box::new(e)))?;
 
         let scene_path = at(&file.scene);
         let scene: SceneConfig = parse(&scene_path, &read(&scene_path)?)?;

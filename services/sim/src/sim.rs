@@ -224,8 +224,8 @@ impl Sim {
             can_stats: CanStats::default(),
             chain,
         };
-        for i in 0..count {
-            sim.q[joint_of[i]] = sim.drives[i].position();
+        for (d, &j) in sim.drives[..count].iter().zip(&joint_of) {
+            sim.q[j] = d.position();
         }
         sim.update_scene();
         Ok(sim)
@@ -397,7 +397,7 @@ impl Sim {
         self.update_scene();
 
         let mut burst = CanBurst::default();
-        if self.tactile_enabled && self.exchanges % self.tactile_period == 0 {
+        if self.tactile_enabled && self.exchanges.is_multiple_of(self.tactile_period) {
             self.tactile(out, &mut burst);
         }
         self.exchanges += 1;

@@ -313,3 +313,26 @@ fn drive_fault_via_sim_control() {
     let (a, _) = sim.step(&request(cycle, n, cw::FAULT_RESET, mode::CSV), cycle * MS);
     assert_eq!(a.drives[3].statusword & STATE_MASK, 0x0040);
 }
+
+#[test]
+fn encoder_agrees_with_the_ethercat_scaling() {
+    let sim = Sim::new(&always_on(), 0).expect("sim");
+    let drives = touchplan_ethercat::config::load_drives(
+        std::path::Path::new(ROOT).join("config/ethercat/drives.toml"),
+    )
+    .expect("drive table");
+    assert_eq!(drives.len(), sim.drive_count());
+    for (i, cfg) in drives.iter().enumerate() {
+        let scaling = cfg.scaling();
+        let p = *sim.drive(i).expect("drive").params();
+        for q in [-1.234_567f64, -0.1, 0.0, 0.000_37, 0.5, 0.987_654_3] {
+            let q = q.clamp(p.lower, p.upper);
+            let d = Drive::new(p, q, 1e-3);
+            assert_eq!(
+                d.inputs(true).position_actual,
+                scaling.position_to_counts(q),
+                "drive {i} q={q}"
+            );
+        }
+    }
+}
