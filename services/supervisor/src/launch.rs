@@ -158,7 +158,7 @@ mod tests {
 
     #[test]
     fn the_shipped_launch_files_load() {
-        for f in ["sim.toml"] {
+        for f in ["sim.toml", "target.toml"] {
             let p = Path::new(env!("CARGO_MANIFEST_DIR"))
                 .join("../../config/launch")
                 .join(f);
