@@ -10,7 +10,8 @@
 //! - [`Stage`]: the helper every process uses (node, heartbeat, zero-allocation wait, clean end
 //!   on SIGTERM/SIGINT);
 //! - [`PeriodicTimer`]: the absolute-time 1 kHz clock;
-//! - [`cli`]: the common command-line flags and logging; [`rt`]: real-time settings.
+//! - [`cli`]: the common command-line flags and logging; [`rt`]: real-time settings;
+//! - [`alloc`]: the stage allocator; [`testing`]: sandboxes for tests that launch processes.
 //!
 //! This crate depends on nothing of the project. iceoryx2 is pinned to exactly 0.10.0 (its
 //! resource names embed its version: every side must use the same).
@@ -25,6 +26,7 @@ pub mod rt;
 pub mod services;
 pub mod signals;
 pub mod stage;
+pub mod testing;
 pub mod time;
 pub mod types;
 pub mod waiter;

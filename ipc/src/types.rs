@@ -201,6 +201,9 @@ impl JointState {
     pub const CLAMPED: u32 = 8;
     /// A drive reports a fault.
     pub const FAULT: u32 = 16;
+    /// The bus exchange of this cycle failed (no answer, bad working counter): the positions and
+    /// velocities are the last good inputs.
+    pub const INPUTS_STALE: u32 = 1 << 8;
 }
 
 contract! {

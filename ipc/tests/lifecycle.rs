@@ -1,9 +1,8 @@
 //! A stage sent SIGTERM exits 0 at once and leaves none of its files behind; a SIGTERM during
 //! start-up (before the first wait) ends it cleanly too.
 
-mod common;
-use common::{Guard, Sandbox, until};
 use std::time::Duration;
+use touchplan_ipc::testing::{Guard, Sandbox, until};
 use touchplan_ipc::*;
 
 fn wait_running(node: &IoxNode, sb: &Sandbox) {

@@ -3,9 +3,8 @@
 //! [`touchplan_ipc::alloc::CyclicAlloc`], the allocator every stage binary uses; the test
 //! reports how many such loans it served.)
 
-mod common;
-use common::Sandbox;
 use touchplan_ipc::alloc::CyclicAlloc;
+use touchplan_ipc::testing::Sandbox;
 use touchplan_ipc::*;
 
 #[global_allocator]

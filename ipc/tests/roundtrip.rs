@@ -1,9 +1,8 @@
 //! Every sample type crosses iceoryx2 to a second process (`touchplan-ipc-echo`) and back with
 //! every byte intact; a second writer on a single-writer service is refused.
 
-mod common;
-use common::{Guard, Sandbox, until};
 use std::time::Duration;
+use touchplan_ipc::testing::{Guard, Sandbox, until};
 use touchplan_ipc::*;
 
 fn bytes_of<T: Contract>(v: &T) -> &[u8] {

@@ -12,11 +12,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::OnceLock;
-use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
-use touchplan_ipc::{IoxSettings, Namespace};
-
-static COUNTER: AtomicU32 = AtomicU32::new(0);
 
 /// The repository root.
 pub fn repo_root() -> PathBuf {
@@ -83,43 +79,36 @@ pub fn bin(name: &str) -> PathBuf {
     path
 }
 
-/// A test's own namespace, iceoryx2 root and file prefix.
+/// A [`touchplan_ipc::testing::Sandbox`] (own namespace, iceoryx2 root and prefix) that also
+/// owns the processes it spawned: they get SIGTERM, then SIGKILL, when it is dropped.
 pub struct Sandbox {
-    /// iceoryx2 root and prefix.
-    pub settings: IoxSettings,
-    /// The namespace of every service.
-    pub namespace: Namespace,
-    /// The sandbox directory (removed on drop).
-    pub dir: PathBuf,
+    base: touchplan_ipc::testing::Sandbox,
     children: Vec<(String, Child)>,
+}
+
+impl std::ops::Deref for Sandbox {
+    type Target = touchplan_ipc::testing::Sandbox;
+    fn deref(&self) -> &Self::Target {
+        &self.base
+    }
 }
 
 impl Sandbox {
     /// A fresh sandbox; `tag` names it in paths.
     pub fn new(tag: &str) -> Self {
-        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-        let id = format!("{}x{n}", std::process::id());
-        let dir = std::env::temp_dir().join(format!("tp-e2e-{tag}-{id}"));
-        std::fs::create_dir_all(&dir).expect("sandbox dir");
+        let base = touchplan_ipc::testing::Sandbox::new(tag);
+        std::fs::create_dir_all(&base.dir).expect("sandbox dir");
         Self {
-            settings: IoxSettings {
-                root: dir.join("iox2"),
-                prefix: format!("tpe{id}_"),
-            },
-            namespace: Namespace::new(&format!("e{id}")).expect("namespace"),
-            dir,
+            base,
             children: Vec::new(),
         }
     }
 
-    /// A command for a workspace binary with this sandbox's environment, run from the
-    /// repository root (configuration paths are relative to it).
+    /// A command for a workspace binary (built if needed) with this sandbox's environment, run
+    /// from the repository root (configuration paths are relative to it).
     pub fn command(&self, binary: &str) -> Command {
-        let mut c = Command::new(bin(binary));
+        let mut c = self.base.command(&bin(binary).to_string_lossy());
         c.current_dir(repo_root())
-            .env("TOUCHPLAN_IOX2_ROOT", &self.settings.root)
-            .env("TOUCHPLAN_IOX2_PREFIX", &self.settings.prefix)
-            .env("TOUCHPLAN_NAMESPACE", self.namespace.as_str())
             .env(
                 "TOUCHPLAN_LOG",
                 std::env::var("TOUCHPLAN_TEST_LOG").unwrap_or("warn".into()),
@@ -168,15 +157,6 @@ impl Sandbox {
     pub fn node(&self, name: &str) -> touchplan_ipc::IoxNode {
         touchplan_ipc::create_node(name, &self.settings).expect("test node")
     }
-
-    /// Files of the sandbox's domain still present, except iceoryx2's per-domain node counter
-    /// (`*.global_mgmt`, created once per domain and never removed by iceoryx2 by design).
-    pub fn leftovers(&self) -> Vec<PathBuf> {
-        let mut v = self.settings.root_files();
-        v.extend(self.settings.shm_files());
-        v.retain(|p| !p.to_string_lossy().ends_with(".global_mgmt"));
-        v
-    }
 }
 
 impl Drop for Sandbox {
@@ -196,21 +176,8 @@ impl Drop for Sandbox {
             let _ = c.kill();
             let _ = c.wait();
         }
-        for f in self.settings.shm_files() {
-            let _ = std::fs::remove_file(f);
-        }
-        let _ = std::fs::remove_dir_all(&self.dir);
+        // The base sandbox removes the files when it drops, after the children are gone.
     }
 }
 
-/// Polls `f` until it returns `Some`, at most `timeout`.
-pub fn until<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
-    let t0 = Instant::now();
-    while t0.elapsed() < timeout {
-        if let Some(v) = f() {
-            return Some(v);
-        }
-        std::thread::sleep(Duration::from_millis(1));
-    }
-    None
-}
+pub use touchplan_ipc::testing::until;

@@ -38,10 +38,9 @@ use crate::config::{EthercatConfig, JointLimits, OperatingMode};
 use crate::scaling::Scaling;
 use touchplan_ipc::{DriveInputs, DriveOutputs, JointCommand, JointState, MAX_JOINTS, StageState};
 
-/// `JointState::flags` bit of this stage (outside the ipc-defined bits): the exchange of this
-/// cycle failed (bad working counter or no answer); positions and velocities are the last
-/// good ones.
-pub const INPUTS_STALE: u32 = 1 << 8;
+/// `JointState::flags`: the exchange of this cycle failed (bad working counter or no answer);
+/// positions and velocities are the last good ones (the contract's bit, re-exported).
+pub const INPUTS_STALE: u32 = touchplan_ipc::JointState::INPUTS_STALE;
 
 /// What the bus exchange reported.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

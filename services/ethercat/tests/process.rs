@@ -8,14 +8,12 @@
 //! velocity limits); after the commands stop the velocities ramp to zero (HOLDING, Degraded);
 //! SIGTERM ends the stage with exit code 0 and no files left.
 
-mod common;
-
-use common::{Guard, Sandbox};
 use std::path::Path;
 use std::time::{Duration, Instant};
 use touchplan_ethercat::config::{EthercatConfig, JointLimits};
 use touchplan_ethercat::cycle::INPUTS_STALE;
 use touchplan_ethercat::scaling::Scaling;
+use touchplan_ipc::testing::{Guard, Sandbox};
 use touchplan_ipc::{
     DriveInputs, Heartbeat, JointCommand, JointState, ProcessDataIn, StageState, Waiter, Wake,
     create_node, topics,

@@ -66,8 +66,14 @@ struct Runner {
 }
 
 impl Runner {
-    /// One step for the joint state of cycle k, with its contact force if it came.
+    /// One step for the joint state of cycle k, with its contact force if it came. A joint
+    /// state without fresh bus inputs (INPUTS_STALE: no drive has answered yet, or this cycle's
+    /// exchange failed) is not a measurement: no step, no command (the ethercat stage counts the
+    /// miss and holds), and the planner never starts from it.
     fn step(&mut self, js: &JointState, contacts: Option<&ContactForce>) -> anyhow::Result<()> {
+        if js.flags & JointState::INPUTS_STALE != 0 {
+            return Ok(());
+        }
         let t0 = monotonic_ns();
         let (q, q_dot) = joints(js);
         let k = js.header.cycle;

@@ -1,12 +1,10 @@
 //! The `touchplan-sim` binary answers every exchange, sends CAN frames, exits cleanly on SIGTERM.
 
 mod common;
-#[path = "common/sandbox.rs"]
-mod sandbox;
 
 use common::{MS, ROOT, request};
-use sandbox::{Guard, Sandbox, until};
 use std::time::Duration;
+use touchplan_ipc::testing::{Guard, Sandbox, until};
 use touchplan_ipc::{ProcessDataIn, create_node, topics};
 use touchplan_sim::drive::{cw, mode};
 

@@ -1,12 +1,19 @@
-//! Test support: a private iceoryx2 root and prefix per test, and child processes that are
-//! killed when the test ends, however it ends.
-#![allow(dead_code)]
+//! Support for tests that launch processes: a private namespace, iceoryx2 root and file prefix
+//! per test (so tests run in parallel without seeing each other), child processes that are
+//! killed when the test ends however it ends, and a polling helper.
+//!
+//! ```no_run
+//! use touchplan_ipc::testing::{Guard, Sandbox};
+//! let sb = Sandbox::new("mytest");
+//! let child = Guard::spawn(sb.command("/path/to/stage")); // killed when `child` drops
+//! assert!(sb.leftovers().is_empty() || true);
+//! ```
 
+use crate::{IoxSettings, Namespace};
 use std::path::PathBuf;
 use std::process::{Child, Command};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
-use touchplan_ipc::{IoxSettings, Namespace};
 
 static COUNTER: AtomicU32 = AtomicU32::new(0);
 
@@ -18,6 +25,7 @@ pub struct Sandbox {
 }
 
 impl Sandbox {
+    /// A fresh sandbox; `tag` names it in paths. Panics if it cannot be set up (test support).
     pub fn new(tag: &str) -> Self {
         let n = COUNTER.fetch_add(1, Ordering::Relaxed);
         let id = format!("{}x{}", std::process::id(), n);
@@ -33,7 +41,7 @@ impl Sandbox {
         }
     }
 
-    /// A command with this sandbox's environment.
+    /// A command for `program` with this sandbox's environment (root, prefix, namespace).
     pub fn command(&self, program: &str) -> Command {
         let mut c = Command::new(program);
         c.env("TOUCHPLAN_IOX2_ROOT", &self.settings.root)
@@ -67,9 +75,11 @@ impl Drop for Sandbox {
 pub struct Guard(pub Option<Child>);
 
 impl Guard {
+    /// Spawns `cmd` (panics if it cannot start).
     pub fn spawn(mut cmd: Command) -> Self {
         Self(Some(cmd.spawn().expect("spawn")))
     }
+    /// The child's pid (-1 once it was reaped).
     pub fn pid(&self) -> i32 {
         self.0.as_ref().map(|c| c.id() as i32).unwrap_or(-1)
     }
