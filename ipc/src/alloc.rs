@@ -34,6 +34,11 @@ thread_local! {
     static CACHE: Cell<[*mut u8; CACHE_LEN]> = const { Cell::new([std::ptr::null_mut(); CACHE_LEN]) };
     static CACHED: Cell<usize> = const { Cell::new(0) };
     static THREAD_SYSTEM_ALLOCS: Cell<u64> = const { Cell::new(0) };
+    static THREAD_ALLOCS: Cell<u64> = const { Cell::new(0) };
+}
+
+fn count_request() {
+    THREAD_ALLOCS.set(THREAD_ALLOCS.get() + 1);
 }
 
 fn count_system() {
@@ -66,6 +71,13 @@ impl CyclicAlloc {
         THREAD_SYSTEM_ALLOCS.get()
     }
 
+    /// Every allocation request (alloc and realloc) from the calling thread, recycled or not:
+    /// what a library's no-allocation test counts (a library allocates nothing at all, not even
+    /// a block this allocator would recycle).
+    pub fn thread_allocations() -> u64 {
+        THREAD_ALLOCS.get()
+    }
+
     /// Small allocations served from the free list since start.
     pub fn recycled_allocations() -> u64 {
         RECYCLED.load(Ordering::Relaxed)
@@ -76,6 +88,7 @@ impl CyclicAlloc {
 // `small_layout()`, whichever thread frees them; every other request is forwarded unchanged.
 unsafe impl GlobalAlloc for CyclicAlloc {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        count_request();
         if is_small(&layout) {
             let n = CACHED.get();
             if n > 0 {
@@ -129,6 +142,7 @@ unsafe impl GlobalAlloc for CyclicAlloc {
                 return new;
             }
         }
+        count_request();
         count_system();
         // SAFETY: forwarded with the caller's guarantees.
         unsafe { System.realloc(ptr, layout, new_size) }

@@ -74,3 +74,12 @@ fn the_cyclic_path_allocates_nothing() {
     // their loans were recycled, which shows the counter sees the cycle's allocations at all.
     assert!(rec >= 20_000, "only {rec} loans seen");
 }
+
+#[test]
+fn the_strict_counter_sees_every_request_of_this_thread() {
+    let before = CyclicAlloc::thread_allocations();
+    let v: Vec<u8> = Vec::with_capacity(16); // small: recycled, but still a request
+    let w: Vec<u8> = Vec::with_capacity(4096); // large: reaches the system allocator
+    assert_eq!(CyclicAlloc::thread_allocations() - before, 2);
+    drop((v, w));
+}
