@@ -56,12 +56,53 @@ pub struct StageSpec {
     /// Seconds to wait for the stage to report Ready.
     #[serde(default = "default_start_timeout")]
     pub start_timeout_s: f64,
-    /// Restarts allowed before giving up (and cutting power).
+    /// When the stage is restarted: `permanent` (always), `transient` (only after a failure:
+    /// non-zero exit, a signal, a silent heartbeat, a reported Fault), `temporary` (never).
+    #[serde(default)]
+    pub restart: RestartPolicy,
+    /// Restart intensity: at most `max_restarts` restarts within `restart_window_s`; one more
+    /// failure gives up on the stage and cuts power.
     #[serde(default = "default_max_restarts")]
     pub max_restarts: u32,
+    /// The window of the restart intensity (s).
+    #[serde(default = "default_restart_window")]
+    pub restart_window_s: f64,
+    /// Delay before the first restart (ms); doubled for each further restart in the window.
+    #[serde(default = "default_backoff_ms")]
+    pub backoff_ms: u64,
+    /// A running stage whose heartbeat is silent this long (ms) is killed and restarted.
+    #[serde(default = "default_heartbeat_timeout_ms")]
+    pub heartbeat_timeout_ms: u64,
     /// Whether a failure of this stage cuts power at once.
     #[serde(default)]
     pub critical: bool,
+    /// Real-time settings applied to the stage's process before it starts (SCHED_FIFO priority,
+    /// CPU affinity; `mlockall` does not survive `exec` and is the stage's own setting).
+    #[serde(default)]
+    pub rt: touchplan_ipc::rt::RtSettings,
+}
+
+/// When a stage is restarted (Erlang/OTP's terms).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RestartPolicy {
+    /// Always restarted, whatever ended it.
+    #[default]
+    Permanent,
+    /// Restarted only after a failure.
+    Transient,
+    /// Never restarted.
+    Temporary,
+}
+
+fn default_restart_window() -> f64 {
+    10.0
+}
+fn default_backoff_ms() -> u64 {
+    10
+}
+fn default_heartbeat_timeout_ms() -> u64 {
+    200
 }
 
 fn default_start_timeout() -> f64 {
@@ -140,6 +181,21 @@ impl Launch {
             }
             if !(s.start_timeout_s.is_finite() && s.start_timeout_s > 0.0) {
                 return Err(bad(format!("stage[{i}].start_timeout_s"), "must be > 0"));
+            }
+            if !(s.restart_window_s.is_finite() && s.restart_window_s > 0.0) {
+                return Err(bad(format!("stage[{i}].restart_window_s"), "must be > 0"));
+            }
+            if s.heartbeat_timeout_ms < 20 {
+                return Err(bad(
+                    format!("stage[{i}].heartbeat_timeout_ms"),
+                    "must be at least 20 (stages beat every 5 ms)",
+                ));
+            }
+            if s.rt.fifo_priority.is_some_and(|p| !(1..=99).contains(&p)) {
+                return Err(bad(
+                    format!("stage[{i}].rt.fifo_priority"),
+                    "must be 1..=99",
+                ));
             }
         }
         if launch.power.refresh_ms == 0 || launch.power.timeout_ms <= launch.power.refresh_ms {

@@ -8,3 +8,4 @@
 //! reverse order (SIGTERM, then SIGKILL after a timeout).
 
 pub mod launch;
+pub mod policy;
