@@ -31,7 +31,7 @@ fn a_stopped_stage_is_killed_and_restarted() {
     let node = sb.node("test");
     let hb = beats(&node, &sb.namespace);
     let mut last: HashMap<String, Heartbeat> = HashMap::new();
-    let mut drain = |last: &mut HashMap<String, Heartbeat>| {
+    let drain = |last: &mut HashMap<String, Heartbeat>| {
         hb.for_each(|b| {
             last.insert(b.stage_name().to_string(), *b);
         })
@@ -83,7 +83,7 @@ fn a_stopped_stage_is_killed_and_restarted() {
 
 #[test]
 fn a_stage_that_always_crashes_is_given_up_and_power_is_cut() {
-    let mut sb = Sandbox::new("crashloop");
+    let sb = Sandbox::new("crashloop");
     let launch = sb.dir.join("crash.toml");
     std::fs::write(
         &launch,
