@@ -135,3 +135,76 @@ backoff_ms = 5
     let left = sb.leftovers();
     assert!(left.is_empty(), "left behind: {left:#?}");
 }
+
+#[test]
+fn kill_9_of_the_planner_restarts_it_while_the_robot_is_held() {
+    let mut sb = Sandbox::new("kill9");
+    let mut up = sb.command("touchplan");
+    up.args(["up", "config/launch/sim.toml"]);
+    sb.spawn("supervisor", up);
+    let node = sb.node("test");
+    let hb = beats(&node, &sb.namespace);
+    let mut last: HashMap<String, Heartbeat> = HashMap::new();
+    let old = until(Duration::from_secs(120), || {
+        hb.for_each(|b| {
+            last.insert(b.stage_name().to_string(), *b);
+        })
+        .expect("rx");
+        ["sim", "ethercat", "tactile", "filter", "planner"]
+            .iter()
+            .all(|s| running(&last, s).is_some())
+            .then(|| running(&last, "planner"))
+            .flatten()
+    })
+    .expect("the pipeline did not reach Running");
+    let commands = topics::JOINT_COMMAND.subscriber(&node, &sb.namespace, 16).expect("cmd");
+    let joints = topics::JOINT_STATE.subscriber(&node, &sb.namespace, 16).expect("js");
+    std::thread::sleep(Duration::from_millis(200));
+    let mut last_seq = 0;
+    commands.for_each(|c| last_seq = c.header.seq).expect("rx");
+    let mut peak_before: f64 = 0.0;
+    joints
+        .for_each(|js| {
+            for v in &js.velocity[..js.count as usize] {
+                peak_before = peak_before.max(v.abs());
+            }
+        })
+        .expect("rx");
+
+    // SAFETY: killing our grandchild (the planner stage).
+    unsafe { libc::kill(old as i32, libc::SIGKILL) };
+    let t0 = Instant::now();
+    let mut peak_during: f64 = 0.0;
+    let first = until(Duration::from_secs(20), || {
+        joints
+            .for_each(|js| {
+                for v in &js.velocity[..js.count as usize] {
+                    peak_during = peak_during.max(v.abs());
+                }
+            })
+            .expect("rx");
+        let mut restarted = None;
+        commands
+            .for_each(|c| {
+                if c.header.seq < last_seq && restarted.is_none() {
+                    restarted = Some(t0.elapsed());
+                }
+                last_seq = c.header.seq;
+            })
+            .expect("rx");
+        restarted
+    })
+    .expect("no command from a new planner");
+    eprintln!(
+        "kill -9 planner -> first command of the new planner after {first:?}; peak joint speed before {peak_before:.4}, while away {peak_during:.4}"
+    );
+    assert!(
+        peak_during <= peak_before + 1e-6,
+        "velocity spike while the planner was away: {peak_during} > {peak_before}"
+    );
+    let left_pid = until(Duration::from_secs(5), || {
+        // SAFETY: signal 0 checks existence only.
+        (unsafe { libc::kill(old as i32, 0) } != 0).then_some(())
+    });
+    assert!(left_pid.is_some());
+}

@@ -67,7 +67,8 @@ pub struct StageSpec {
     /// The window of the restart intensity (s).
     #[serde(default = "default_restart_window")]
     pub restart_window_s: f64,
-    /// Delay before the first restart (ms); doubled for each further restart in the window.
+    /// Backoff (ms): the first restart in a window is immediate, the next ones wait backoff,
+    /// 2 backoff, 4 backoff, ... (at most 1 s).
     #[serde(default = "default_backoff_ms")]
     pub backoff_ms: u64,
     /// A running stage whose heartbeat is silent this long (ms) is killed and restarted.

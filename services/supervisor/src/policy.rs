@@ -74,7 +74,14 @@ impl RestartTracker {
         if self.recent.len() as u32 >= self.max {
             return Decision::GiveUp;
         }
-        let delay = self.backoff * 2u32.saturating_pow(self.recent.len() as u32).min(64);
+        // The first restart in a window is immediate (a single crash costs no extra time); each
+        // further one waits backoff, 2 backoff, 4 backoff, ... (at most 1 s).
+        let n = self.recent.len() as u32;
+        let delay = if n == 0 {
+            Duration::ZERO
+        } else {
+            self.backoff * 2u32.saturating_pow(n - 1).min(64)
+        };
         self.recent.push_back(now);
         self.total += 1;
         Decision::Restart(delay.min(Duration::from_secs(1)))
@@ -101,25 +108,14 @@ mod tests {
             "max_restarts = 3\nrestart_window_s = 10.0\nbackoff_ms = 10",
         ));
         let t0 = Instant::now();
-        assert_eq!(
-            t.on_end(Ending::Failure, t0),
-            Decision::Restart(Duration::from_millis(10))
-        );
-        assert_eq!(
-            t.on_end(Ending::Failure, t0),
-            Decision::Restart(Duration::from_millis(20))
-        );
-        assert_eq!(
-            t.on_end(Ending::Failure, t0),
-            Decision::Restart(Duration::from_millis(40))
-        );
+        let r = |ms| Decision::Restart(Duration::from_millis(ms));
+        assert_eq!(t.on_end(Ending::Failure, t0), r(0));
+        assert_eq!(t.on_end(Ending::Failure, t0), r(10));
+        assert_eq!(t.on_end(Ending::Failure, t0), r(20));
         assert_eq!(t.on_end(Ending::Failure, t0), Decision::GiveUp);
         // Outside the window the history is forgotten.
         let later = t0 + Duration::from_secs(11);
-        assert_eq!(
-            t.on_end(Ending::Failure, later),
-            Decision::Restart(Duration::from_millis(10))
-        );
+        assert_eq!(t.on_end(Ending::Failure, later), r(0));
         assert_eq!(t.total(), 4);
     }
 
