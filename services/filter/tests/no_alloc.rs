@@ -1,49 +1,12 @@
 //! `ContactFilter::step` (and the stages it is made of) allocate nothing.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
 use nalgebra::Vector3;
 use touchplan_filter::{ContactFilter, ContactFilterConfig, FilterKind};
+use touchplan_ipc::alloc::CyclicAlloc;
 
-struct Counting;
-
-thread_local! {
-    // Per thread: the test harness's other threads allocate at will.
-    static ARMED: Cell<bool> = const { Cell::new(false) };
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn count() {
-    if ARMED.with(Cell::get) {
-        ALLOCATIONS.with(|n| n.set(n.get() + 1));
-    }
-}
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(Cell::get)
-}
-
-// SAFETY: forwards to the system allocator; only counts calls.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
+// Counts per thread: the test harness's other threads allocate at will.
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: CyclicAlloc = CyclicAlloc;
 
 fn input(i: usize) -> Vector3<f64> {
     let t = i as f64 * 1e-3;
@@ -61,11 +24,9 @@ fn input(i: usize) -> Vector3<f64> {
 
 #[test]
 fn the_counter_counts() {
-    ARMED.with(|a| a.set(true));
-    let before = allocations();
+    let before = CyclicAlloc::thread_allocations();
     let v = std::hint::black_box(vec![1u8; 16]);
-    let after = allocations();
-    ARMED.with(|a| a.set(false));
+    let after = CyclicAlloc::thread_allocations();
     drop(v);
     assert!(after > before);
 }
@@ -81,8 +42,7 @@ fn contact_filter_step_does_not_allocate() {
         for i in 0..100 {
             std::hint::black_box(filter.step(input(i)));
         }
-        let before = allocations();
-        ARMED.with(|a| a.set(true));
+        let before = CyclicAlloc::thread_allocations();
         let mut acc = 0.0;
         for i in 0..10_000 {
             let out = filter.step(std::hint::black_box(input(i)));
@@ -91,8 +51,7 @@ fn contact_filter_step_does_not_allocate() {
                 filter.reset();
             }
         }
-        ARMED.with(|a| a.set(false));
-        let after = allocations();
+        let after = CyclicAlloc::thread_allocations();
         assert!(acc.is_finite());
         assert_eq!(after - before, 0, "{kind}: allocations in 10k steps");
     }

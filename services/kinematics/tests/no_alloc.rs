@@ -2,50 +2,16 @@
 
 mod common;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::hint::black_box;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use touchplan_ipc::alloc::CyclicAlloc;
 
-struct Counting;
-
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    /// Count only on the thread under test (the test harness allocates on its own threads).
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-
-fn count() {
-    if COUNTING.try_with(Cell::get).unwrap_or(false) {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-// SAFETY: forwards to the system allocator; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
+// Counts every allocation request per thread (the test harness allocates on its own threads).
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: CyclicAlloc = CyclicAlloc;
 
 #[test]
 fn hot_path_does_not_allocate() {
@@ -74,12 +40,11 @@ fn hot_path_does_not_allocate() {
     for q in &qs {
         step(q); // warm-up
     }
-    COUNTING.with(|c| c.set(true));
-    let before = ALLOCS.load(Ordering::SeqCst);
+    let before = CyclicAlloc::thread_allocations();
     for i in 0..20_000 {
         step(&qs[i % qs.len()]);
     }
-    let after = ALLOCS.load(Ordering::SeqCst);
+    let after = CyclicAlloc::thread_allocations();
     assert_eq!(
         after - before,
         0,
@@ -88,7 +53,6 @@ fn hot_path_does_not_allocate() {
     );
     // the counter works
     let v = black_box(vec![1_u8; 3]);
-    assert!(ALLOCS.load(Ordering::SeqCst) > after);
+    assert!(CyclicAlloc::thread_allocations() > after);
     drop(v);
-    COUNTING.with(|c| c.set(false));
 }

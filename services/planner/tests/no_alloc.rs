@@ -4,49 +4,14 @@
 
 mod common;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use common::{Plane, Sim, link4, nullspace_geometry, q_test};
 use nalgebra::Vector3;
+use touchplan_ipc::alloc::CyclicAlloc;
 use touchplan_planner::PlannerConfig;
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    /// Count only on the test's own thread (the test harness allocates on others).
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-
-fn count() {
-    if COUNTING.with(|c| c.get()) {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-// SAFETY: forwards to the system allocator; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
+// Counts every allocation request per thread (the test harness allocates on others).
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: CyclicAlloc = CyclicAlloc;
 
 #[test]
 fn planner_step_does_not_allocate() {
@@ -90,8 +55,7 @@ fn planner_step_does_not_allocate() {
         for _ in 0..10 {
             sim.step();
         }
-        let before = ALLOCATIONS.load(Ordering::Relaxed);
-        COUNTING.with(|c| c.set(true));
+        let before = CyclicAlloc::thread_allocations();
         let mut contact_steps = 0;
         for _ in 0..4000 {
             // the Sim helper itself allocates nothing per step
@@ -100,8 +64,7 @@ fn planner_step_does_not_allocate() {
         }
         // replanning at run time does not allocate either
         sim.planner.set_goal(w0).unwrap();
-        COUNTING.with(|c| c.set(false));
-        let after = ALLOCATIONS.load(Ordering::Relaxed);
+        let after = CyclicAlloc::thread_allocations();
         assert_eq!(after - before, 0, "{kind}: {} allocations", after - before);
         assert!(
             contact_steps > 100,

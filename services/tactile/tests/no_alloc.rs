@@ -1,38 +1,16 @@
 //! The per-reading path allocates nothing: decode of both frames, calibration, wrench,
 //! staleness, tare accumulation, and the simulator's synthesis (counting global allocator).
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
 use nalgebra::{Rotation3, Vector3};
 use rand::SeedableRng;
+use touchplan_ipc::alloc::CyclicAlloc;
 use touchplan_tactile::{Decoder, Load, Module, SensorModel, Staleness, Tare, WrenchEstimator};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-// SAFETY: forwards to the system allocator, only counting calls.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
+// Counts every allocation request of the test's own thread.
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: CyclicAlloc = CyclicAlloc;
 
 #[test]
 fn decode_and_wrench_allocate_nothing() {
@@ -77,16 +55,16 @@ fn decode_and_wrench_allocate_nothing() {
         std::hint::black_box(step(k));
     }
     // The counter sees allocations (so the zero below means something).
-    let probe = ALLOCATIONS.load(Ordering::Relaxed);
+    let probe = CyclicAlloc::thread_allocations();
     std::hint::black_box(vec![1u8; 16]);
-    assert!(ALLOCATIONS.load(Ordering::Relaxed) > probe);
+    assert!(CyclicAlloc::thread_allocations() > probe);
 
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let before = CyclicAlloc::thread_allocations();
     let mut acc = 0.0;
     for k in 100..20_100 {
         acc += step(k);
     }
-    let after = ALLOCATIONS.load(Ordering::Relaxed);
+    let after = CyclicAlloc::thread_allocations();
     std::hint::black_box(acc);
     assert_eq!(after - before, 0, "allocations in 20,000 readings");
     assert_eq!(dec.stats().readings, 20_100);
