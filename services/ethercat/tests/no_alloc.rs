@@ -72,11 +72,11 @@ fn the_cycle_allocates_nothing() {
     for k in 1..1000 {
         run(k, &mut cycle);
     }
-    let before = CyclicAlloc::system_allocations();
+    let before = CyclicAlloc::thread_allocations();
     for k in 1000..21_000 {
         run(k, &mut cycle);
     }
-    let after = CyclicAlloc::system_allocations();
+    let after = CyclicAlloc::thread_allocations();
     assert_eq!(
         after,
         before,

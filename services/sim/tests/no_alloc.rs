@@ -35,7 +35,7 @@ fn ten_thousand_steps_allocate_nothing() {
         value: [1.0, 2.0, 0.0, 0.05, 0.0, 0.0],
         ..Default::default()
     };
-    let before = CyclicAlloc::system_allocations();
+    let before = CyclicAlloc::thread_allocations();
     let mut frames = 0;
     for k in 0..10_000u64 {
         out.header.cycle = cycle;
@@ -47,7 +47,7 @@ fn ten_thousand_steps_allocate_nothing() {
         assert_eq!(a.header.cycle, cycle);
         cycle += 1;
     }
-    let after = CyclicAlloc::system_allocations();
+    let after = CyclicAlloc::thread_allocations();
     assert_eq!(before, after, "allocations in the step");
     assert!(frames > 4000);
 }
