@@ -157,8 +157,12 @@ fn kill_9_of_the_planner_restarts_it_while_the_robot_is_held() {
             .flatten()
     })
     .expect("the pipeline did not reach Running");
-    let commands = topics::JOINT_COMMAND.subscriber(&node, &sb.namespace, 16).expect("cmd");
-    let joints = topics::JOINT_STATE.subscriber(&node, &sb.namespace, 16).expect("js");
+    let commands = topics::JOINT_COMMAND
+        .subscriber(&node, &sb.namespace, 16)
+        .expect("cmd");
+    let joints = topics::JOINT_STATE
+        .subscriber(&node, &sb.namespace, 16)
+        .expect("js");
     std::thread::sleep(Duration::from_millis(200));
     let mut last_seq = 0;
     commands.for_each(|c| last_seq = c.header.seq).expect("rx");
