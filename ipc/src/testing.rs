@@ -121,3 +121,37 @@ pub fn until<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T
     }
     None
 }
+
+/// Waits (at most `timeout`) until every stage in `stages` reports Running or Degraded in its
+/// heartbeat, and returns the newest heartbeat of every stage seen.
+pub fn wait_for_running(
+    node: &crate::IoxNode,
+    ns: &Namespace,
+    stages: &[&str],
+    timeout: Duration,
+) -> Option<std::collections::HashMap<String, crate::Heartbeat>> {
+    use crate::StageState;
+    let beats = crate::topics::HEARTBEAT
+        .subscriber(node, ns, 256)
+        .expect("heartbeat subscriber");
+    let mut last = std::collections::HashMap::new();
+    until(timeout, || {
+        beats
+            .for_each(|b| {
+                last.insert(b.stage_name().to_string(), *b);
+            })
+            .expect("receive heartbeats");
+        stages
+            .iter()
+            .all(|s| {
+                last.get(*s).is_some_and(|b: &crate::Heartbeat| {
+                    matches!(
+                        StageState::from_code(b.state),
+                        Some(StageState::Running | StageState::Degraded)
+                    )
+                })
+            })
+            .then_some(())
+    })?;
+    Some(last)
+}

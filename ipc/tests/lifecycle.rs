@@ -2,22 +2,12 @@
 //! start-up (before the first wait) ends it cleanly too.
 
 use std::time::Duration;
-use touchplan_ipc::testing::{Guard, Sandbox, until};
+use touchplan_ipc::testing::{Guard, Sandbox, wait_for_running};
 use touchplan_ipc::*;
 
 fn wait_running(node: &IoxNode, sb: &Sandbox) {
-    let hb = topics::HEARTBEAT
-        .subscriber(node, &sb.namespace, 256)
-        .expect("hb");
-    until(Duration::from_secs(20), || {
-        let mut running = false;
-        hb.for_each(|b| {
-            running |= b.stage_name() == "echo" && b.state == StageState::Running as u32
-        })
-        .expect("rx");
-        running.then_some(())
-    })
-    .expect("echo never reported Running");
+    wait_for_running(node, &sb.namespace, &["echo"], Duration::from_secs(20))
+        .expect("echo never reported Running");
 }
 
 fn term(pid: i32) {

@@ -2,7 +2,7 @@
 //! every byte intact; a second writer on a single-writer service is refused.
 
 use std::time::Duration;
-use touchplan_ipc::testing::{Guard, Sandbox, until};
+use touchplan_ipc::testing::{Guard, Sandbox, until, wait_for_running};
 use touchplan_ipc::*;
 
 fn bytes_of<T: Contract>(v: &T) -> &[u8] {
@@ -81,18 +81,8 @@ fn a_second_joint_command_publisher_is_refused_across_processes() {
     let _echo = Guard::spawn(sb.command(env!("CARGO_BIN_EXE_touchplan-ipc-echo")));
     // The echo process publishes joint commands on <ns>/pong; wait until it has.
     let pong = Namespace::new(&format!("{}/pong", sb.namespace)).expect("ns");
-    let hb = topics::HEARTBEAT
-        .subscriber(&node, &sb.namespace, 256)
-        .expect("hb");
-    until(Duration::from_secs(20), || {
-        let mut running = false;
-        hb.for_each(|b| {
-            running |= b.stage_name() == "echo" && b.state == StageState::Running as u32
-        })
-        .expect("rx");
-        running.then_some(())
-    })
-    .expect("echo never reported Running");
+    wait_for_running(&node, &sb.namespace, &["echo"], Duration::from_secs(20))
+        .expect("echo never reported Running");
     let second = topics::JOINT_COMMAND.publisher(&node, &pong);
     assert!(second.is_err(), "a second planner was admitted");
     let msg = format!("{}", second.err().expect("error"));

@@ -5,6 +5,7 @@
 use nalgebra::Vector3;
 use std::collections::HashMap;
 use std::time::Duration;
+use touchplan_ipc::testing::wait_for_running;
 use touchplan_ipc::*;
 use touchplan_tests::{Sandbox, until};
 
@@ -25,29 +26,8 @@ fn touchplan_up_runs_the_pipeline_and_stop_leaves_nothing() {
     let pids: HashMap<String, u32>;
     {
         let node = sb.node("test");
-        let beats = topics::HEARTBEAT
-            .subscriber(&node, &sb.namespace, 256)
-            .expect("hb");
-        let mut last: HashMap<String, Heartbeat> = HashMap::new();
-        until(Duration::from_secs(120), || {
-            beats
-                .for_each(|b| {
-                    last.insert(b.stage_name().to_string(), *b);
-                })
-                .expect("rx");
-            STAGES
-                .iter()
-                .all(|s| {
-                    last.get(*s).is_some_and(|b| {
-                        matches!(
-                            StageState::from_code(b.state),
-                            Some(StageState::Running | StageState::Degraded)
-                        )
-                    })
-                })
-                .then_some(())
-        })
-        .unwrap_or_else(|| panic!("not every stage reached Running: {last:#?}"));
+        let last = wait_for_running(&node, &sb.namespace, &STAGES, Duration::from_secs(120))
+            .expect("not every stage reached Running");
         pids = last.iter().map(|(k, b)| (k.clone(), b.pid)).collect();
 
         // The robot follows a goal 6 cm away from where the end effector is.

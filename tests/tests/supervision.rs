@@ -4,8 +4,11 @@
 
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
+use touchplan_ipc::testing::wait_for_running;
 use touchplan_ipc::*;
 use touchplan_tests::{Sandbox, repo_root, until};
+
+const STAGES: [&str; 5] = ["sim", "ethercat", "tactile", "filter", "planner"];
 
 fn beats(node: &IoxNode, ns: &Namespace) -> Subscriber<Heartbeat> {
     topics::HEARTBEAT.subscriber(node, ns, 256).expect("hb")
@@ -37,15 +40,9 @@ fn a_stopped_stage_is_killed_and_restarted() {
         })
         .expect("rx");
     };
-    let old = until(Duration::from_secs(120), || {
-        drain(&mut last);
-        ["sim", "ethercat", "tactile", "filter", "planner"]
-            .iter()
-            .all(|s| running(&last, s).is_some())
-            .then(|| running(&last, "filter"))
-            .flatten()
-    })
-    .expect("the pipeline did not reach Running");
+    let all = wait_for_running(&node, &sb.namespace, &STAGES, Duration::from_secs(120))
+        .expect("the pipeline did not reach Running");
+    let old = running(&all, "filter").expect("filter pid");
 
     // SAFETY: stopping our grandchild (the filter stage).
     unsafe { libc::kill(old as i32, libc::SIGSTOP) };
@@ -143,20 +140,9 @@ fn kill_9_of_the_planner_restarts_it_while_the_robot_is_held() {
     up.args(["up", "config/launch/sim.toml"]);
     sb.spawn("supervisor", up);
     let node = sb.node("test");
-    let hb = beats(&node, &sb.namespace);
-    let mut last: HashMap<String, Heartbeat> = HashMap::new();
-    let old = until(Duration::from_secs(120), || {
-        hb.for_each(|b| {
-            last.insert(b.stage_name().to_string(), *b);
-        })
-        .expect("rx");
-        ["sim", "ethercat", "tactile", "filter", "planner"]
-            .iter()
-            .all(|s| running(&last, s).is_some())
-            .then(|| running(&last, "planner"))
-            .flatten()
-    })
-    .expect("the pipeline did not reach Running");
+    let all = wait_for_running(&node, &sb.namespace, &STAGES, Duration::from_secs(120))
+        .expect("the pipeline did not reach Running");
+    let old = running(&all, "planner").expect("planner pid");
     let commands = topics::JOINT_COMMAND
         .subscriber(&node, &sb.namespace, 16)
         .expect("cmd");
