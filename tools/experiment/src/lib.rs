@@ -1,0 +1,1 @@
+//! # touchplan-experiment: the paper's experiments end to end (work in progress).

@@ -1,0 +1,1 @@
+//! # touchplan-report: the paper's figures and table from recordings (work in progress).
