@@ -1,0 +1,105 @@
+//! `touchplan-experiment`: the paper's experiments, recorded and reported.
+//!
+//! ```text
+//! touchplan-experiment elastic-band --out DIR [--controllers baseline,gradient,feedback]
+//!     [--experiment config/experiments/elastic_band.toml] [--duration S]
+//! ```
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+use touchplan_experiment::{Options, run};
+use touchplan_ipc::cli::CommonArgs;
+use touchplan_ipc::signals;
+
+#[derive(Parser)]
+#[command(version, about = "touchplan's experiments (Schuetz et al., Sec. V)")]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// The elastic-band experiment: one run per controller, recordings, Fig. 6, Fig. 7, table.
+    ElasticBand {
+        /// Output directory (recordings, launch files, logs, figures, report.md).
+        #[arg(long)]
+        out: PathBuf,
+        /// Controllers to run, comma separated (default: all of the experiment file).
+        #[arg(long, value_delimiter = ',')]
+        controllers: Vec<String>,
+        /// The experiment file.
+        #[arg(long, default_value = "config/experiments/elastic_band.toml")]
+        experiment: PathBuf,
+        /// Recording time after the goal (s), instead of the file's duration_s.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Log level of the pipeline's processes (their output goes to DIR/<controller>/touchplan.log).
+        #[arg(long, default_value = "info")]
+        pipeline_log: String,
+        /// No progress lines.
+        #[arg(long)]
+        quiet: bool,
+    },
+}
+
+fn main() -> anyhow::Result<()> {
+    signals::block_termination_signals().context("blocking SIGTERM/SIGINT")?;
+    let args = Args::parse();
+    args.common.init_logging("experiment");
+    let Cmd::ElasticBand {
+        out,
+        controllers,
+        experiment,
+        duration,
+        pipeline_log,
+        quiet,
+    } = args.command;
+    let cancel = Arc::new(AtomicBool::new(false));
+    let sigfd = signals::termination_signalfd().context("signalfd")?;
+    {
+        let cancel = cancel.clone();
+        std::thread::spawn(move || {
+            loop {
+                if let Some(sig) = signals::read_signal(&sigfd) {
+                    eprintln!("signal {sig}: stopping the experiment");
+                    cancel.store(true, Ordering::Relaxed);
+                    return;
+                }
+                std::thread::sleep(Duration::from_millis(50));
+            }
+        });
+    }
+    let mut opts = Options::new(&experiment, &out);
+    opts.controllers = controllers;
+    opts.duration_s = duration;
+    opts.progress = !quiet;
+    opts.pipeline_log = pipeline_log;
+    opts.cancel = cancel;
+    let t0 = Instant::now();
+    let outcome = run(&opts)
+        .with_context(|| format!("elastic-band experiment ({})", experiment.display()))?;
+    print!("{}", outcome.report.table);
+    for r in &outcome.runs {
+        eprintln!(
+            "{}: {:.1} s, {} messages, {} lost, {}",
+            r.controller,
+            r.elapsed.as_secs_f64(),
+            r.summary.total_written(),
+            r.summary.total_lost(),
+            r.mcap.display()
+        );
+    }
+    eprintln!(
+        "report: {} ({:.1} s in all)",
+        out.join("report.md").display(),
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(())
+}

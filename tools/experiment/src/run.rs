@@ -1,0 +1,509 @@
+//! Running the experiment: per controller a launch file, a sandboxed pipeline under
+//! `touchplan up`, a recording, the goal; then the report over all recordings.
+
+use crate::config::{ConfigError, ControllerSpec, ExperimentConfig, GoalFile};
+use crate::launch;
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+use touchplan_ipc::{IoxSettings, Namespace, StageState, create_node, topics};
+use touchplan_record::{RecordError, Recorder, Summary};
+use touchplan_report::{LoadError, Report, ReportError, Run, load_run, write_report_with};
+
+/// Errors of an experiment.
+#[derive(Debug, thiserror::Error)]
+pub enum ExperimentError {
+    /// The experiment's configuration is wrong.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// A file or directory could not be written or read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file or directory.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// A process could not be started.
+    #[error("cannot start {program}: {source}")]
+    Spawn {
+        /// The program.
+        program: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The pipeline did not come up or ended early.
+    #[error("{controller}: {reason} (log: {log})")]
+    Pipeline {
+        /// The controller of the run.
+        controller: String,
+        /// What happened.
+        reason: String,
+        /// The supervisor's log.
+        log: PathBuf,
+    },
+    /// iceoryx2 set-up of the experiment's own node failed.
+    #[error("{0}")]
+    Ipc(String),
+    /// The recorder failed.
+    #[error(transparent)]
+    Record(#[from] RecordError),
+    /// A recording could not be loaded.
+    #[error(transparent)]
+    Load(#[from] LoadError),
+    /// The report could not be written.
+    #[error(transparent)]
+    Report(#[from] ReportError),
+    /// Stopped by a signal.
+    #[error("interrupted")]
+    Interrupted,
+    /// Bad options.
+    #[error("{0}")]
+    Options(String),
+}
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// The experiment file.
+    pub experiment: PathBuf,
+    /// The output directory (created).
+    pub out: PathBuf,
+    /// Controllers to run (names of the experiment file; empty = all).
+    pub controllers: Vec<String>,
+    /// Recording time after the goal, instead of the file's `duration_s`.
+    pub duration_s: Option<f64>,
+    /// The directory the pipeline runs in; the configuration paths are relative to it
+    /// (default: the current directory, the repository root).
+    pub workdir: PathBuf,
+    /// The `touchplan` binary (default: beside the current executable, else from `PATH`).
+    pub touchplan: Option<PathBuf>,
+    /// Print one progress line per second.
+    pub progress: bool,
+    /// `TOUCHPLAN_LOG` of the pipeline's processes.
+    pub pipeline_log: String,
+    /// Set from outside (a signal) to stop early.
+    pub cancel: Arc<AtomicBool>,
+}
+
+impl Options {
+    /// Options for `experiment`, writing into `out`, everything else default.
+    pub fn new(experiment: impl Into<PathBuf>, out: impl Into<PathBuf>) -> Self {
+        Self {
+            experiment: experiment.into(),
+            out: out.into(),
+            controllers: Vec::new(),
+            duration_s: None,
+            workdir: PathBuf::from("."),
+            touchplan: None,
+            progress: true,
+            pipeline_log: "warn".into(),
+            cancel: Arc::new(AtomicBool::new(false)),
+        }
+    }
+}
+
+/// One controller's run.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// The controller.
+    pub controller: String,
+    /// The recording (`DIR/<controller>.mcap`).
+    pub mcap: PathBuf,
+    /// The launch file used (`DIR/<controller>/launch.toml`).
+    pub launch: PathBuf,
+    /// The supervisor's and stages' output (`DIR/<controller>/touchplan.log`).
+    pub log: PathBuf,
+    /// The recorder's counts.
+    pub summary: Summary,
+    /// How the supervisor ended (None: it had to be killed).
+    pub supervisor_exit: Option<ExitStatus>,
+    /// Wall time of the run.
+    pub elapsed: Duration,
+}
+
+/// The result of an experiment.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    /// Per controller.
+    pub runs: Vec<RunResult>,
+    /// The report over all recordings.
+    pub report: Report,
+    /// The loaded recordings.
+    pub loaded: Vec<Run>,
+}
+
+/// The `touchplan` binary: beside the current executable if it is there, else from `PATH`
+/// (as the supervisor resolves its stages).
+pub fn resolve_touchplan() -> PathBuf {
+    if let Ok(exe) = std::env::current_exe()
+        && let Some(dir) = exe.parent()
+    {
+        let beside = dir.join("touchplan");
+        if beside.exists() {
+            return beside;
+        }
+    }
+    PathBuf::from("touchplan")
+}
+
+fn io_err(path: &Path) -> impl Fn(std::io::Error) -> ExperimentError + '_ {
+    move |source| ExperimentError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+fn must_exist(workdir: &Path, p: &Path, file: &Path, key: &str) -> Result<(), ExperimentError> {
+    if workdir.join(p).is_file() {
+        Ok(())
+    } else {
+        Err(ConfigError::Invalid {
+            path: file.to_path_buf(),
+            key: key.to_string(),
+            reason: format!(
+                "{} does not exist (relative to {})",
+                p.display(),
+                workdir.display()
+            ),
+        }
+        .into())
+    }
+}
+
+/// Runs the experiment: every selected controller in turn, then the report into `out`.
+pub fn run(opts: &Options) -> Result<Outcome, ExperimentError> {
+    let cfg = ExperimentConfig::load(&opts.experiment)?;
+    let controllers = cfg
+        .select(&opts.controllers)
+        .map_err(ExperimentError::Options)?;
+    let duration = opts.duration_s.unwrap_or(cfg.duration_s);
+    if !(duration.is_finite() && duration > 0.0) {
+        return Err(ExperimentError::Options(format!(
+            "duration {duration}: must be > 0 s"
+        )));
+    }
+    let wd = &opts.workdir;
+    let file = &opts.experiment;
+    must_exist(wd, &cfg.launch_template, file, "launch_template")?;
+    must_exist(wd, &cfg.sim_config, file, "sim_config")?;
+    must_exist(wd, &cfg.goal, file, "goal")?;
+    for (i, c) in cfg.controllers.iter().enumerate() {
+        if controllers.iter().any(|s| s.name == c.name) {
+            must_exist(
+                wd,
+                &c.planner_config,
+                file,
+                &format!("controllers[{i}].planner_config"),
+            )?;
+        }
+    }
+    let goal = GoalFile::load(&wd.join(&cfg.goal))?;
+    let template_path = wd.join(&cfg.launch_template);
+    let template = std::fs::read_to_string(&template_path).map_err(io_err(&template_path))?;
+    std::fs::create_dir_all(&opts.out).map_err(io_err(&opts.out))?;
+    let out = opts.out.canonicalize().map_err(io_err(&opts.out))?;
+    let touchplan = opts.touchplan.clone().unwrap_or_else(resolve_touchplan);
+
+    let mut results = Vec::new();
+    for c in &controllers {
+        let spec = RunSpec {
+            controller: c,
+            cfg: &cfg,
+            goal: &goal,
+            template: &template,
+            template_path: &cfg.launch_template,
+            out: &out,
+            duration,
+            touchplan: &touchplan,
+            opts,
+        };
+        results.push(run_one(&spec)?);
+    }
+    let loaded: Vec<Run> = results
+        .iter()
+        .map(|r| load_run(&r.mcap, &r.controller))
+        .collect::<Result<_, _>>()?;
+    let report = write_report_with(&loaded, &out, cfg.threshold_n)?;
+    Ok(Outcome {
+        runs: results,
+        report,
+        loaded,
+    })
+}
+
+struct RunSpec<'a> {
+    controller: &'a ControllerSpec,
+    cfg: &'a ExperimentConfig,
+    goal: &'a GoalFile,
+    template: &'a str,
+    template_path: &'a Path,
+    out: &'a Path,
+    duration: f64,
+    touchplan: &'a Path,
+    opts: &'a Options,
+}
+
+/// A private iceoryx2 domain for one run; its files are removed when dropped.
+struct Domain {
+    settings: IoxSettings,
+    namespace: Namespace,
+}
+
+impl Domain {
+    fn new(controller: &str) -> Result<Self, ExperimentError> {
+        static N: AtomicU32 = AtomicU32::new(0);
+        let n = N.fetch_add(1, Ordering::Relaxed);
+        let pid = std::process::id();
+        // A short root: iceoryx2 puts Unix sockets below it (108-byte path limit).
+        let settings = IoxSettings {
+            root: std::env::temp_dir().join(format!("tpx-{pid}-{n}")),
+            prefix: format!("tpx{pid}x{n}_"),
+        };
+        let namespace = Namespace::new(&format!("exp{pid}x{n}-{controller}"))
+            .map_err(|e| ExperimentError::Ipc(e.to_string()))?;
+        Ok(Self {
+            settings,
+            namespace,
+        })
+    }
+}
+
+impl Drop for Domain {
+    fn drop(&mut self) {
+        for f in self.settings.shm_files() {
+            let _ = std::fs::remove_file(f);
+        }
+        let _ = std::fs::remove_dir_all(&self.settings.root);
+    }
+}
+
+/// The supervisor child: SIGTERM, then SIGKILL, if still running when dropped.
+struct Supervisor {
+    child: Option<Child>,
+}
+
+impl Supervisor {
+    fn exited(&mut self) -> Option<ExitStatus> {
+        self.child
+            .as_mut()
+            .and_then(|c| c.try_wait().ok().flatten())
+    }
+
+    /// SIGTERM and wait at most `timeout`; SIGKILL after that (returns None then).
+    fn stop(&mut self, timeout: Duration) -> Option<ExitStatus> {
+        let mut child = self.child.take()?;
+        if let Ok(Some(st)) = child.try_wait() {
+            return Some(st);
+        }
+        // SAFETY: signalling our own child.
+        unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+        let t0 = Instant::now();
+        while t0.elapsed() < timeout {
+            if let Ok(Some(st)) = child.try_wait() {
+                return Some(st);
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let _ = child.kill();
+        let _ = child.wait();
+        None
+    }
+}
+
+impl Drop for Supervisor {
+    fn drop(&mut self) {
+        self.stop(Duration::from_secs(10));
+    }
+}
+
+fn run_one(s: &RunSpec<'_>) -> Result<RunResult, ExperimentError> {
+    let started = Instant::now();
+    let name = s.controller.name.as_str();
+    let dir = s.out.join(name);
+    std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
+    let launch_path = dir.join("launch.toml");
+    let comment = format!(
+        "Generated by touchplan-experiment for controller `{name}` from {}\n(planner: {}, sim: {}). Run from the repository root: touchplan up {}",
+        s.template_path.display(),
+        s.controller.planner_config.display(),
+        s.cfg.sim_config.display(),
+        launch_path.display()
+    );
+    let text = launch::generate(
+        s.template,
+        s.template_path,
+        &s.controller.planner_config,
+        &s.cfg.sim_config,
+        &comment,
+    )?;
+    std::fs::write(&launch_path, text).map_err(io_err(&launch_path))?;
+    let log_path = dir.join("touchplan.log");
+    let log = std::fs::File::create(&log_path).map_err(io_err(&log_path))?;
+    let log2 = log.try_clone().map_err(io_err(&log_path))?;
+    let mcap = s.out.join(format!("{name}.mcap"));
+
+    let domain = Domain::new(name)?;
+    domain
+        .settings
+        .ensure_root()
+        .map_err(|e| ExperimentError::Ipc(e.to_string()))?;
+    let pipeline_error = |reason: String| ExperimentError::Pipeline {
+        controller: name.to_string(),
+        reason,
+        log: log_path.clone(),
+    };
+
+    // The recorder first: it picks up every service as the stages create them.
+    let recorder = Recorder::builder(domain.namespace.clone())
+        .iox_settings(domain.settings.clone())
+        .output(&mcap)
+        .start()?;
+
+    let limit = s.cfg.startup_timeout_s + s.goal.start_after_s + s.duration + 30.0;
+    let mut cmd = Command::new(s.touchplan);
+    cmd.arg("up")
+        .arg(&launch_path)
+        .arg("--duration")
+        .arg(format!("{limit:.1}"))
+        .current_dir(&s.opts.workdir)
+        .env("TOUCHPLAN_NAMESPACE", domain.namespace.as_str())
+        .env("TOUCHPLAN_IOX2_ROOT", &domain.settings.root)
+        .env("TOUCHPLAN_IOX2_PREFIX", &domain.settings.prefix)
+        .env("TOUCHPLAN_LOG", &s.opts.pipeline_log)
+        .stdin(Stdio::null())
+        .stdout(log)
+        .stderr(log2);
+    // SAFETY: only async-signal-safe calls between fork and exec.
+    unsafe {
+        cmd.pre_exec(|| {
+            // Die with the experiment; start with the termination signals unblocked.
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            let _ = touchplan_ipc::signals::unblock_termination_signals();
+            Ok(())
+        });
+    }
+    let child = cmd.spawn().map_err(|source| ExperimentError::Spawn {
+        program: s.touchplan.to_path_buf(),
+        source,
+    })?;
+    let mut sup = Supervisor { child: Some(child) };
+
+    let node = create_node("experiment", &domain.settings)
+        .map_err(|e| ExperimentError::Ipc(e.to_string()))?;
+    let ns = &domain.namespace;
+    let ipc = |e: touchplan_ipc::ServiceError| ExperimentError::Ipc(e.to_string());
+    let beats = topics::HEARTBEAT.subscriber(&node, ns, 256).map_err(ipc)?;
+
+    // Wait for the supervisor to report Running (every stage Ready, power on).
+    let t0 = Instant::now();
+    let timeout = Duration::from_secs_f64(s.cfg.startup_timeout_s);
+    let mut running = false;
+    while !running {
+        if s.opts.cancel.load(Ordering::Relaxed) {
+            return Err(ExperimentError::Interrupted);
+        }
+        if let Some(st) = sup.exited() {
+            return Err(pipeline_error(format!(
+                "touchplan up ended during start-up ({st})"
+            )));
+        }
+        if t0.elapsed() > timeout {
+            return Err(pipeline_error(format!(
+                "the supervisor did not report Running within {:.0} s",
+                timeout.as_secs_f64()
+            )));
+        }
+        beats
+            .for_each(|b| {
+                if b.stage_name() == "supervisor"
+                    && StageState::from_code(b.state) == Some(StageState::Running)
+                {
+                    running = true;
+                }
+            })
+            .map_err(|e| ExperimentError::Ipc(e.to_string()))?;
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    if s.opts.progress {
+        eprintln!(
+            "{name:>9}: pipeline running after {:.1} s (namespace {ns}); goal in {:.1} s",
+            t0.elapsed().as_secs_f64(),
+            s.goal.start_after_s
+        );
+    }
+    let tactile = topics::TACTILE.subscriber(&node, ns, 16).map_err(ipc)?;
+    let status = topics::PLANNER_STATUS
+        .subscriber(&node, ns, 16)
+        .map_err(ipc)?;
+    let mut goals = topics::TASK_GOAL.publisher(&node, ns).map_err(ipc)?;
+
+    let goal_at = Instant::now() + Duration::from_secs_f64(s.goal.start_after_s);
+    let end = goal_at + Duration::from_secs_f64(s.duration);
+    let mut goal_sent = false;
+    let mut next_print = Instant::now() + Duration::from_secs(1);
+    let (mut force, mut qsq) = (f64::NAN, f64::NAN);
+    loop {
+        let now = Instant::now();
+        if s.opts.cancel.load(Ordering::Relaxed) {
+            return Err(ExperimentError::Interrupted);
+        }
+        if let Some(st) = sup.exited() {
+            return Err(pipeline_error(format!(
+                "touchplan up ended during the run ({st})"
+            )));
+        }
+        if !goal_sent && now >= goal_at {
+            goals
+                .send(s.goal.task_goal(1))
+                .map_err(|e| ExperimentError::Ipc(e.to_string()))?;
+            goal_sent = true;
+        }
+        if now >= end {
+            break;
+        }
+        if let Ok(Some(t)) = tactile.latest() {
+            force = t.force.iter().map(|x| x * x).sum::<f64>().sqrt();
+        }
+        if let Ok(Some(st)) = status.latest() {
+            qsq = st.q_dot_sq;
+        }
+        if s.opts.progress && now >= next_print {
+            let t = if goal_sent {
+                format!("t = {:5.1} s", (now - goal_at).as_secs_f64())
+            } else {
+                format!("goal in {:.1} s", (goal_at - now).as_secs_f64())
+            };
+            eprintln!("{name:>9}: {t}  force {force:6.2} N  q_dot^2 {qsq:8.4}");
+            next_print += Duration::from_secs(1);
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    drop((tactile, status, goals, beats));
+    drop(node);
+    // The recording ends while the pipeline is still running: the tail is not a shutdown.
+    let summary = recorder.stop()?;
+    let supervisor_exit = sup.stop(Duration::from_secs(20));
+    if s.opts.progress {
+        let lost = summary.total_lost();
+        eprintln!(
+            "{name:>9}: {} messages recorded ({lost} lost) -> {}; supervisor {}",
+            summary.total_written(),
+            mcap.display(),
+            supervisor_exit.map_or("killed".to_string(), |st| st.to_string())
+        );
+    }
+    drop(domain);
+    Ok(RunResult {
+        controller: name.to_string(),
+        mcap,
+        launch: launch_path,
+        log: log_path,
+        summary,
+        supervisor_exit,
+        elapsed: started.elapsed(),
+    })
+}

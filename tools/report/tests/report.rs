@@ -1,0 +1,183 @@
+//! load_run on a synthetic recording in touchplan-record's format with known answers, and the
+//! report's files (PNG, SVG, report.md) produced and non-trivial.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use touchplan_ipc::{JointState, PlannerStatus, TactileSample, TaskGoal};
+use touchplan_record::Channel;
+use touchplan_record::json::{Payload, schema};
+use touchplan_report::{Metrics, load_run, write_report};
+
+const T0: u64 = 1_000_000_000_000;
+
+fn tmp(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("tp-report-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("tmp dir");
+    d
+}
+
+/// A 5 s run: goal at T0; force 0 until 1 s, rising to `peak` at 2 s, then down to `end` at
+/// 3 s; joint 2 moving at 0.5 rad/s from 1 to 2 s; the end effector 2 mm off the line at 2 s.
+fn synthetic(path: &Path, peak: f64, end: f64) {
+    let file = std::fs::File::create(path).expect("create");
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(file)).expect("writer");
+    let mut ids = BTreeMap::new();
+    for c in [
+        Channel::Tactile,
+        Channel::JointState,
+        Channel::PlannerStatus,
+        Channel::TaskGoal,
+    ] {
+        let s = serde_json::to_vec(&schema(c)).expect("schema");
+        let sid = w
+            .add_schema(c.type_name(), "jsonschema", &s)
+            .expect("schema");
+        let cid = w
+            .add_channel(sid, c.topic(), "json", &BTreeMap::new())
+            .expect("channel");
+        ids.insert(c, cid);
+    }
+    let mut put = |p: Payload, seq: u32| {
+        let t = p.header().t_produced_ns;
+        let data = serde_json::to_vec(&p.to_json()).expect("json");
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: ids[&p.channel()],
+                sequence: seq,
+                log_time: t,
+                publish_time: t,
+            },
+            &data,
+        )
+        .expect("write");
+    };
+    let mut g = TaskGoal {
+        count: 1,
+        ..Default::default()
+    };
+    g.waypoints[0] = [1.0, 0.0, 1.0];
+    g.durations[0] = 4.0;
+    g.header.t_produced_ns = T0;
+    put(Payload::TaskGoal(g), 0);
+    for i in 0..=5000u32 {
+        let t = f64::from(i) * 1e-3;
+        let ns = T0 + u64::from(i) * 1_000_000;
+        let f = if t < 1.0 {
+            0.0
+        } else if t < 2.0 {
+            peak * (t - 1.0)
+        } else if t < 3.0 {
+            peak + (end - peak) * (t - 2.0)
+        } else {
+            end
+        };
+        if i % 4 == 0 {
+            let mut s = TactileSample::default();
+            s.header.t_produced_ns = ns;
+            s.force = [0.6 * f, 0.8 * f, 0.0]; // |F| = f
+            put(Payload::Tactile(s), i / 4);
+        }
+        let mut js = JointState {
+            count: 9,
+            ..Default::default()
+        };
+        js.header.t_produced_ns = ns;
+        if (1.0..2.0).contains(&t) {
+            js.velocity[1] = 0.5;
+            js.velocity[2] = -0.2;
+        }
+        put(Payload::JointState(js), i);
+        let mut st = PlannerStatus::default();
+        st.header.t_produced_ns = ns;
+        let s = t / 4.0;
+        let bulge = 0.002 * (-(t - 2.0).powi(2) * 20.0).exp();
+        st.w = [s.min(1.0), bulge, 1.0];
+        st.w_d = [s.min(1.0), 0.0, 1.0];
+        put(Payload::PlannerStatus(st), i);
+    }
+    w.finish().expect("finish");
+}
+
+#[test]
+fn a_synthetic_recording_gives_the_known_metrics() {
+    let dir = tmp("metrics");
+    let p = dir.join("a.mcap");
+    synthetic(&p, 20.0, 4.0);
+    let run = load_run(&p, "a").expect("load");
+    assert_eq!(run.t0_ns, T0);
+    assert_eq!(run.force.len(), 1251);
+    let m = Metrics::of(&run, 2.0);
+    assert!((m.peak_force - 20.0).abs() < 1e-6, "{}", m.peak_force);
+    assert!((m.force_end - 4.0).abs() < 1e-6);
+    // Above 2 N from 1.1 s to the end (5 s), 4 ms samples.
+    assert!((m.time_above - 3.9).abs() < 0.01, "{}", m.time_above);
+    // 10 N on the way down at 2.625 s: 1.525 s after the contact at 1.1 s.
+    let r = m.release_time.expect("released");
+    assert!((r - 1.525).abs() < 0.01, "{r}");
+    // Line from w_d at the goal, (0, 0, 1), to the way-point (1, 0, 1); 2 mm bulge.
+    assert!(
+        (m.max_deviation - 0.002).abs() < 1e-5,
+        "{}",
+        m.max_deviation
+    );
+    assert!((m.peak_joint_speed - 0.5).abs() < 1e-12);
+    assert!((m.peak_q_dot_sq - 0.29).abs() < 1e-9);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_report_writes_non_trivial_figures_and_a_table() {
+    let dir = tmp("files");
+    let a = dir.join("baseline.mcap");
+    let b = dir.join("feedback.mcap");
+    synthetic(&a, 25.0, 20.0);
+    synthetic(&b, 12.0, 3.0);
+    let runs = vec![
+        load_run(&a, "baseline").expect("a"),
+        load_run(&b, "feedback").expect("b"),
+    ];
+    let out = dir.join("report");
+    let rep = write_report(&runs, &out).expect("report");
+    for f in ["fig6.png", "fig7.png"] {
+        let bytes = std::fs::read(out.join(f)).expect(f);
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{f} is a PNG");
+        assert!(bytes.len() > 20_000, "{f}: {} bytes", bytes.len());
+    }
+    for f in ["fig6.svg", "fig7.svg"] {
+        let s = std::fs::read_to_string(out.join(f)).expect(f);
+        assert!(s.contains("<svg") && s.contains("baseline") && s.contains("feedback"));
+        assert!(
+            s.contains("<polyline") || s.contains("<path"),
+            "{f} has curves"
+        );
+        assert!(s.len() > 10_000, "{f}: {} bytes", s.len());
+    }
+    let md = std::fs::read_to_string(out.join("report.md")).expect("report.md");
+    let rows: Vec<&str> = md
+        .lines()
+        .filter(|l| l.starts_with("| baseline") || l.starts_with("| feedback"))
+        .collect();
+    assert_eq!(rows.len(), 2, "{md}");
+    assert!(rows[0].contains("| 25.00 |"), "{}", rows[0]);
+    // The baseline stays above 10 N: "-".
+    assert!(rows[0].split('|').nth(5).is_some_and(|c| c.trim() == "-"));
+    assert!(md.contains("fig6.png") && md.contains("tactile/sample"));
+    assert_eq!(rep.metrics.len(), 2);
+    assert!(rep.table.contains("peak force (N)"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn unreadable_files_are_errors_naming_the_file() {
+    let dir = tmp("bad");
+    let p = dir.join("not.mcap");
+    std::fs::write(&p, b"hello").expect("write");
+    let e = load_run(&p, "x").unwrap_err().to_string();
+    assert!(e.contains("not.mcap"), "{e}");
+    let e = load_run(dir.join("missing.mcap"), "x")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("missing.mcap"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
