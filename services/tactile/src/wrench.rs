@@ -180,8 +180,10 @@ impl WrenchEstimator {
         if !orientation.matrix().sum().is_finite() {
             return Err(WrenchError::NonFiniteOrientation);
         }
-        if !forces.iter().sum::<f64>().is_finite() {
-            let i = forces.iter().position(|f| !f.is_finite()).unwrap_or(0);
+        // Checked after the tare: a non-finite tare offset must not pass either.
+        let s = SensorVector::from(*forces) - self.tare;
+        if !s.sum().is_finite() {
+            let i = s.iter().position(|f| !f.is_finite()).unwrap_or(0);
             return Err(WrenchError::NonFiniteForce(i));
         }
         let m = &self.module;
@@ -196,7 +198,6 @@ impl WrenchEstimator {
                 low |= 1 << i;
             }
         }
-        let s = SensorVector::from(*forces) - self.tare;
 
         // Compression-space wrench A s = [sum s_i n_i; sum s_i r_i x n_i] = -[F_res; tau_res].
         let a = m.wrench_map();
