@@ -180,9 +180,12 @@ pub(crate) fn build(
             });
         }
         let raw_axis = Vector3::from(uj.axis.xyz.0);
-        if !raw_axis.iter().all(|v| v.is_finite()) || raw_axis.norm() < 1e-9 {
+        // The norm, not the components: a huge finite component overflows it to inf, and
+        // normalizing by inf would give a zero axis.
+        let norm = raw_axis.norm();
+        if !norm.is_finite() || norm < 1e-9 {
             return Err(invalid(format!(
-                "axis {:?} is zero or not finite",
+                "axis {:?} is zero, not finite or too large",
                 uj.axis.xyz.0
             )));
         }
