@@ -52,6 +52,9 @@ pub fn all() -> Vec<TypeLayout> {
         of::<ProcessDataOut>("ProcessDataOut"),
         of::<ProcessDataIn>("ProcessDataIn"),
         of::<SimControl>("SimControl"),
+        of::<StageStatus>("StageStatus"),
+        of::<ControlRequest>("ControlRequest"),
+        of::<ControlResponse>("ControlResponse"),
     ]
 }
 

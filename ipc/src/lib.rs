@@ -20,6 +20,7 @@ pub mod alloc;
 pub mod cli;
 pub mod clock;
 mod contract;
+pub mod control;
 pub mod iox;
 pub mod layout;
 pub mod rt;

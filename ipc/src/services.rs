@@ -238,7 +238,7 @@ pub mod topics {
     pub const SIM_CONTROL: Topic<SimControl> = topic("sim/control", 8, 0, 32);
 }
 
-fn service_name(full: &str) -> Result<ServiceName, ServiceError> {
+pub(crate) fn service_name(full: &str) -> Result<ServiceName, ServiceError> {
     ServiceName::new(full).map_err(|e| ServiceError::Iceoryx {
         what: "invalid service name",
         service: full.to_string(),

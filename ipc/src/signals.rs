@@ -36,9 +36,12 @@ pub fn block_termination_signals() -> std::io::Result<()> {
     Ok(())
 }
 
-/// Unblocks them again (in a child before `exec`; async-signal-safe).
+/// Unblocks them again, and SIGCHLD (see [`child_exit_signalfd`]), in a child before `exec`
+/// (async-signal-safe).
 pub fn unblock_termination_signals() -> std::io::Result<()> {
-    let set = termination_set();
+    let mut set = termination_set();
+    // SAFETY: sigset manipulation on a local value.
+    unsafe { libc::sigaddset(&mut set, libc::SIGCHLD) };
     // SAFETY: valid set.
     let rc = unsafe { libc::pthread_sigmask(libc::SIG_UNBLOCK, &set, std::ptr::null_mut()) };
     if rc != 0 {
@@ -71,5 +74,28 @@ pub fn read_signal(fd: &OwnedFd) -> Option<i32> {
         );
         (n == std::mem::size_of::<libc::signalfd_siginfo>() as isize)
             .then_some(info.ssi_signo as i32)
+    }
+}
+
+/// Blocks SIGCHLD in the calling thread and returns a non-blocking signalfd for it: a process
+/// that supervises children waits on it (in its [`crate::Waiter`]) and reaps at once instead of
+/// polling. Call it before any thread is spawned (a thread with SIGCHLD unblocked would take the
+/// signal and discard it). After a wake-up, drain it with [`read_signal`] and reap every child
+/// with `waitpid(WNOHANG)`: several exits may have been merged into one signal.
+pub fn child_exit_signalfd() -> std::io::Result<OwnedFd> {
+    // SAFETY: sigset manipulation on a local value; valid set; -1 creates a new fd.
+    unsafe {
+        let mut set: libc::sigset_t = std::mem::zeroed();
+        libc::sigemptyset(&mut set);
+        libc::sigaddset(&mut set, libc::SIGCHLD);
+        let rc = libc::pthread_sigmask(libc::SIG_BLOCK, &set, std::ptr::null_mut());
+        if rc != 0 {
+            return Err(std::io::Error::from_raw_os_error(rc));
+        }
+        let fd = libc::signalfd(-1, &set, libc::SFD_NONBLOCK | libc::SFD_CLOEXEC);
+        if fd < 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        Ok(OwnedFd::from_raw_fd(fd))
     }
 }

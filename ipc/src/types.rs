@@ -18,6 +18,10 @@ pub const MAX_CONTACTS: usize = 4;
 pub const MAX_WAYPOINTS: usize = 16;
 /// Length of a stage name in a [`Heartbeat`] (UTF-8, zero padded).
 pub const STAGE_NAME_LEN: usize = 32;
+/// Length of the text fields of the control service (bytes).
+pub const CONTROL_TEXT_LEN: usize = 96;
+/// Stages a supervisor's status table holds.
+pub const MAX_STAGES: usize = 16;
 /// Data capacity of a [`CanFrame`] (CAN FD).
 pub const CAN_MAX_DATA: usize = 64;
 
@@ -348,6 +352,77 @@ contract! {
     }
 }
 
+contract! {
+    /// One stage as the supervisor sees it (inside [`ControlResponse`]).
+    pub struct StageStatus as "touchplan.StageStatus.v1" {
+        /// The stage's name from the launch file, UTF-8, zero padded.
+        pub name: [u8; STAGE_NAME_LEN],
+        /// Process id of the current instance (0 = not running).
+        pub pid: u32,
+        /// [`crate::StageState`] code from its newest heartbeat (0 = none yet).
+        pub state: u32,
+        /// Restarts since the supervisor started.
+        pub restarts: u32,
+        /// Stage-specific error code from its newest heartbeat.
+        pub error_code: u32,
+        /// Cycles done (newest heartbeat).
+        pub cycles: u64,
+        /// Deadline misses since the instance started (newest heartbeat).
+        pub deadline_misses: u64,
+        /// Worst compute time of the instance (ns).
+        pub worst_compute_ns: u64,
+        /// Time since the instance was started (ns; 0 = not running).
+        pub uptime_ns: u64,
+        /// The supervisor's last note about the stage (why it ended, ...), UTF-8, zero padded.
+        pub last_error: [u8; CONTROL_TEXT_LEN],
+    }
+}
+
+contract! {
+    /// A request to the running supervisor (`touchplan status | stop | restart STAGE`).
+    pub struct ControlRequest as "touchplan.ControlRequest.v1" {
+        /// [`ControlRequest::STATUS`], [`ControlRequest::STOP`] or [`ControlRequest::RESTART`].
+        pub op: u32,
+        /// Explicit padding, zero.
+        pub pad: u32,
+        /// The stage an operation is about (RESTART), UTF-8, zero padded.
+        pub stage: [u8; STAGE_NAME_LEN],
+    }
+}
+
+impl ControlRequest {
+    /// Answer with the table of stages.
+    pub const STATUS: u32 = 1;
+    /// Cut power, stop every stage in reverse order and exit.
+    pub const STOP: u32 = 2;
+    /// Restart one stage (SIGTERM, then SIGKILL after the stop timeout; then start it again).
+    pub const RESTART: u32 = 3;
+}
+
+contract! {
+    /// The supervisor's answer to a [`ControlRequest`]: always the table of stages.
+    pub struct ControlResponse as "touchplan.ControlResponse.v1" {
+        /// 1 = the request was accepted.
+        pub ok: u32,
+        /// Entries used in `stages`.
+        pub count: u32,
+        /// Process id of the supervisor.
+        pub supervisor_pid: u32,
+        /// 1 = the supervisor commands the relay energized.
+        pub energized: u32,
+        /// [`crate::StageState`] code of the supervisor itself.
+        pub state: u32,
+        /// Explicit padding, zero.
+        pub pad: u32,
+        /// Time since the supervisor started (ns).
+        pub uptime_ns: u64,
+        /// What happened, or why the request was refused, UTF-8, zero padded.
+        pub message: [u8; CONTROL_TEXT_LEN],
+        /// The stages in start order.
+        pub stages: [StageStatus; MAX_STAGES],
+    }
+}
+
 impl RelayState {
     /// Never energized since start.
     pub const CUT_INITIAL: u32 = 1;
@@ -485,5 +560,62 @@ impl Heartbeat {
     /// The stage name.
     pub fn stage_name(&self) -> &str {
         read_name(&self.stage)
+    }
+}
+
+/// Writes `text` into a zero-padded fixed-size field, truncated at a UTF-8 boundary.
+pub fn write_text<const N: usize>(dst: &mut [u8; N], text: &str) {
+    *dst = [0; N];
+    let mut end = text.len().min(N);
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    dst[..end].copy_from_slice(&text.as_bytes()[..end]);
+}
+
+/// Reads a zero-padded text written by [`write_text`] (up to the first invalid UTF-8 byte).
+pub fn read_text<const N: usize>(src: &[u8; N]) -> &str {
+    let end = src.iter().position(|&b| b == 0).unwrap_or(N);
+    match core::str::from_utf8(&src[..end]) {
+        Ok(s) => s,
+        Err(e) => core::str::from_utf8(&src[..e.valid_up_to()]).unwrap_or(""),
+    }
+}
+
+impl StageStatus {
+    /// The stage name.
+    pub fn stage_name(&self) -> &str {
+        read_name(&self.name)
+    }
+    /// The last note.
+    pub fn last_error(&self) -> &str {
+        read_text(&self.last_error)
+    }
+}
+
+impl ControlRequest {
+    /// A request for `op` about `stage` ("" for none).
+    pub fn new(op: u32, stage: &str) -> Self {
+        let mut r = Self {
+            op,
+            ..Default::default()
+        };
+        write_name(&mut r.stage, stage);
+        r
+    }
+    /// The stage name.
+    pub fn stage_name(&self) -> &str {
+        read_name(&self.stage)
+    }
+}
+
+impl ControlResponse {
+    /// The message.
+    pub fn message(&self) -> &str {
+        read_text(&self.message)
+    }
+    /// The stages in use.
+    pub fn stages(&self) -> &[StageStatus] {
+        &self.stages[..(self.count as usize).min(MAX_STAGES)]
     }
 }

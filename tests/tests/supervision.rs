@@ -133,68 +133,245 @@ backoff_ms = 5
     assert!(left.is_empty(), "left behind: {left:#?}");
 }
 
+/// The output topic that shows a stage's new instance at work: its sequence numbers start again.
+fn first_new_output(
+    node: &IoxNode,
+    ns: &Namespace,
+    stage: &str,
+) -> Box<dyn FnMut() -> Option<u64>> {
+    macro_rules! watcher {
+        ($topic:expr) => {{
+            let sub = $topic.subscriber(node, ns, 64).expect("sub");
+            let mut last = 0u64;
+            sub.for_each(|s| last = s.header.seq).expect("rx");
+            Box::new(move || {
+                let mut restarted = None;
+                sub.for_each(|s| {
+                    if s.header.seq < last && restarted.is_none() {
+                        restarted = Some(s.header.t_produced_ns);
+                    }
+                    last = s.header.seq;
+                })
+                .expect("rx");
+                restarted
+            })
+        }};
+    }
+    match stage {
+        "tactile" => watcher!(topics::TACTILE),
+        "filter" => watcher!(topics::CONTACT_FORCE),
+        "planner" => watcher!(topics::JOINT_COMMAND),
+        other => panic!("no output topic for {other}"),
+    }
+}
+
 #[test]
-fn kill_9_of_the_planner_restarts_it_while_the_robot_is_held() {
+fn kill_9_of_each_non_critical_stage_restarts_it_while_the_robot_is_held() {
     let mut sb = Sandbox::new("kill9");
+    let mut up = sb.command("touchplan");
+    up.args(["up", "config/launch/sim.toml"]);
+    sb.spawn("supervisor", up);
+    let node = sb.node("test");
+    let mut all = wait_for_running(&node, &sb.namespace, &STAGES, Duration::from_secs(120))
+        .expect("the pipeline did not reach Running");
+    let joints = topics::JOINT_STATE
+        .subscriber(&node, &sb.namespace, 16)
+        .expect("js");
+    let relay = topics::RELAY_STATE
+        .subscriber(&node, &sb.namespace, 16)
+        .expect("relay");
+    // A random order and random moments; the seed prints, so a failure reproduces.
+    let seed = std::env::var("TOUCHPLAN_TEST_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| monotonic_ns() % 1_000_000);
+    eprintln!("seed {seed} (TOUCHPLAN_TEST_SEED={seed} repeats this run)");
+    let mut rng = seed;
+    let mut next = move |n: u64| {
+        rng = rng
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (rng >> 33) % n
+    };
+    let mut order = vec!["tactile", "filter", "planner"];
+    for i in (1..order.len()).rev() {
+        order.swap(i, next(i as u64 + 1) as usize);
+    }
+    let peak = |joints: &Subscriber<JointState>| {
+        let mut p: f64 = 0.0;
+        joints
+            .for_each(|js| {
+                for v in &js.velocity[..js.count as usize] {
+                    p = p.max(v.abs());
+                }
+            })
+            .expect("rx");
+        p
+    };
+    for stage in order {
+        std::thread::sleep(Duration::from_millis(100 + next(500)));
+        let old = running(&all, stage).expect("pid");
+        let mut watch = first_new_output(&node, &sb.namespace, stage);
+        let peak_before = peak(&joints);
+        let t_kill = monotonic_ns();
+        // SAFETY: killing our grandchild (a stage).
+        unsafe { libc::kill(old as i32, libc::SIGKILL) };
+        let mut peak_during: f64 = 0.0;
+        let first = until(Duration::from_secs(20), || {
+            peak_during = peak_during.max(peak(&joints));
+            watch()
+        })
+        .unwrap_or_else(|| panic!("no output from a new {stage}"));
+        eprintln!(
+            "kill -9 {stage} -> first sample of the new {stage} after {:.1} ms; peak joint speed before {peak_before:.4}, while away {peak_during:.4}",
+            (first.saturating_sub(t_kill)) as f64 / 1e6
+        );
+        assert!(
+            peak_during <= peak_before + 1e-6,
+            "velocity spike while {stage} was away: {peak_during} > {peak_before}"
+        );
+        // SAFETY: signal 0 checks existence only.
+        assert!(
+            unsafe { libc::kill(old as i32, 0) } != 0,
+            "old {stage} alive"
+        );
+        all = wait_for_running(&node, &sb.namespace, &STAGES, Duration::from_secs(20))
+            .expect("the pipeline did not return to Running");
+        assert_ne!(running(&all, stage), Some(old));
+    }
+    // Power stayed on throughout: non-critical stages do not cut it.
+    let mut cut = false;
+    relay.for_each(|r| cut |= r.energized == 0).expect("rx");
+    assert!(!cut, "power was cut by a non-critical stage");
+    let st = sb
+        .terminate("supervisor", Duration::from_secs(10))
+        .expect("supervisor did not stop");
+    assert!(st.success(), "{st}");
+    drop((joints, relay, node));
+    let left = sb.leftovers();
+    assert!(left.is_empty(), "left behind: {left:#?}");
+}
+
+#[test]
+fn kill_9_of_the_ethercat_stage_cuts_power() {
+    let mut sb = Sandbox::new("kill9ec");
     let mut up = sb.command("touchplan");
     up.args(["up", "config/launch/sim.toml"]);
     sb.spawn("supervisor", up);
     let node = sb.node("test");
     let all = wait_for_running(&node, &sb.namespace, &STAGES, Duration::from_secs(120))
         .expect("the pipeline did not reach Running");
-    let old = running(&all, "planner").expect("planner pid");
-    let commands = topics::JOINT_COMMAND
-        .subscriber(&node, &sb.namespace, 16)
-        .expect("cmd");
-    let joints = topics::JOINT_STATE
-        .subscriber(&node, &sb.namespace, 16)
-        .expect("js");
-    std::thread::sleep(Duration::from_millis(200));
-    let mut last_seq = 0;
-    commands.for_each(|c| last_seq = c.header.seq).expect("rx");
-    let mut peak_before: f64 = 0.0;
-    joints
-        .for_each(|js| {
-            for v in &js.velocity[..js.count as usize] {
-                peak_before = peak_before.max(v.abs());
-            }
+    let relay = topics::RELAY_STATE
+        .subscriber(&node, &sb.namespace, 64)
+        .expect("relay");
+    let on = until(Duration::from_secs(10), || {
+        relay.latest().expect("rx").filter(|r| r.energized != 0)
+    });
+    assert!(on.is_some(), "power never came on");
+    let old = running(&all, "ethercat").expect("ethercat pid");
+    let t_kill = monotonic_ns();
+    // SAFETY: killing our grandchild (the ethercat stage).
+    unsafe { libc::kill(old as i32, libc::SIGKILL) };
+    let off = until(Duration::from_secs(5), || {
+        relay.latest().expect("rx").filter(|r| r.energized == 0)
+    })
+    .expect("power was not cut");
+    eprintln!(
+        "kill -9 ethercat -> relay off after {:.1} ms (reason {})",
+        off.header.t_produced_ns.saturating_sub(t_kill) as f64 / 1e6,
+        off.reason
+    );
+    // Power stays off (latched) although the ethercat stage is restarted.
+    let mut last = HashMap::new();
+    let hb = beats(&node, &sb.namespace);
+    let back = until(Duration::from_secs(20), || {
+        hb.for_each(|b| {
+            last.insert(b.stage_name().to_string(), *b);
         })
         .expect("rx");
-
-    // SAFETY: killing our grandchild (the planner stage).
-    unsafe { libc::kill(old as i32, libc::SIGKILL) };
-    let t0 = Instant::now();
-    let mut peak_during: f64 = 0.0;
-    let first = until(Duration::from_secs(20), || {
-        joints
-            .for_each(|js| {
-                for v in &js.velocity[..js.count as usize] {
-                    peak_during = peak_during.max(v.abs());
-                }
-            })
-            .expect("rx");
-        let mut restarted = None;
-        commands
-            .for_each(|c| {
-                if c.header.seq < last_seq && restarted.is_none() {
-                    restarted = Some(t0.elapsed());
-                }
-                last_seq = c.header.seq;
-            })
-            .expect("rx");
-        restarted
-    })
-    .expect("no command from a new planner");
-    eprintln!(
-        "kill -9 planner -> first command of the new planner after {first:?}; peak joint speed before {peak_before:.4}, while away {peak_during:.4}"
-    );
-    assert!(
-        peak_during <= peak_before + 1e-6,
-        "velocity spike while the planner was away: {peak_during} > {peak_before}"
-    );
-    let left_pid = until(Duration::from_secs(5), || {
-        // SAFETY: signal 0 checks existence only.
-        (unsafe { libc::kill(old as i32, 0) } != 0).then_some(())
+        running(&last, "ethercat").filter(|p| *p != old)
     });
-    assert!(left_pid.is_some());
+    assert!(back.is_some(), "the ethercat stage was not restarted");
+    std::thread::sleep(Duration::from_millis(300));
+    let mut energized = false;
+    relay
+        .for_each(|r| energized |= r.energized != 0)
+        .expect("rx");
+    assert!(!energized, "power came back after a critical failure");
+    drop((relay, hb, node));
+    sb.terminate("supervisor", Duration::from_secs(10));
+    let left = sb.leftovers();
+    assert!(left.is_empty(), "left behind: {left:#?}");
+}
+
+#[test]
+fn kill_9_of_the_supervisor_drops_the_relay_and_no_stage_survives() {
+    let mut sb = Sandbox::new("kill9sup");
+    // The relay outside the supervisor (as on the robot: a hardware relay): the sim runs on its
+    // own, the supervisor launches the rest.
+    let mut sim = sb.command("touchplan-sim");
+    sim.args(["--config", "config/sim/default.toml"]);
+    sb.spawn("sim", sim);
+    let launch = sb.dir.join("nosim.toml");
+    let text = std::fs::read_to_string(repo_root().join("config/launch/sim.toml"))
+        .expect("sim.toml")
+        .replace(
+            "[[stage]]\nname = \"sim\"\ncommand = \"touchplan-sim\"\nargs = [\"--config\", \"config/sim/default.toml\"]\ncritical = true\n",
+            "",
+        );
+    assert!(!text.contains("name = \"sim\""), "sim stage not removed");
+    std::fs::write(&launch, text).expect("write launch");
+    let mut up = sb.command("touchplan");
+    up.arg("up").arg(&launch);
+    let sup = sb.spawn("supervisor", up);
+    let node = sb.node("test");
+    let all = wait_for_running(&node, &sb.namespace, &STAGES, Duration::from_secs(120))
+        .expect("the pipeline did not reach Running");
+    let relay = topics::RELAY_STATE
+        .subscriber(&node, &sb.namespace, 64)
+        .expect("relay");
+    until(Duration::from_secs(10), || {
+        relay.latest().expect("rx").filter(|r| r.energized != 0)
+    })
+    .expect("power never came on");
+    let t_kill = monotonic_ns();
+    // SAFETY: killing our child (the supervisor).
+    unsafe { libc::kill(sup as i32, libc::SIGKILL) };
+    let off = until(Duration::from_secs(5), || {
+        relay.latest().expect("rx").filter(|r| r.energized == 0)
+    })
+    .expect("the relay did not drop");
+    let after_ms = off.header.t_produced_ns.saturating_sub(t_kill) as f64 / 1e6;
+    eprintln!(
+        "kill -9 supervisor -> relay dropped after {after_ms:.1} ms (timeout 50 ms, reason {})",
+        off.reason
+    );
+    assert_eq!(off.reason, RelayState::CUT_TIMEOUT, "{off:?}");
+    for stage in ["ethercat", "tactile", "filter", "planner"] {
+        let pid = running(&all, stage).expect("pid");
+        let gone = until(Duration::from_secs(2), || {
+            // SAFETY: signal 0 checks existence only.
+            (unsafe { libc::kill(pid as i32, 0) } != 0).then_some(())
+        });
+        assert!(
+            gone.is_some(),
+            "{stage} (pid {pid}) outlived the supervisor"
+        );
+    }
+    // The killed processes left their iceoryx2 files; the next `touchplan up` removes them and
+    // starts.
+    assert!(!sb.leftovers().is_empty(), "kill -9 left no files?");
+    let mut up = sb.command("touchplan");
+    up.arg("up").arg(&launch);
+    sb.spawn("supervisor2", up);
+    wait_for_running(&node, &sb.namespace, &STAGES, Duration::from_secs(60))
+        .expect("the next touchplan up did not reach Running");
+    let st = sb
+        .terminate("supervisor2", Duration::from_secs(10))
+        .expect("second supervisor did not stop");
+    assert!(st.success(), "{st}");
+    drop((relay, node));
+    sb.terminate("sim", Duration::from_secs(5));
+    let left = sb.leftovers();
+    assert!(left.is_empty(), "left behind: {left:#?}");
 }

@@ -37,6 +37,54 @@ pub struct Launch {
     /// Power relay settings.
     #[serde(default)]
     pub power: PowerSpec,
+    /// Where the stages' output goes.
+    #[serde(default)]
+    pub logs: LogSpec,
+    /// Seconds a stage gets to exit after SIGTERM before it is killed (stop and restart).
+    #[serde(default = "default_stop_timeout")]
+    pub stop_timeout_s: f64,
+}
+
+fn default_stop_timeout() -> f64 {
+    2.0
+}
+
+/// Where the stages' stdout and stderr go.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LogMode {
+    /// Line by line into the supervisor's stderr, prefixed with the stage name.
+    #[default]
+    Prefix,
+    /// Appended to `<logs.dir>/<stage>.log` (one file per stage, across restarts).
+    File,
+    /// Straight to the supervisor's own stdout/stderr, unprefixed.
+    Inherit,
+}
+
+/// Child output settings.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LogSpec {
+    /// The default for every stage (a stage may override it with its own `log`).
+    #[serde(default)]
+    pub mode: LogMode,
+    /// Directory of the per-stage files (relative to the working directory).
+    #[serde(default = "default_log_dir")]
+    pub dir: PathBuf,
+}
+
+fn default_log_dir() -> PathBuf {
+    PathBuf::from("log")
+}
+
+impl Default for LogSpec {
+    fn default() -> Self {
+        Self {
+            mode: LogMode::default(),
+            dir: default_log_dir(),
+        }
+    }
 }
 
 /// One stage of a launch file.
@@ -81,6 +129,9 @@ pub struct StageSpec {
     /// CPU affinity; `mlockall` does not survive `exec` and is the stage's own setting).
     #[serde(default)]
     pub rt: touchplan_ipc::rt::RtSettings,
+    /// This stage's output, overriding `logs.mode`.
+    #[serde(default)]
+    pub log: Option<LogMode>,
 }
 
 /// When a stage is restarted (Erlang/OTP's terms).
@@ -123,6 +174,52 @@ pub struct PowerSpec {
     /// Refresh period (ms).
     #[serde(default = "default_refresh_ms")]
     pub refresh_ms: u64,
+    /// Who drives the relay: `sim` (the sim stage obeys `power/command`) or `gpio`.
+    #[serde(default)]
+    pub relay: RelayKind,
+    /// The GPIO line (relay = "gpio").
+    #[serde(default)]
+    pub gpio: Option<GpioSpec>,
+}
+
+/// The relay backend.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RelayKind {
+    /// `power/command` refreshes; the sim stage (or any other owner of the relay) obeys them.
+    #[default]
+    Sim,
+    /// A Linux GPIO line driven by the supervisor through the character device (gpiocdev).
+    Gpio,
+}
+
+/// A GPIO relay line.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GpioSpec {
+    /// The chip: a path (`/dev/gpiochip0`) or a name (`gpiochip0`).
+    pub chip: String,
+    /// The line offset on the chip.
+    pub line: u32,
+    /// The relay is energized by a low level.
+    #[serde(default)]
+    pub active_low: bool,
+    /// `level`: the line is held active while energized; `toggle`: it toggles at every refresh
+    /// (for a charge-pump / watchdog relay that drops when the toggling stops: the hardware
+    /// dead-man, which also covers a supervisor that hangs without dying).
+    #[serde(default)]
+    pub drive: GpioDrive,
+}
+
+/// How the GPIO line keeps the relay energized.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GpioDrive {
+    /// Held active.
+    #[default]
+    Level,
+    /// Toggled at every refresh.
+    Toggle,
 }
 
 fn default_timeout_ms() -> u64 {
@@ -137,6 +234,8 @@ impl Default for PowerSpec {
         Self {
             timeout_ms: default_timeout_ms(),
             refresh_ms: default_refresh_ms(),
+            relay: RelayKind::default(),
+            gpio: None,
         }
     }
 }
@@ -174,6 +273,20 @@ impl Launch {
         }
         let mut names = std::collections::HashSet::new();
         for (i, s) in launch.stages.iter().enumerate() {
+            if s.name.len() > touchplan_ipc::STAGE_NAME_LEN
+                || !s
+                    .name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+            {
+                return Err(bad(
+                    format!("stage[{i}].name"),
+                    "use at most 32 letters, digits, '-' and '_'",
+                ));
+            }
+            if s.command.trim().is_empty() {
+                return Err(bad(format!("stage[{i}].command"), "must not be empty"));
+            }
             if s.name.is_empty() || !names.insert(s.name.clone()) {
                 return Err(bad(
                     format!("stage[{i}].name"),
@@ -205,7 +318,27 @@ impl Launch {
                 "must be larger than power.refresh_ms (> 0)",
             ));
         }
+        if launch.power.relay == RelayKind::Gpio && launch.power.gpio.is_none() {
+            return Err(bad(
+                "power.gpio".into(),
+                "relay = \"gpio\" needs a [power.gpio] table (chip, line)",
+            ));
+        }
+        if !(launch.stop_timeout_s.is_finite() && launch.stop_timeout_s > 0.0) {
+            return Err(bad("stop_timeout_s".into(), "must be > 0"));
+        }
+        if launch.stages.len() > touchplan_ipc::MAX_STAGES {
+            return Err(bad(
+                "stage".into(),
+                &format!("at most {} stages", touchplan_ipc::MAX_STAGES),
+            ));
+        }
         Ok(launch)
+    }
+
+    /// Where a stage's output goes.
+    pub fn log_mode(&self, stage: &StageSpec) -> LogMode {
+        stage.log.unwrap_or(self.logs.mode)
     }
 }
 

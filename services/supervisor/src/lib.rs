@@ -1,11 +1,17 @@
 //! # touchplan-supervisor: launch, watch, power
 //!
-//! The supervisor behind the `touchplan` command. This first version reads a launch file,
-//! starts the stages in order (each in its own process group, with a parent-death signal so that
-//! no stage outlives the supervisor), waits for each to report Ready in its heartbeat, then
-//! energizes the power relay through the dead-man refresh (`power/command`), restarts a stage
-//! that exits (at most `max_restarts`), and on SIGINT/SIGTERM cuts power and stops the stages in
-//! reverse order (SIGTERM, then SIGKILL after a timeout).
+//! The supervisor behind the `touchplan` command (ros2_control's manager, Erlang's supervisor):
+//! it reads a launch file ([`launch`]), starts the stages in order ([`spawn`]: each in its own
+//! process group, with a parent-death signal so that no stage outlives it), waits for each to
+//! report Ready in its heartbeat, then energizes the power relay through the dead-man refresh
+//! ([`power`]: sim or GPIO). It watches exits (SIGCHLD), heartbeats and reported states
+//! ([`watch`]), restarts stages by their policy ([`policy`]), cuts power when a critical stage
+//! fails or a stage is given up, answers `touchplan status | stop | restart` over iceoryx2
+//! request-response ([`touchplan_ipc::control`]) and tells systemd how it is ([`notify`]).
 
 pub mod launch;
+pub mod notify;
 pub mod policy;
+pub mod power;
+pub mod spawn;
+pub mod watch;

@@ -1,0 +1,150 @@
+//! Starting a stage's process: its own process group, a parent-death signal, a clean signal
+//! mask, its real-time settings, and its output (prefixed lines, a per-stage file, or inherited).
+
+use crate::launch::{LogMode, StageSpec};
+use anyhow::Context;
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use touchplan_ipc::cli::{CommonArgs, LogFormat};
+
+/// Finds a bare command name beside the running executable first (the touchplan binaries are
+/// installed together), then on `PATH`; a path is used as it is.
+pub fn resolve(command: &str) -> PathBuf {
+    let p = Path::new(command);
+    if p.components().count() > 1 {
+        return p.to_path_buf();
+    }
+    if let Ok(exe) = std::env::current_exe()
+        && let Some(dir) = exe.parent()
+    {
+        let beside = dir.join(command);
+        if beside.exists() {
+            return beside;
+        }
+    }
+    p.to_path_buf()
+}
+
+/// Forwards a child's output line by line, prefixed with the stage name.
+fn forward(name: String, stream: impl std::io::Read + Send + 'static) {
+    std::thread::spawn(move || {
+        use std::io::BufRead;
+        let reader = std::io::BufReader::new(stream);
+        for line in reader.lines().map_while(Result::ok) {
+            eprintln!("{name:>9} | {line}");
+        }
+    });
+}
+
+/// Where a stage's output goes.
+#[derive(Debug, Clone)]
+pub enum Output {
+    /// Prefixed lines in the supervisor's stderr.
+    Prefix,
+    /// Appended to this file.
+    File(PathBuf),
+    /// The supervisor's own stdout/stderr.
+    Inherit,
+}
+
+impl Output {
+    /// From the launch file's mode.
+    pub fn new(mode: LogMode, dir: &Path, stage: &str) -> Self {
+        match mode {
+            LogMode::Prefix => Self::Prefix,
+            LogMode::File => Self::File(dir.join(format!("{stage}.log"))),
+            LogMode::Inherit => Self::Inherit,
+        }
+    }
+}
+
+/// Starts one instance of a stage.
+pub fn spawn(spec: &StageSpec, common: &CommonArgs, output: &Output) -> anyhow::Result<Child> {
+    let mut cmd = Command::new(resolve(&spec.command));
+    cmd.args(&spec.args)
+        .envs(&spec.env)
+        .env("TOUCHPLAN_NAMESPACE", &common.namespace)
+        .env("TOUCHPLAN_LOG", &common.log_level)
+        .env(
+            "TOUCHPLAN_LOG_FORMAT",
+            match common.log_format {
+                LogFormat::Human => "human",
+                LogFormat::Json => "json",
+            },
+        )
+        .env("TOUCHPLAN_STAGE", &spec.name)
+        .stdin(Stdio::null());
+    match output {
+        Output::Prefix => {
+            cmd.stdout(Stdio::piped()).stderr(Stdio::piped());
+        }
+        Output::Inherit => {}
+        Output::File(path) => {
+            if let Some(dir) = path.parent() {
+                std::fs::create_dir_all(dir)
+                    .with_context(|| format!("creating log directory {}", dir.display()))?;
+            }
+            let mut file = std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(path)
+                .with_context(|| format!("opening log file {}", path.display()))?;
+            use std::io::Write;
+            let _ = writeln!(
+                file,
+                "---- touchplan: starting stage {} ({}) at {:?} since boot",
+                spec.name,
+                spec.command,
+                std::time::Duration::from_nanos(touchplan_ipc::monotonic_ns())
+            );
+            let err = file.try_clone().context("duplicating the log file")?;
+            cmd.stdout(Stdio::from(file)).stderr(Stdio::from(err));
+        }
+    }
+    let fifo = spec.rt.fifo_priority;
+    let cpus = spec.rt.cpu_affinity.clone();
+    // SAFETY: only async-signal-safe calls between fork and exec (no allocation: `cpus` was
+    // cloned before the fork).
+    unsafe {
+        cmd.pre_exec(move || {
+            // Own process group (a Ctrl-C on the terminal reaches only the supervisor), die with
+            // the supervisor, a clean signal mask (the supervisor blocks SIGTERM/SIGINT/SIGCHLD),
+            // and the stage's real-time settings (inherited across exec).
+            libc::setpgid(0, 0);
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+            if libc::getppid() == 1 {
+                libc::_exit(1); // the supervisor died before the prctl
+            }
+            touchplan_ipc::signals::unblock_termination_signals()?;
+            if let Some(p) = fifo {
+                let param = libc::sched_param {
+                    sched_priority: i32::from(p),
+                };
+                if libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+            }
+            if !cpus.is_empty() {
+                let mut set: libc::cpu_set_t = std::mem::zeroed();
+                for &c in &cpus {
+                    libc::CPU_SET(c, &mut set);
+                }
+                if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+            }
+            Ok(())
+        });
+    }
+    let mut child = cmd
+        .spawn()
+        .with_context(|| format!("starting stage {} ({})", spec.name, spec.command))?;
+    if let Some(out) = child.stdout.take() {
+        forward(spec.name.clone(), out);
+    }
+    if let Some(err) = child.stderr.take() {
+        forward(spec.name.clone(), err);
+    }
+    Ok(child)
+}
