@@ -295,7 +295,11 @@ planner_config = "f.toml"
         assert_eq!(c.controllers.len(), 2);
         let sel = c.select(&["feedback".into()]).expect("known");
         assert_eq!(sel[0].planner_config, PathBuf::from("f.toml"));
-        assert!(c.select(&["nope".into()]).unwrap_err().contains("baseline"));
+        assert!(
+            c.select(&["nope".into()])
+                .expect_err("an error")
+                .contains("baseline")
+        );
     }
 
     #[test]
@@ -309,24 +313,26 @@ planner_config = "f.toml"
 
     #[test]
     fn errors_name_file_and_key() {
-        let e = exp(&OK.replace("duration_s = 8.0", "duration_s = -1.0")).unwrap_err();
+        let e = exp(&OK.replace("duration_s = 8.0", "duration_s = -1.0")).expect_err("an error");
         let s = e.to_string();
         assert!(s.contains("x.toml") && s.contains("duration_s"), "{s}");
-        let e = exp(&format!("{OK}\nbogus = 1\n")).unwrap_err().to_string();
+        let e = exp(&format!("{OK}\nbogus = 1\n"))
+            .expect_err("an error")
+            .to_string();
         assert!(e.contains("x.toml") && e.contains("bogus"), "{e}");
         let e = exp(&OK.replace("\"feedback\"", "\"baseline\""))
-            .unwrap_err()
+            .expect_err("an error")
             .to_string();
         assert!(
             e.contains("controllers[1].name") && e.contains("twice"),
             "{e}"
         );
         let e = exp(&OK.replace("\"feedback\"", "\"a b\""))
-            .unwrap_err()
+            .expect_err("an error")
             .to_string();
         assert!(e.contains("controllers[1].name"), "{e}");
         let e = exp(&OK.replace("goal = \"g.toml\"\n", ""))
-            .unwrap_err()
+            .expect_err("an error")
             .to_string();
         assert!(e.contains("goal"), "{e}");
     }
@@ -347,16 +353,16 @@ planner_config = "f.toml"
         assert_eq!(g.total_duration(), 5.0);
         let bad: GoalFile =
             parse(p, "waypoints = [[1.0, 0.0, 1.0]]\ndurations = [1.0, 2.0]\n").expect("parse");
-        let e = bad.validate(p).unwrap_err().to_string();
+        let e = bad.validate(p).expect_err("an error").to_string();
         assert!(e.contains("g.toml") && e.contains("durations"), "{e}");
         let e = parse::<GoalFile>(p, "waypoints = []\nspeed = 1\n")
-            .unwrap_err()
+            .expect_err("an error")
             .to_string();
         assert!(e.contains("speed"), "{e}");
         let none: GoalFile = parse(p, "waypoints = []\n").expect("parse");
         assert!(
             none.validate(p)
-                .unwrap_err()
+                .expect_err("an error")
                 .to_string()
                 .contains("waypoints")
         );

@@ -179,7 +179,7 @@ args = ["--config=config/planner/default.toml", "--contact-wait-us", "300"]
             Path::new("s"),
             "",
         )
-        .unwrap_err()
+        .expect_err("an error")
         .to_string();
         assert!(e.contains("t.toml") && e.contains("planner"), "{e}");
     }

@@ -487,6 +487,8 @@ fn run_one(s: &RunSpec<'_>) -> Result<RunResult, ExperimentError> {
     // The recording ends while the pipeline is still running: the tail is not a shutdown.
     let summary = recorder.stop()?;
     let supervisor_exit = sup.stop(Duration::from_secs(20));
+    let counts = dir.join("recording.txt");
+    std::fs::write(&counts, format!("{summary}\n")).map_err(io_err(&counts))?;
     if s.opts.progress {
         let lost = summary.total_lost();
         eprintln!(

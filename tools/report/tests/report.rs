@@ -173,10 +173,10 @@ fn unreadable_files_are_errors_naming_the_file() {
     let dir = tmp("bad");
     let p = dir.join("not.mcap");
     std::fs::write(&p, b"hello").expect("write");
-    let e = load_run(&p, "x").unwrap_err().to_string();
+    let e = load_run(&p, "x").expect_err("an error").to_string();
     assert!(e.contains("not.mcap"), "{e}");
     let e = load_run(dir.join("missing.mcap"), "x")
-        .unwrap_err()
+        .expect_err("an error")
         .to_string();
     assert!(e.contains("missing.mcap"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
