@@ -28,12 +28,14 @@ fn set_config(args: &mut Vec<Value>, value: &str) {
 
 /// The launch file of one run, as TOML text.
 ///
-/// `template_path` is only used in error messages.
+/// `template_path` is only used in error messages. Where the template has a `[logs]` table, its
+/// `dir` is set to `log_dir` (the run's own directory) so that file logs stay with the run.
 pub fn generate(
     template: &str,
     template_path: &Path,
     planner_config: &Path,
     sim_config: &Path,
+    log_dir: Option<&Path>,
     comment: &str,
 ) -> Result<String, ConfigError> {
     let mut table: Table = template
@@ -47,6 +49,13 @@ pub fn generate(
         key: key.to_string(),
         reason: reason.to_string(),
     };
+    if let (Some(dir), Some(logs)) = (log_dir, table.get_mut("logs").and_then(Value::as_table_mut))
+    {
+        logs.insert(
+            "dir".into(),
+            Value::String(dir.to_string_lossy().into_owned()),
+        );
+    }
     let stages = table
         .get_mut("stage")
         .and_then(Value::as_array_mut)
@@ -104,6 +113,9 @@ mod tests {
     const T: &str = r#"
 [power]
 timeout_ms = 50
+[logs]
+mode = "file"
+dir = "log"
 [[stage]]
 name = "sim"
 command = "touchplan-sim"
@@ -140,6 +152,7 @@ args = ["--config=config/planner/default.toml", "--contact-wait-us", "300"]
             Path::new("t.toml"),
             Path::new("p/feedback.toml"),
             Path::new("p/sim.toml"),
+            Some(Path::new("/out/feedback/logs")),
             "generated\nfor feedback",
         )
         .expect("generate");
@@ -155,6 +168,8 @@ args = ["--config=config/planner/default.toml", "--contact-wait-us", "300"]
             ["--source", "sim", "--config", "config/tactile/link4.toml"]
         );
         assert_eq!(t["power"]["timeout_ms"].as_integer(), Some(50));
+        assert_eq!(t["logs"]["dir"].as_str(), Some("/out/feedback/logs"));
+        assert_eq!(t["logs"]["mode"].as_str(), Some("file"));
         assert_eq!(t["stage"][0]["critical"].as_bool(), Some(true));
     }
 
@@ -166,6 +181,7 @@ args = ["--config=config/planner/default.toml", "--contact-wait-us", "300"]
             Path::new("t.toml"),
             Path::new("p.toml"),
             Path::new("s.toml"),
+            None,
             "",
         )
         .expect("generate");
@@ -177,6 +193,7 @@ args = ["--config=config/planner/default.toml", "--contact-wait-us", "300"]
             Path::new("t.toml"),
             Path::new("p"),
             Path::new("s"),
+            None,
             "",
         )
         .expect_err("an error")
@@ -189,6 +206,14 @@ args = ["--config=config/planner/default.toml", "--contact-wait-us", "300"]
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
         let p = root.join("config/launch/sim.toml");
         let text = std::fs::read_to_string(&p).expect("config/launch/sim.toml");
-        generate(&text, &p, Path::new("a.toml"), Path::new("b.toml"), "x").expect("template");
+        generate(
+            &text,
+            &p,
+            Path::new("a.toml"),
+            Path::new("b.toml"),
+            None,
+            "x",
+        )
+        .expect("template");
     }
 }

@@ -338,6 +338,7 @@ fn run_one(s: &RunSpec<'_>) -> Result<RunResult, ExperimentError> {
         s.template_path,
         &s.controller.planner_config,
         &s.cfg.sim_config,
+        Some(&dir.join("logs")),
         &comment,
     )?;
     std::fs::write(&launch_path, text).map_err(io_err(&launch_path))?;
