@@ -388,11 +388,19 @@ pub fn parse_drives(path: &Path, text: &str) -> Result<Vec<DriveConfig>, ConfigE
 
 fn validate_drive(path: &Path, i: usize, d: &DriveConfig) -> Result<(), ConfigError> {
     let key = |k: &str| format!("drive[{i}].{k}");
-    if !(d.counts_per_unit.is_finite() && d.counts_per_unit > 0.0) {
+    // Also large enough that every count maps to a finite position (a subnormal factor made
+    // `i32::MAX / counts_per_unit` infinite).
+    if !(d.counts_per_unit.is_finite()
+        && d.counts_per_unit > 0.0
+        && (f64::from(i32::MAX) / d.counts_per_unit).is_finite())
+    {
         return Err(invalid(
             path,
             key("counts_per_unit"),
-            format!("must be finite and > 0, is {}", d.counts_per_unit),
+            format!(
+                "must be finite and > 0, large enough that i32::MAX counts are a finite position, is {}",
+                d.counts_per_unit
+            ),
         ));
     }
     if d.sign != 1 && d.sign != -1 {

@@ -181,7 +181,9 @@ impl Cycle {
         if cfg
             .limits
             .iter()
-            .any(|l| !(l.max_velocity.is_finite() && l.max_velocity > 0.0) || l.lower > l.upper)
+            // `!(lower <= upper)`, not `lower > upper`: a NaN bound is refused too (it would
+            // panic in `clamp` in CSP).
+            .any(|l| !(l.max_velocity.is_finite() && l.max_velocity > 0.0) || !(l.lower <= l.upper))
         {
             return Err(CycleError::Parameter("limits"));
         }
