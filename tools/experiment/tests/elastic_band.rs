@@ -13,6 +13,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 use touchplan_report::{Metrics, load_run};
 
@@ -133,6 +134,14 @@ fn experiment() -> &'static Shared {
     })
 }
 
+/// The last of the two tests to pass removes the output (a failure leaves it for inspection).
+fn passed(s: &Shared) {
+    static PASSED: AtomicUsize = AtomicUsize::new(0);
+    if PASSED.fetch_add(1, Ordering::SeqCst) + 1 == 2 {
+        let _ = std::fs::remove_dir_all(&s.out);
+    }
+}
+
 #[test]
 fn three_recordings_figures_and_a_report_with_a_row_per_controller() {
     let s = experiment();
@@ -168,6 +177,7 @@ fn three_recordings_figures_and_a_report_with_a_row_per_controller() {
     for m in &s.metrics {
         assert!(m.peak_force.is_finite() && m.peak_q_dot_sq > 0.0, "{m:?}");
     }
+    passed(s);
 }
 
 /// Sec. V of the paper: the baseline pushes into the band; both tactile controllers keep the
@@ -244,7 +254,9 @@ fn the_papers_findings_hold() {
     );
     assert!(
         failed.is_empty(),
-        "findings not reproduced:\n{}",
+        "findings not reproduced (output kept in {}):\n{}",
+        s.out.display(),
         failed.join("\n")
     );
+    passed(s);
 }
