@@ -583,7 +583,7 @@ fn findings_hold(base: &Findings, grad: &Findings, fb: &Findings) -> Vec<String>
         ),
     );
     check(
-        fb.t_relief.is_finite() && !(grad.t_relief <= fb.t_relief),
+        fb.t_relief.is_finite() && (grad.t_relief.is_nan() || grad.t_relief > fb.t_relief),
         format!(
             "relief: feedback {:.2} s, gradient {:.2} s",
             fb.t_relief, grad.t_relief
