@@ -69,7 +69,7 @@ fn status_restart_and_stop_through_the_running_supervisor() {
         )
         .replace(
             "args = [\"--config\", \"config/planner/default.toml\"]",
-            "args = [\"--config\", \"config/planner/default.toml\"]\nlog = \"file\"",
+            "args = [\"--config\", \"config/planner/default.toml\"]\nlog = \"file\"\nenv = { TOUCHPLAN_LOG = \"info\" }",
         );
     let launch = sb.dir.join("launch.toml");
     std::fs::write(&launch, text).expect("write launch");

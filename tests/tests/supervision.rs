@@ -142,8 +142,14 @@ fn first_new_output(
     macro_rules! watcher {
         ($topic:expr) => {{
             let sub = $topic.subscriber(node, ns, 64).expect("sub");
+            // The old instance's newest sequence number (wait until the new subscriber is
+            // connected and has seen one).
             let mut last = 0u64;
-            sub.for_each(|s| last = s.header.seq).expect("rx");
+            until(Duration::from_secs(10), || {
+                sub.for_each(|s| last = s.header.seq).expect("rx");
+                (last > 0).then_some(())
+            })
+            .expect("no output of the running stage");
             Box::new(move || {
                 let mut restarted = None;
                 sub.for_each(|s| {

@@ -248,6 +248,9 @@ fn up(common: &CommonArgs, path: &Path, duration: f64) -> anyhow::Result<()> {
     }
 }
 
+/// How long a command waits for the supervisor's answer (it answers within its 10 ms watch).
+const CALL_TIMEOUT: Duration = Duration::from_secs(5);
+
 fn client(common: &CommonArgs) -> anyhow::Result<(touchplan_ipc::IoxNode, ControlClient)> {
     let ns = common.namespace()?;
     let node =
@@ -258,20 +261,16 @@ fn client(common: &CommonArgs) -> anyhow::Result<(touchplan_ipc::IoxNode, Contro
 
 fn call(common: &CommonArgs, req: ControlRequest) -> anyhow::Result<ControlResponse> {
     let (_node, client) = client(common)?;
-    Ok(client.call(req, Duration::from_secs(2))?)
+    Ok(client.call(req, CALL_TIMEOUT)?)
 }
 
 fn stop(common: &CommonArgs, timeout: f64) -> anyhow::Result<()> {
     let (_node, client) = client(common)?;
-    let r = client.call(
-        ControlRequest::new(ControlRequest::STOP, ""),
-        Duration::from_secs(2),
-    )?;
+    let r = client.call(ControlRequest::new(ControlRequest::STOP, ""), CALL_TIMEOUT)?;
     let pid = r.supervisor_pid;
     println!("stopping (supervisor pid {pid})");
     let t0 = Instant::now();
-    // SAFETY: signal 0 only checks that the process exists.
-    while unsafe { libc::kill(pid as i32, 0) } == 0 {
+    while process_alive(pid) {
         if t0.elapsed().as_secs_f64() > timeout {
             bail!("the supervisor (pid {pid}) did not end within {timeout} s");
         }
@@ -279,6 +278,19 @@ fn stop(common: &CommonArgs, timeout: f64) -> anyhow::Result<()> {
     }
     println!("stopped after {:.2} s", t0.elapsed().as_secs_f64());
     Ok(())
+}
+
+/// Whether a process exists and is not a zombie (an exited process its parent has not reaped
+/// yet counts as gone).
+fn process_alive(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // "pid (comm) S ...": the state follows the last ')'.
+        Ok(stat) => stat
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.split_whitespace().next())
+            .is_some_and(|state| state != "Z" && state != "X"),
+        Err(_) => false,
+    }
 }
 
 fn print_table(r: &ControlResponse, json: bool) {

@@ -63,7 +63,6 @@ impl Output {
 pub fn spawn(spec: &StageSpec, common: &CommonArgs, output: &Output) -> anyhow::Result<Child> {
     let mut cmd = Command::new(resolve(&spec.command));
     cmd.args(&spec.args)
-        .envs(&spec.env)
         .env("TOUCHPLAN_NAMESPACE", &common.namespace)
         .env("TOUCHPLAN_LOG", &common.log_level)
         .env(
@@ -74,6 +73,8 @@ pub fn spawn(spec: &StageSpec, common: &CommonArgs, output: &Output) -> anyhow::
             },
         )
         .env("TOUCHPLAN_STAGE", &spec.name)
+        // The stage's own environment last: it may override the supervisor's defaults.
+        .envs(&spec.env)
         .stdin(Stdio::null());
     match output {
         Output::Prefix => {

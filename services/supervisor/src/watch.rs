@@ -280,9 +280,13 @@ impl Watch {
             }
             let hb = Duration::from_millis(s.spec.heartbeat_timeout_ms);
             let start_grace = Duration::from_secs_f64(s.spec.start_timeout_s);
-            let silent = match s.last_beat {
-                Some(t) => now.duration_since(t) > hb,
-                None => now.duration_since(s.started) > start_grace,
+            // Until it reports Ready a stage may be busy setting up (config, model, services)
+            // between beats: the start timeout applies, the heartbeat timeout after that.
+            let starting = matches!(s.state(), None | Some(StageState::Starting));
+            let silent = match (s.last_beat, starting) {
+                (Some(t), false) => now.duration_since(t) > hb,
+                (Some(t), true) => now.duration_since(t) > start_grace,
+                (None, _) => now.duration_since(s.started) > start_grace,
             };
             if silent {
                 s.kill();
