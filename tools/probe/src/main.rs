@@ -1,11 +1,13 @@
 //! `touchplan-probe`: measuring tools. `touchplan-probe clock` runs the 1 kHz timer beside
-//! cyclictest, with and without SCHED_FIFO.
+//! cyclictest, with and without SCHED_FIFO; `latency` observes a live namespace and reports
+//! per-hop and end-to-end latency; `ping` compares one iceoryx2 hop with a Unix socket.
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use std::time::Duration;
 use touchplan_ipc::cli::CommonArgs;
 use touchplan_probe::clock::{ClockRun, run_cyclictest, run_timer};
+use touchplan_probe::{latency, ping};
 
 #[global_allocator]
 static ALLOC: touchplan_ipc::alloc::CyclicAlloc = touchplan_ipc::alloc::CyclicAlloc;
@@ -39,12 +41,150 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Observe a live namespace (subscribers only) and report per-hop and end-to-end latency,
+    /// topic rates, deadline misses and every stage's RSS. Runs until Ctrl-C without --duration.
+    Latency {
+        /// Seconds to observe; without it, until SIGINT/SIGTERM.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Print JSON instead of a table (keys: tools/probe/README.md).
+        #[arg(long)]
+        json: bool,
+        /// No 1 s progress lines on stderr.
+        #[arg(long)]
+        quiet: bool,
+        /// Drain the subscribers every this many microseconds.
+        #[arg(long, default_value_t = 500)]
+        poll_us: u64,
+        /// Seconds to wait for the namespace to come up.
+        #[arg(long, default_value_t = 10.0)]
+        wait: f64,
+        /// SCHED_FIFO priority of the observer itself (keeps its queues drained under load).
+        #[arg(long)]
+        fifo: Option<u8>,
+    },
+    /// Round trip of one iceoryx2 hop (event-driven and busy-polling) beside Unix sockets, with
+    /// the same payload, against a responder process started from this binary.
+    Ping {
+        /// Timed round trips per transport.
+        #[arg(long, default_value_t = 10_000)]
+        count: usize,
+        /// Untimed round trips per transport first.
+        #[arg(long, default_value_t = 1_000)]
+        warmup: usize,
+        /// Payload bytes per message (plus a 24-byte header), at most 65536.
+        #[arg(long, default_value_t = 256)]
+        payload: usize,
+        /// SCHED_FIFO priority of both sides (needs root or CAP_SYS_NICE).
+        #[arg(long)]
+        fifo: Option<u8>,
+        /// CPUs: `A,B` pins the initiator to A and the responder to B; `A` pins both to A.
+        #[arg(long, value_parser = parse_cpus)]
+        cpu: Option<(usize, usize)>,
+        /// Print JSON instead of a table (keys: tools/probe/README.md).
+        #[arg(long)]
+        json: bool,
+    },
+    /// The other side of `ping` (started by it).
+    #[command(hide = true)]
+    PingResponder {
+        #[arg(long)]
+        payload: usize,
+        #[arg(long)]
+        fifo: Option<u8>,
+        #[arg(long)]
+        cpu: Option<usize>,
+        #[arg(long)]
+        skip_busy: bool,
+    },
+}
+
+fn parse_cpus(s: &str) -> Result<(usize, usize), String> {
+    let parse = |v: &str| {
+        v.trim()
+            .parse::<usize>()
+            .map_err(|e| format!("CPU {v:?}: {e}"))
+    };
+    match s.split_once(',') {
+        Some((a, b)) => Ok((parse(a)?, parse(b)?)),
+        None => {
+            let a = parse(s)?;
+            Ok((a, a))
+        }
+    }
 }
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
+    if matches!(args.command, Cmd::Latency { .. }) {
+        // SIGINT/SIGTERM become data for the observer's wait (before anything else runs).
+        touchplan_ipc::signals::block_termination_signals()
+            .context("blocking termination signals")?;
+    }
     args.common.init_logging("probe");
     match args.command {
+        Cmd::Latency {
+            duration,
+            json,
+            quiet,
+            poll_us,
+            wait,
+            fifo,
+        } => {
+            let ns = args.common.namespace()?;
+            let _rt = touchplan_ipc::rt::RtSettings {
+                fifo_priority: fifo,
+                ..Default::default()
+            }
+            .apply()
+            .context("--fifo")?;
+            let opts = latency::ObserveOptions {
+                duration: duration.map(Duration::from_secs_f64),
+                poll: Duration::from_micros(poll_us.max(50)),
+                wait_for: Duration::from_secs_f64(wait),
+                progress: !quiet,
+            };
+            let settings = touchplan_ipc::IoxSettings::from_env();
+            let report = latency::observe(&ns, &settings, &opts)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                latency::print_table(&report);
+            }
+        }
+        Cmd::Ping {
+            count,
+            warmup,
+            payload,
+            fifo,
+            cpu,
+            json,
+        } => {
+            let ns = args.common.namespace()?;
+            let exe = std::env::current_exe().context("locating this binary")?;
+            let opts = ping::PingOptions {
+                count,
+                warmup,
+                payload,
+                fifo,
+                cpus: cpu,
+            };
+            let report = ping::run(&ns, &exe, &opts)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                ping::print_table(&report);
+            }
+        }
+        Cmd::PingResponder {
+            payload,
+            fifo,
+            cpu,
+            skip_busy,
+        } => {
+            let ns = args.common.namespace()?;
+            ping::respond(&ns, payload, fifo, cpu, skip_busy)?;
+        }
         Cmd::Clock {
             duration,
             period_us,

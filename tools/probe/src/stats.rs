@@ -7,8 +7,12 @@ use serde::Serialize;
 pub struct Summary {
     /// Number of samples.
     pub count: usize,
+    /// Smallest sample.
+    pub min: f64,
     /// Median.
     pub p50: f64,
+    /// 90th percentile.
+    pub p90: f64,
     /// 99th percentile.
     pub p99: f64,
     /// 99.9th percentile.
@@ -37,7 +41,9 @@ pub fn summarize(samples: &[f64]) -> Summary {
     }
     Summary {
         count: s.len(),
+        min: s[0],
         p50: percentile(&s, 0.5),
+        p90: percentile(&s, 0.9),
         p99: percentile(&s, 0.99),
         p999: percentile(&s, 0.999),
         max: s[s.len() - 1],
@@ -54,6 +60,8 @@ mod tests {
         let v: Vec<f64> = (1..=1000).map(f64::from).collect();
         let s = summarize(&v);
         assert_eq!(s.p50, 500.0);
+        assert_eq!(s.p90, 900.0);
+        assert_eq!(s.min, 1.0);
         assert_eq!(s.p99, 990.0);
         assert_eq!(s.p999, 999.0);
         assert_eq!(s.max, 1000.0);

@@ -1,0 +1,108 @@
+//! The observer's matching allocates nothing per sample: feeding a [`Matcher`] the samples of
+//! many cycles (in stage order and shuffled within a cycle, with losses, late samples and a
+//! cycle-number restart) after its creation makes no allocation request at all.
+
+use touchplan_ipc::alloc::CyclicAlloc;
+use touchplan_ipc::*;
+use touchplan_probe::latency::Matcher;
+
+#[global_allocator]
+static ALLOC: CyclicAlloc = CyclicAlloc;
+
+struct Feed {
+    seq: u64,
+}
+
+impl Feed {
+    fn cycle(&mut self, m: &mut Matcher, k: u64, t0: u64, drop_pdo: bool) {
+        self.seq += 1;
+        let seq = self.seq;
+        let h = |dt: u64| Header {
+            seq,
+            cycle: k,
+            t_cycle_ns: t0,
+            t_produced_ns: t0 + dt,
+        };
+        let mut pdo = ProcessDataOut::default();
+        pdo.header = h(20_000);
+        let mut pdi = ProcessDataIn::default();
+        pdi.header = h(60_000);
+        let mut js = JointState::default();
+        js.header = h(80_000);
+        js.cmd_cycle = k - 1;
+        js.cmd_t_produced_ns = t0 - 1_000_000 + 200_000;
+        js.deadline_misses = k / 100;
+        let mut cf = ContactForce::default();
+        cf.header = h(120_000);
+        cf.count = 1;
+        cf.contacts[0].flags = Contact::VALID;
+        cf.contacts[0].source_t_ns = t0 - 2_000_000;
+        let mut jc = JointCommand::default();
+        jc.header = h(200_000);
+        let mut hb = Heartbeat::default();
+        hb.header = h(10_000);
+        write_name(
+            &mut hb.stage,
+            if k % 2 == 0 { "ethercat" } else { "planner" },
+        );
+        hb.pid = 42 + (k % 2) as u32;
+        hb.cycles = k;
+        // Out of stage order on purpose: the observer drains topics one after the other.
+        m.joint_command(&jc);
+        m.joint_state(&js);
+        if !drop_pdo {
+            m.process_data_out(&pdo);
+        }
+        m.contact_force(&cf);
+        m.process_data_in(&pdi);
+        m.heartbeat(&hb);
+        m.planner_status(seq, t0 + 210_000);
+        m.advance();
+    }
+}
+
+#[test]
+fn matching_allocates_nothing_per_sample() {
+    let t_start = 1_000_000_000_000u64;
+    let mut m = Matcher::new(t_start);
+    let mut f = Feed { seq: 0 };
+    // Warm-up (nothing should allocate even here, but the claim is about steady state).
+    for k in 1..=100u64 {
+        f.cycle(&mut m, k, t_start + k * 1_000_000, false);
+    }
+    let before = CyclicAlloc::thread_allocations();
+    for k in 101..=20_000u64 {
+        f.cycle(&mut m, k, t_start + k * 1_000_000, k % 97 == 0);
+    }
+    // A late sample of a finalized cycle, then the cycle numbers restart (ethercat restarted).
+    let mut late = JointCommand::default();
+    late.header.cycle = 20_000 - 300;
+    late.header.t_produced_ns = t_start + 1;
+    m.joint_command(&late);
+    for k in 1..=500u64 {
+        f.cycle(&mut m, k, t_start + (30_000 + k) * 1_000_000, false);
+    }
+    m.finish();
+    let after = CyclicAlloc::thread_allocations();
+    assert_eq!(after - before, 0, "allocations while matching");
+
+    // And the matching is right: every hop and latency as fed.
+    assert!(m.late >= 1);
+    assert_eq!(m.resets, 1);
+    let hop = |i: usize| &m.hops[i];
+    let p50 = |h: &touchplan_probe::hist::Histogram| h.percentile(0.5);
+    assert!((p50(hop(0)) - 20_000.0).abs() < 200.0);
+    assert!((p50(hop(1)) - 40_000.0).abs() < 400.0);
+    assert!((p50(hop(2)) - 20_000.0).abs() < 200.0);
+    assert!((p50(hop(3)) - 40_000.0).abs() < 400.0);
+    assert!((p50(hop(4)) - 80_000.0).abs() < 800.0);
+    // Applied at the next tick's process data out: 1 ms + 20 us - 200 us.
+    assert!((p50(hop(5)) - 820_000.0).abs() < 8_000.0);
+    assert!((p50(m.headline()) - 200_000.0).abs() < 2_000.0);
+    assert!((p50(&m.tactile_age) - 2_120_000.0).abs() < 20_000.0);
+    // Process data out dropped every 97th cycle: those hops are unmatched, the rest count.
+    assert!(hop(0).count() > 20_000 && hop(0).count() < 20_500);
+    assert!(m.commands.applied_next_cycle > 20_000);
+    assert_eq!(m.commands.applied_later, 0);
+    assert_eq!(m.stages().count(), 2);
+}
