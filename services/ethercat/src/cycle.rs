@@ -181,9 +181,14 @@ impl Cycle {
         if cfg
             .limits
             .iter()
-            // `!(lower <= upper)`, not `lower > upper`: a NaN bound is refused too (it would
-            // panic in `clamp` in CSP).
-            .any(|l| !(l.max_velocity.is_finite() && l.max_velocity > 0.0) || !(l.lower <= l.upper))
+            // A NaN bound is refused too (`lower > upper` is false for NaN; it would panic in
+            // `clamp` in CSP).
+            .any(|l| {
+                !(l.max_velocity.is_finite() && l.max_velocity > 0.0)
+                    || l.lower.is_nan()
+                    || l.upper.is_nan()
+                    || l.lower > l.upper
+            })
         {
             return Err(CycleError::Parameter("limits"));
         }

@@ -256,10 +256,14 @@ fn nasty() -> impl Strategy<Value = f64> {
     ]
 }
 
+/// A command of a step: (cycle offset from k, count (u32::MAX = the right one), mode,
+/// velocities, positions).
+type Cmd = (i64, u32, u32, Vec<f64>, Vec<f64>);
+
 #[derive(Clone, Debug)]
 struct Step {
     /// None: no command this tick.
-    cmd: Option<(i64, u32, u32, Vec<f64>, Vec<f64>)>,
+    cmd: Option<Cmd>,
     /// Drive inputs: emulate a CiA 402 drive following the controlword, or random words.
     emulate: bool,
     words: Vec<(u16, i32, i32)>,

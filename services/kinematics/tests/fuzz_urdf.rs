@@ -251,10 +251,7 @@ fn apply(text: &str, m: &Mutation) -> (String, Option<String>) {
 fn check_usable(chain: &Chain) -> Result<(), TestCaseError> {
     prop_assert!(chain.dof() >= 1 && chain.dof() <= touchplan_kinematics::MAX_JOINTS);
     for j in chain.joints() {
-        prop_assert!(
-            !(j.lower > j.upper) && !j.lower.is_nan() && !j.upper.is_nan(),
-            "{j:?}"
-        );
+        prop_assert!(j.lower <= j.upper, "{j:?}");
         prop_assert!(j.max_velocity > 0.0, "{j:?}");
         prop_assert!((j.axis.norm() - 1.0).abs() < 1e-9, "{j:?}");
         prop_assert!(

@@ -57,7 +57,7 @@ fn any_frame() -> impl Strategy<Value = RawFrame> {
     )
         .prop_map(|(id, ext, len, data, [remote, error, fd])| {
             let mut f = RawFrame::data_frame(id, &data);
-            f.extended = ext && id > 0x7FF || (ext && id % 17 == 0);
+            f.extended = ext && (id > 0x7FF || id % 17 == 0);
             f.len = len;
             f.remote = remote;
             f.error = error;
