@@ -23,30 +23,46 @@ impl Feed {
             t_cycle_ns: t0,
             t_produced_ns: t0 + dt,
         };
-        let mut pdo = ProcessDataOut::default();
-        pdo.header = h(20_000);
-        let mut pdi = ProcessDataIn::default();
-        pdi.header = h(60_000);
-        let mut js = JointState::default();
-        js.header = h(80_000);
-        js.cmd_cycle = k - 1;
-        js.cmd_t_produced_ns = t0 - 1_000_000 + 200_000;
-        js.deadline_misses = k / 100;
-        let mut cf = ContactForce::default();
-        cf.header = h(120_000);
-        cf.count = 1;
+        let pdo = ProcessDataOut {
+            header: h(20_000),
+            ..Default::default()
+        };
+        let pdi = ProcessDataIn {
+            header: h(60_000),
+            ..Default::default()
+        };
+        let js = JointState {
+            header: h(80_000),
+            cmd_cycle: k - 1,
+            cmd_t_produced_ns: t0 - 1_000_000 + 200_000,
+            deadline_misses: k / 100,
+            ..Default::default()
+        };
+        let mut cf = ContactForce {
+            header: h(120_000),
+            count: 1,
+            ..Default::default()
+        };
         cf.contacts[0].flags = Contact::VALID;
         cf.contacts[0].source_t_ns = t0 - 2_000_000;
-        let mut jc = JointCommand::default();
-        jc.header = h(200_000);
-        let mut hb = Heartbeat::default();
-        hb.header = h(10_000);
+        let jc = JointCommand {
+            header: h(200_000),
+            ..Default::default()
+        };
+        let mut hb = Heartbeat {
+            header: h(10_000),
+            pid: 42 + (k % 2) as u32,
+            cycles: k,
+            ..Default::default()
+        };
         write_name(
             &mut hb.stage,
-            if k % 2 == 0 { "ethercat" } else { "planner" },
+            if k.is_multiple_of(2) {
+                "ethercat"
+            } else {
+                "planner"
+            },
         );
-        hb.pid = 42 + (k % 2) as u32;
-        hb.cycles = k;
         // Out of stage order on purpose: the observer drains topics one after the other.
         m.joint_command(&jc);
         m.joint_state(&js);
