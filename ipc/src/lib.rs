@@ -39,7 +39,10 @@ pub use services::{
     EventTopic, HasHeader, IoxNode, Namespace, PortError, PubSubQos, Publisher, Service,
     ServiceError, Subscriber, Topic, topics,
 };
-pub use stage::{CycleStart, Stage, StageBuilder, StageError, StageState, create_node};
+pub use stage::{
+    CycleStart, STANDBY_ENV, STANDBY_SUFFIX, Stage, StageBuilder, StageError, StageState,
+    create_node,
+};
 pub use time::monotonic_ns;
 pub use types::*;
 pub use waiter::{Ready, Token, WaitError, Waiter, Wake};

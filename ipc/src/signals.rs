@@ -36,12 +36,16 @@ pub fn block_termination_signals() -> std::io::Result<()> {
     Ok(())
 }
 
-/// Unblocks them again, and SIGCHLD (see [`child_exit_signalfd`]), in a child before `exec`
+/// Unblocks them again, and SIGCHLD and SIGUSR1 (see [`child_exit_signalfd`],
+/// [`promotion_signalfd`]), in a child before `exec`
 /// (async-signal-safe).
 pub fn unblock_termination_signals() -> std::io::Result<()> {
     let mut set = termination_set();
     // SAFETY: sigset manipulation on a local value.
-    unsafe { libc::sigaddset(&mut set, libc::SIGCHLD) };
+    unsafe {
+        libc::sigaddset(&mut set, libc::SIGCHLD);
+        libc::sigaddset(&mut set, libc::SIGUSR1);
+    }
     // SAFETY: valid set.
     let rc = unsafe { libc::pthread_sigmask(libc::SIG_UNBLOCK, &set, std::ptr::null_mut()) };
     if rc != 0 {
@@ -88,6 +92,26 @@ pub fn child_exit_signalfd() -> std::io::Result<OwnedFd> {
         let mut set: libc::sigset_t = std::mem::zeroed();
         libc::sigemptyset(&mut set);
         libc::sigaddset(&mut set, libc::SIGCHLD);
+        let rc = libc::pthread_sigmask(libc::SIG_BLOCK, &set, std::ptr::null_mut());
+        if rc != 0 {
+            return Err(std::io::Error::from_raw_os_error(rc));
+        }
+        let fd = libc::signalfd(-1, &set, libc::SFD_NONBLOCK | libc::SFD_CLOEXEC);
+        if fd < 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        Ok(OwnedFd::from_raw_fd(fd))
+    }
+}
+
+/// Blocks SIGUSR1 (a standby stage's promotion, see [`crate::Stage::standby`]) in the calling
+/// thread and returns a non-blocking signalfd for it.
+pub fn promotion_signalfd() -> std::io::Result<OwnedFd> {
+    // SAFETY: sigset manipulation on a local value; valid set; -1 creates a new fd.
+    unsafe {
+        let mut set: libc::sigset_t = std::mem::zeroed();
+        libc::sigemptyset(&mut set);
+        libc::sigaddset(&mut set, libc::SIGUSR1);
         let rc = libc::pthread_sigmask(libc::SIG_BLOCK, &set, std::ptr::null_mut());
         if rc != 0 {
             return Err(std::io::Error::from_raw_os_error(rc));

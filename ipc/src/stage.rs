@@ -131,6 +131,7 @@ pub fn create_node(name: &str, settings: &IoxSettings) -> Result<IoxNode, StageE
             name: name.to_string(),
             reason: format!("{e:?}"),
         })
+        .inspect(|_| settings.restrict_global_mgmt())
 }
 
 /// How often a stage sends its heartbeat (the contract says at least every 10 ms).
@@ -165,9 +166,16 @@ impl StageBuilder {
     }
 
     /// Blocks the termination signals, creates the node, the heartbeat publisher and the waiter,
-    /// and sends the first heartbeat (state Starting).
+    /// and sends the first heartbeat (state Starting). Started as a standby instance
+    /// ([`STANDBY_ENV`]), it also blocks SIGUSR1 and beats as `<name>.standby` until
+    /// [`Stage::standby`] is promoted.
     pub fn create(self) -> Result<Stage, StageError> {
         crate::signals::block_termination_signals().map_err(StageError::Signals)?;
+        let promotion = if std::env::var_os(STANDBY_ENV).is_some_and(|v| v == "1") {
+            Some(crate::signals::promotion_signalfd().map_err(StageError::Signals)?)
+        } else {
+            None
+        };
         let settings = self.settings.unwrap_or_else(IoxSettings::from_env);
         let node = create_node(&self.name, &settings)?;
         let heartbeat = topics::HEARTBEAT.publisher(&node, &self.namespace)?;
@@ -175,7 +183,11 @@ impl StageBuilder {
         let hb_timer = PeriodicTimer::new(self.heartbeat_period)?;
         let hb_token = waiter.attach(&hb_timer)?;
         let mut beat = Heartbeat::default();
-        write_name(&mut beat.stage, &self.name);
+        if promotion.is_some() {
+            write_name(&mut beat.stage, &format!("{}{STANDBY_SUFFIX}", self.name));
+        } else {
+            write_name(&mut beat.stage, &self.name);
+        }
         beat.pid = std::process::id();
         let mut stage = Stage {
             name: self.name,
@@ -188,6 +200,8 @@ impl StageBuilder {
             hb_timer,
             hb_token,
             state: StageState::Starting,
+            standing_by: promotion.is_some(),
+            promotion,
         };
         stage.send_heartbeat()?;
         Ok(stage)
@@ -206,7 +220,14 @@ pub struct Stage {
     hb_timer: PeriodicTimer,
     hb_token: Token,
     state: StageState,
+    promotion: Option<std::os::fd::OwnedFd>,
+    standing_by: bool,
 }
+
+/// Set to `1` in a stage's environment, it starts as a warm standby ([`Stage::standby`]).
+pub const STANDBY_ENV: &str = "TOUCHPLAN_STANDBY";
+/// The suffix of a standby instance's heartbeat name (`planner.standby`).
+pub const STANDBY_SUFFIX: &str = ".standby";
 
 /// The start of a cycle's work, from [`Stage::begin_cycle`].
 #[derive(Debug, Clone, Copy)]
@@ -290,6 +311,46 @@ impl Stage {
                 w => return Ok(w),
             }
         }
+    }
+
+    /// The warm-standby point: call it after the stage has loaded its configuration and opened
+    /// its inputs, before it creates its single-writer publishers. A normal instance returns
+    /// `Ok(true)` at once. A standby instance (started with [`STANDBY_ENV`]` = 1` by the
+    /// supervisor, next to the running one) reports Ready as `<name>.standby` and waits here until
+    /// the supervisor promotes it with SIGUSR1 (its active twin died): then it takes the stage's
+    /// own name, state Starting, and returns `Ok(true)` — the restart costs the publishers and
+    /// one cycle instead of a process start. `Ok(false)`: a termination signal came first; end.
+    pub fn standby(&mut self) -> Result<bool, StageError> {
+        if !self.standing_by {
+            return Ok(true);
+        }
+        let Some(fd) = self.promotion.take() else {
+            return Ok(true);
+        };
+        use std::os::fd::AsRawFd;
+        let token = self.waiter.attach_fd(fd.as_raw_fd())?;
+        self.state = StageState::Ready;
+        self.send_heartbeat()?;
+        loop {
+            match self.wait(None)? {
+                Wake::Terminate(_) => return Ok(false),
+                Wake::Ready(r) if r.contains(token) => {
+                    while crate::signals::read_signal(&fd).is_some() {}
+                    break;
+                }
+                _ => {}
+            }
+        }
+        // SAFETY: removing our own key from the environment before any other thread reads it
+        // (stages are single-threaded here).
+        unsafe { std::env::remove_var(STANDBY_ENV) };
+        write_name(&mut self.beat.stage, &self.name);
+        self.state = StageState::Starting;
+        self.send_heartbeat()?;
+        // The signalfd stays attached and open (a second SIGUSR1 wakes nobody's token).
+        self.promotion = Some(fd);
+        self.standing_by = false;
+        Ok(true)
     }
 
     /// Marks the start of a cycle's work.

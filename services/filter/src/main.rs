@@ -52,6 +52,12 @@ fn main() -> anyhow::Result<()> {
     let tactile = topics::TACTILE.subscriber(node, &ns, 16)?;
     let joints = topics::JOINT_STATE.subscriber(node, &ns, 1)?;
     let cycle = topics::CYCLE.listener(node, &ns)?;
+    // A warm standby waits here until the supervisor promotes it (its twin died).
+    if !stage.standby()? {
+        stage.shutdown();
+        return Ok(());
+    }
+    let node = stage.node();
     let mut out = topics::CONTACT_FORCE.publisher(node, &ns)?;
     let ready = topics::CONTACT_FORCE_EVENT.notifier(node, &ns)?;
     let token = stage.attach(&cycle)?;

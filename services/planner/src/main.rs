@@ -190,6 +190,12 @@ fn main() -> anyhow::Result<()> {
     let goals = topics::TASK_GOAL.subscriber(node, &ns, 8)?;
     let cycle = topics::CYCLE.listener(node, &ns)?;
     let contact_event = topics::CONTACT_FORCE_EVENT.listener(node, &ns)?;
+    // A warm standby waits here until the supervisor promotes it (its twin died).
+    if !stage.standby()? {
+        stage.shutdown();
+        return Ok(());
+    }
+    let node = stage.node();
     let mut runner = Runner {
         input: planner.input_template(),
         planner,

@@ -132,6 +132,11 @@ pub struct StageSpec {
     /// This stage's output, overriding `logs.mode`.
     #[serde(default)]
     pub log: Option<LogMode>,
+    /// Keep a warm standby instance next to the running one (a stage that supports it:
+    /// `touchplan_ipc::Stage::standby`): a failure then promotes the standby instead of starting
+    /// a process (a restart in milliseconds). Costs one idle process.
+    #[serde(default)]
+    pub standby: bool,
 }
 
 /// When a stage is restarted (Erlang/OTP's terms).

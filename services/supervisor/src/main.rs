@@ -187,6 +187,15 @@ fn up(common: &CommonArgs, path: &Path, duration: f64) -> anyhow::Result<()> {
         watch.reap();
         beats.for_each(|b| watch.on_beat(b))?;
         watch.check();
+        if watch.promotion_due() {
+            // A standby's single-writer publishers need the dead instance's slots: remove it
+            // first.
+            let c = sup.node().try_cleanup_dead_nodes();
+            tracing::debug!(
+                nodes = c.cleanups,
+                "removed dead iceoryx2 nodes before promotion"
+            );
+        }
         if watch.start_due() > 0 {
             // The dead instances' iceoryx2 resources, while the new ones start (a new node also
             // removes dead ones when it is created).
@@ -195,6 +204,7 @@ fn up(common: &CommonArgs, path: &Path, duration: f64) -> anyhow::Result<()> {
                 tracing::info!(nodes = c.cleanups, "removed dead iceoryx2 nodes");
             }
         }
+        watch.start_standbys(running && stop_reason.is_none());
         relay.refresh(watch.energize());
         let state = if stop_reason.is_some() {
             StageState::Stopping

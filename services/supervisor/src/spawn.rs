@@ -61,7 +61,20 @@ impl Output {
 
 /// Starts one instance of a stage.
 pub fn spawn(spec: &StageSpec, common: &CommonArgs, output: &Output) -> anyhow::Result<Child> {
+    spawn_as(spec, common, output, false)
+}
+
+/// Starts one instance of a stage, as a warm standby (`TOUCHPLAN_STANDBY=1`) if asked.
+pub fn spawn_as(
+    spec: &StageSpec,
+    common: &CommonArgs,
+    output: &Output,
+    standby: bool,
+) -> anyhow::Result<Child> {
     let mut cmd = Command::new(resolve(&spec.command));
+    if standby {
+        cmd.env(touchplan_ipc::STANDBY_ENV, "1");
+    }
     cmd.args(&spec.args)
         .env("TOUCHPLAN_NAMESPACE", &common.namespace)
         .env("TOUCHPLAN_LOG", &common.log_level)
@@ -94,8 +107,9 @@ pub fn spawn(spec: &StageSpec, common: &CommonArgs, output: &Output) -> anyhow::
             use std::io::Write;
             let _ = writeln!(
                 file,
-                "---- touchplan: starting stage {} ({}) at {:?} since boot",
+                "---- touchplan: starting stage {}{} ({}) at {:?} since boot",
                 spec.name,
+                if standby { " (standby)" } else { "" },
                 spec.command,
                 std::time::Duration::from_nanos(touchplan_ipc::monotonic_ns())
             );

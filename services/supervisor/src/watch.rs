@@ -15,7 +15,7 @@
 
 use crate::launch::{Launch, StageSpec};
 use crate::policy::{Decision, Ending, RestartTracker};
-use crate::spawn::{Output, spawn};
+use crate::spawn::{Output, spawn, spawn_as};
 use std::process::Child;
 use std::time::{Duration, Instant};
 use touchplan_ipc::cli::CommonArgs;
@@ -41,6 +41,10 @@ pub struct Slot {
     note: String,
     kill_at: Option<Instant>,
     manual_restart: bool,
+    standby: Option<Child>,
+    standby_ready: bool,
+    standby_due: Option<Instant>,
+    promote: bool,
 }
 
 impl Slot {
@@ -59,7 +63,50 @@ impl Slot {
             note: String::new(),
             kill_at: None,
             manual_restart: false,
+            standby: None,
+            standby_ready: false,
+            standby_due: None,
+            promote: false,
         }
+    }
+
+    fn standby_pid(&self) -> Option<u32> {
+        self.standby.as_ref().map(Child::id)
+    }
+
+    /// Makes the ready standby the current instance (SIGUSR1); false if there is none.
+    fn promote_standby(&mut self) -> bool {
+        if !self.standby_ready {
+            return false;
+        }
+        let Some(child) = self.standby.take() else {
+            return false;
+        };
+        self.standby_ready = false;
+        // SAFETY: signalling our own child.
+        unsafe { libc::kill(child.id() as i32, libc::SIGUSR1) };
+        self.pid = child.id();
+        self.child = Some(child);
+        self.started = Instant::now();
+        self.last_beat = None;
+        self.beat = None;
+        self.restart_at = None;
+        self.kill_at = None;
+        // The next standby when the new instance has settled.
+        self.standby_due = Some(Instant::now() + STANDBY_DELAY);
+        true
+    }
+
+    fn kill_standby(&mut self) {
+        if let Some(mut c) = self.standby.take() {
+            // SAFETY: signalling our own child's process group and the child.
+            unsafe {
+                libc::kill(-(c.id() as i32), libc::SIGKILL);
+            }
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+        self.standby_ready = false;
     }
 
     fn start(&mut self, common: &CommonArgs) -> anyhow::Result<()> {
@@ -133,6 +180,9 @@ impl Slot {
     }
 }
 
+/// How long after a stage's (re)start its next warm standby is started.
+const STANDBY_DELAY: Duration = Duration::from_millis(500);
+
 /// Every stage and the power decision.
 pub struct Watch {
     /// The stages in start order.
@@ -198,13 +248,16 @@ impl Watch {
     /// A heartbeat (any stage's; matched by pid to the current instance).
     pub fn on_beat(&mut self, b: &Heartbeat) {
         let now = Instant::now();
-        if let Some(s) = self
-            .slots
-            .iter_mut()
-            .find(|s| s.child.is_some() && s.pid == b.pid)
-        {
-            s.last_beat = Some(now);
-            s.beat = Some(*b);
+        for s in &mut self.slots {
+            if s.child.is_some() && s.pid == b.pid {
+                s.last_beat = Some(now);
+                s.beat = Some(*b);
+                return;
+            }
+            if s.standby_pid() == Some(b.pid) {
+                s.standby_ready = StageState::from_code(b.state) == Some(StageState::Ready);
+                return;
+            }
         }
     }
 
@@ -224,8 +277,9 @@ impl Watch {
         let s = &mut self.slots[i];
         match s.tracker.on_end(ending, now) {
             Decision::Restart(d) => {
+                s.promote = d.is_zero() && s.standby_ready;
                 tracing::warn!(stage = %s.spec.name, %why, restart_in_ms = d.as_millis() as u64,
-                    restarts = s.tracker.total(), "restarting");
+                    restarts = s.tracker.total(), standby = s.promote, "restarting");
                 s.restart_at = Some(now + d);
             }
             Decision::Leave => {
@@ -248,6 +302,14 @@ impl Watch {
         let mut n = 0;
         for i in 0..self.slots.len() {
             let s = &mut self.slots[i];
+            if let Some(c) = s.standby.as_mut()
+                && let Ok(Some(st)) = c.try_wait()
+            {
+                tracing::warn!(stage = %s.spec.name, status = %st, "standby instance ended");
+                s.standby = None;
+                s.standby_ready = false;
+                s.standby_due = Some(Instant::now() + STANDBY_DELAY * 4);
+            }
             let Some(c) = s.child.as_mut() else { continue };
             if let Ok(Some(st)) = c.try_wait() {
                 s.child = None;
@@ -326,10 +388,17 @@ impl Watch {
             if s.child.is_some() || s.restart_at.is_none_or(|t| t > now) {
                 continue;
             }
+            if std::mem::take(&mut s.promote) && s.promote_standby() {
+                s.restarts += 1;
+                n += 1;
+                tracing::info!(stage = %s.spec.name, pid = s.pid, "standby promoted");
+                continue;
+            }
             match s.start(&self.common) {
                 Ok(()) => {
                     s.restarts += 1;
                     n += 1;
+                    s.standby_due = Some(now + STANDBY_DELAY);
                     tracing::info!(stage = %s.spec.name, pid = s.pid, "restarted");
                 }
                 Err(e) => {
@@ -339,6 +408,40 @@ impl Watch {
             }
         }
         n
+    }
+
+    /// Whether a due restart will promote a standby (the caller removes the dead instance's
+    /// iceoryx2 resources first: the standby's single-writer publishers need the slots).
+    pub fn promotion_due(&self) -> bool {
+        let now = Instant::now();
+        self.slots
+            .iter()
+            .any(|s| s.promote && s.child.is_none() && s.restart_at.is_some_and(|t| t <= now))
+    }
+
+    /// Starts the warm standbys that are due (only while `running`: not during the start).
+    pub fn start_standbys(&mut self, running: bool) {
+        let now = Instant::now();
+        for s in &mut self.slots {
+            if !s.spec.standby || s.standby.is_some() || s.child.is_none() {
+                continue;
+            }
+            let due = *s.standby_due.get_or_insert(now + STANDBY_DELAY);
+            if !running || due > now {
+                continue;
+            }
+            match spawn_as(&s.spec, &self.common, &s.output, true) {
+                Ok(c) => {
+                    tracing::info!(stage = %s.spec.name, pid = c.id(), "standby started");
+                    s.standby = Some(c);
+                    s.standby_ready = false;
+                }
+                Err(e) => {
+                    tracing::warn!("standby of {}: {e:#}", s.spec.name);
+                    s.standby_due = Some(now + STANDBY_DELAY * 4);
+                }
+            }
+        }
     }
 
     /// The earliest pending restart.
@@ -393,6 +496,12 @@ impl Watch {
 
     /// Stops every stage in reverse order: SIGTERM, then SIGKILL after the stop timeout.
     pub fn stop_all(&mut self) {
+        for s in &mut self.slots {
+            if let Some(c) = s.standby.as_mut() {
+                // SAFETY: signalling our own child.
+                unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
+            }
+        }
         for i in (0..self.slots.len()).rev() {
             let timeout = self.stop_timeout;
             let s = &mut self.slots[i];
@@ -422,6 +531,18 @@ impl Watch {
             // Its process group too (a stage's own children).
             // SAFETY: signalling the (now leaderless) process group of our child.
             unsafe { libc::kill(-(s.pid as i32), libc::SIGKILL) };
+        }
+        let t0 = Instant::now();
+        for s in &mut self.slots {
+            while let Some(c) = s.standby.as_mut() {
+                match c.try_wait() {
+                    Ok(Some(_)) => s.standby = None,
+                    Ok(None) if t0.elapsed() < self.stop_timeout => {
+                        std::thread::sleep(Duration::from_millis(1))
+                    }
+                    _ => s.kill_standby(),
+                }
+            }
         }
     }
 }
