@@ -124,6 +124,27 @@ impl IoxSettings {
         list_with_prefix(std::path::Path::new("/dev/shm"), &self.prefix)
     }
 
+    /// Makes iceoryx2's per-domain node counter (`/dev/shm/<prefix>…node.<version>.global_mgmt`)
+    /// owner-only. iceoryx2 0.10 creates it with mode 0666, unlike every other file, so another
+    /// local user could read and write the domain's node ids. Called after every node creation:
+    /// the window between its creation and this call is the first node's start only.
+    pub fn restrict_global_mgmt(&self) {
+        use std::os::unix::fs::{MetadataExt, PermissionsExt};
+        // SAFETY: geteuid has no failure mode.
+        let uid = unsafe { libc::geteuid() };
+        for f in self.shm_files() {
+            if !f.to_string_lossy().ends_with(".global_mgmt") {
+                continue;
+            }
+            if let Ok(m) = std::fs::metadata(&f)
+                && m.uid() == uid
+                && m.mode() & 0o077 != 0
+            {
+                let _ = std::fs::set_permissions(&f, std::fs::Permissions::from_mode(0o600));
+            }
+        }
+    }
+
     /// Every file below the root directory.
     pub fn root_files(&self) -> Vec<PathBuf> {
         let mut out = Vec::new();

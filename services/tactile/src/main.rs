@@ -182,7 +182,6 @@ fn main() -> anyhow::Result<()> {
     };
     let mut stage = Stage::builder("tactile").namespace(ns.clone()).create()?;
     let node = stage.node();
-    let samples = topics::TACTILE.publisher(node, &ns)?;
     let joints = topics::JOINT_STATE.subscriber(node, &ns, 1)?;
 
     // The frame source: the sim bus is event-driven; socketcan and replay are polled.
@@ -212,6 +211,12 @@ fn main() -> anyhow::Result<()> {
             )?));
         }
     }
+    // A warm standby waits here until the supervisor promotes it (its twin died).
+    if !stage.standby()? {
+        stage.shutdown();
+        return Ok(());
+    }
+    let samples = topics::TACTILE.publisher(stage.node(), &ns)?;
     let can_token = stage.attach(&can_event)?;
     let poll_timer = touchplan_ipc::PeriodicTimer::new(Duration::from_millis(1))?;
     let poll_token = if other.is_some() {
