@@ -199,10 +199,13 @@ fn kill_9_of_each_non_critical_stage_restarts_it_while_the_robot_is_held() {
             .wrapping_add(1442695040888963407);
         (rng >> 33) % n
     };
-    let mut order = vec!["tactile", "filter", "planner"];
-    for i in (1..order.len()).rev() {
-        order.swap(i, next(i as u64 + 1) as usize);
-    }
+    // TOUCHPLAN_FAULT_ROUNDS=N runs N rounds (the long version: see docs/testing.md); each
+    // round hits every non-critical stage once, in random order, with kill -9 or (from the
+    // second round on, at random) SIGSTOP.
+    let rounds: u64 = std::env::var("TOUCHPLAN_FAULT_ROUNDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1);
     let peak = |joints: &Subscriber<JointState>| {
         let mut p: f64 = 0.0;
         joints
@@ -214,36 +217,66 @@ fn kill_9_of_each_non_critical_stage_restarts_it_while_the_robot_is_held() {
             .expect("rx");
         p
     };
-    for stage in order {
-        std::thread::sleep(Duration::from_millis(100 + next(500)));
-        let old = running(&all, stage).expect("pid");
-        let mut watch = first_new_output(&node, &sb.namespace, stage);
-        let peak_before = peak(&joints);
-        let t_kill = monotonic_ns();
-        // SAFETY: killing our grandchild (a stage).
-        unsafe { libc::kill(old as i32, libc::SIGKILL) };
-        let mut peak_during: f64 = 0.0;
-        let first = until(Duration::from_secs(20), || {
-            peak_during = peak_during.max(peak(&joints));
-            watch()
-        })
-        .unwrap_or_else(|| panic!("no output from a new {stage}"));
+    let mut results: Vec<(&str, &str, f64)> = Vec::new();
+    for round in 0..rounds {
+        let mut order = vec!["tactile", "filter", "planner"];
+        for i in (1..order.len()).rev() {
+            order.swap(i, next(i as u64 + 1) as usize);
+        }
+        for stage in order {
+            std::thread::sleep(Duration::from_millis(100 + next(500)));
+            let (kind, sig) = if round > 0 && next(2) == 1 {
+                ("SIGSTOP", libc::SIGSTOP)
+            } else {
+                ("kill -9", libc::SIGKILL)
+            };
+            let old = running(&all, stage).expect("pid");
+            let mut watch = first_new_output(&node, &sb.namespace, stage);
+            let peak_before = peak(&joints);
+            let t_kill = monotonic_ns();
+            // SAFETY: signalling our grandchild (a stage).
+            unsafe { libc::kill(old as i32, sig) };
+            let mut peak_during: f64 = 0.0;
+            let first = until(Duration::from_secs(20), || {
+                peak_during = peak_during.max(peak(&joints));
+                watch()
+            })
+            .unwrap_or_else(|| panic!("round {round}: no output from a new {stage} after {kind}"));
+            let ms = first.saturating_sub(t_kill) as f64 / 1e6;
+            eprintln!(
+                "round {round}: {kind} {stage} -> first sample of the new {stage} after {ms:.1} ms; peak joint speed before {peak_before:.4}, while away {peak_during:.4}"
+            );
+            results.push((kind, stage, ms));
+            assert!(
+                peak_during <= peak_before + 1e-6,
+                "velocity spike while {stage} was away: {peak_during} > {peak_before}"
+            );
+            let gone = until(Duration::from_secs(5), || {
+                // SAFETY: signal 0 checks existence only.
+                (unsafe { libc::kill(old as i32, 0) } != 0).then_some(())
+            });
+            assert!(gone.is_some(), "old {stage} alive after {kind}");
+            all = wait_for_running(&node, &sb.namespace, &STAGES, Duration::from_secs(20))
+                .expect("the pipeline did not return to Running");
+            assert_ne!(running(&all, stage), Some(old));
+        }
+    }
+    for kind in ["kill -9", "SIGSTOP"] {
+        let mut v: Vec<f64> = results
+            .iter()
+            .filter(|r| r.0 == kind)
+            .map(|r| r.2)
+            .collect();
+        if v.is_empty() {
+            continue;
+        }
+        v.sort_by(f64::total_cmp);
         eprintln!(
-            "kill -9 {stage} -> first sample of the new {stage} after {:.1} ms; peak joint speed before {peak_before:.4}, while away {peak_during:.4}",
-            (first.saturating_sub(t_kill)) as f64 / 1e6
+            "{kind}: {} faults, all survived; time to the new instance's first sample p50 {:.1} ms, max {:.1} ms",
+            v.len(),
+            v[v.len() / 2],
+            v[v.len() - 1]
         );
-        assert!(
-            peak_during <= peak_before + 1e-6,
-            "velocity spike while {stage} was away: {peak_during} > {peak_before}"
-        );
-        // SAFETY: signal 0 checks existence only.
-        assert!(
-            unsafe { libc::kill(old as i32, 0) } != 0,
-            "old {stage} alive"
-        );
-        all = wait_for_running(&node, &sb.namespace, &STAGES, Duration::from_secs(20))
-            .expect("the pipeline did not return to Running");
-        assert_ne!(running(&all, stage), Some(old));
     }
     // Power stayed on throughout: non-critical stages do not cut it.
     let mut cut = false;

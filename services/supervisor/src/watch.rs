@@ -277,7 +277,7 @@ impl Watch {
         let s = &mut self.slots[i];
         match s.tracker.on_end(ending, now) {
             Decision::Restart(d) => {
-                s.promote = d.is_zero() && s.standby_ready;
+                s.promote = s.standby_ready;
                 tracing::warn!(stage = %s.spec.name, %why, restart_in_ms = d.as_millis() as u64,
                     restarts = s.tracker.total(), standby = s.promote, "restarting");
                 s.restart_at = Some(now + d);
