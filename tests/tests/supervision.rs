@@ -414,3 +414,62 @@ fn kill_9_of_the_supervisor_drops_the_relay_and_no_stage_survives() {
     let left = sb.leftovers();
     assert!(left.is_empty(), "left behind: {left:#?}");
 }
+
+#[test]
+fn a_drive_fault_cuts_power_and_the_ethercat_stage_keeps_running() {
+    let mut sb = Sandbox::new("drivefault");
+    let mut up = sb.command("touchplan");
+    up.args(["up", "config/launch/sim.toml"]);
+    sb.spawn("supervisor", up);
+    let node = sb.node("test");
+    let all = wait_for_running(&node, &sb.namespace, &STAGES, Duration::from_secs(120))
+        .expect("the pipeline did not reach Running");
+    let ethercat = running(&all, "ethercat").expect("ethercat pid");
+    let relay = topics::RELAY_STATE
+        .subscriber(&node, &sb.namespace, 64)
+        .expect("relay");
+    until(Duration::from_secs(10), || {
+        relay.latest().expect("rx").filter(|r| r.energized != 0)
+    })
+    .expect("power never came on");
+    let mut control = topics::SIM_CONTROL
+        .publisher(&node, &sb.namespace)
+        .expect("sim control");
+    let t0 = monotonic_ns();
+    control
+        .send(SimControl {
+            op: SimControl::DRIVE_FAULT,
+            target: 3,
+            ..Default::default()
+        })
+        .expect("send");
+    let off = until(Duration::from_secs(5), || {
+        relay.latest().expect("rx").filter(|r| r.energized == 0)
+    })
+    .expect("a drive fault did not cut power");
+    eprintln!(
+        "drive fault -> relay off after {:.1} ms (reason {})",
+        off.header.t_produced_ns.saturating_sub(t0) as f64 / 1e6,
+        off.reason
+    );
+    // The ethercat stage was not killed (it holds the bus), power stays off.
+    std::thread::sleep(Duration::from_millis(300));
+    // SAFETY: signal 0 checks existence only.
+    assert_eq!(
+        unsafe { libc::kill(ethercat as i32, 0) },
+        0,
+        "ethercat was killed"
+    );
+    let mut energized = false;
+    relay
+        .for_each(|r| energized |= r.energized != 0)
+        .expect("rx");
+    assert!(!energized, "power came back after a drive fault");
+    drop((relay, control, node));
+    let st = sb
+        .terminate("supervisor", Duration::from_secs(10))
+        .expect("supervisor did not stop");
+    assert!(st.success(), "{st}");
+    let left = sb.leftovers();
+    assert!(left.is_empty(), "left behind: {left:#?}");
+}

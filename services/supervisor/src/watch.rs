@@ -45,6 +45,7 @@ pub struct Slot {
     standby_ready: bool,
     standby_due: Option<Instant>,
     promote: bool,
+    fault_seen: bool,
 }
 
 impl Slot {
@@ -67,6 +68,7 @@ impl Slot {
             standby_ready: false,
             standby_due: None,
             promote: false,
+            fault_seen: false,
         }
     }
 
@@ -252,6 +254,8 @@ impl Watch {
             if s.child.is_some() && s.pid == b.pid {
                 s.last_beat = Some(now);
                 s.beat = Some(*b);
+                // A Fault between two looks must not be hidden by a later beat.
+                s.fault_seen |= StageState::from_code(b.state) == Some(StageState::Fault);
                 return;
             }
             if s.standby_pid() == Some(b.pid) {
@@ -363,7 +367,7 @@ impl Watch {
                 self.ended(i, Ending::Failure, &why);
                 continue;
             }
-            if s.state() == Some(StageState::Fault) {
+            if std::mem::take(&mut s.fault_seen) || s.state() == Some(StageState::Fault) {
                 if s.spec.critical {
                     let msg = format!(
                         "stage {} reports Fault (error code {})",
