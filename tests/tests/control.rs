@@ -154,11 +154,11 @@ fn status_restart_and_stop_through_the_running_supervisor() {
     );
     assert_eq!(new.restarts, 1, "restart not counted");
 
-    // The planner's output went to its own file, one start marker per instance.
+    // The planner's output went to its own file, one start marker per instance (the running
+    // one, and the restarted one or the warm standby that was promoted).
     let log = std::fs::read_to_string(log_dir.join("planner.log")).expect("planner.log");
-    assert_eq!(
-        log.matches("touchplan: starting stage planner").count(),
-        2,
+    assert!(
+        log.matches("touchplan: starting stage planner").count() >= 2,
         "{log}"
     );
     assert!(log.contains("planner stage ready"), "{log}");

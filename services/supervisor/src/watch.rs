@@ -271,6 +271,7 @@ impl Watch {
         s.note = why.to_string();
         if std::mem::take(&mut s.manual_restart) {
             tracing::info!(stage = %s.spec.name, %why, "restarting on request");
+            s.promote = s.standby_ready;
             s.restart_at = Some(now);
             return;
         }
