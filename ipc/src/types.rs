@@ -539,21 +539,12 @@ impl SimControl {
 
 /// Writes `name` into a zero-padded fixed-size field, truncated at a UTF-8 boundary.
 pub fn write_name(dst: &mut [u8; STAGE_NAME_LEN], name: &str) {
-    *dst = [0; STAGE_NAME_LEN];
-    let mut end = name.len().min(STAGE_NAME_LEN);
-    while !name.is_char_boundary(end) {
-        end -= 1;
-    }
-    dst[..end].copy_from_slice(&name.as_bytes()[..end]);
+    write_text(dst, name);
 }
 
-/// Reads a zero-padded name written by [`write_name`] (lossy on invalid UTF-8).
+/// Reads a zero-padded name written by [`write_name`] (up to the first invalid UTF-8 byte).
 pub fn read_name(src: &[u8; STAGE_NAME_LEN]) -> &str {
-    let end = src.iter().position(|&b| b == 0).unwrap_or(STAGE_NAME_LEN);
-    match core::str::from_utf8(&src[..end]) {
-        Ok(s) => s,
-        Err(e) => core::str::from_utf8(&src[..e.valid_up_to()]).unwrap_or(""),
-    }
+    read_text(src)
 }
 
 impl Heartbeat {
