@@ -52,6 +52,7 @@ pub fn all() -> Vec<TypeLayout> {
         of::<ProcessDataOut>("ProcessDataOut"),
         of::<ProcessDataIn>("ProcessDataIn"),
         of::<SimControl>("SimControl"),
+        of::<DriveGuard>("DriveGuard"),
         of::<StageStatus>("StageStatus"),
         of::<ControlRequest>("ControlRequest"),
         of::<ControlResponse>("ControlResponse"),

@@ -21,6 +21,7 @@
 //! | `power/command` | supervisor | 1 | 1 | 16 | the dead-man refresh |
 //! | `power/relay` | relay owner | 1 | 1 | 16 | |
 //! | `sim/control` | tools, tests | 8 | 0 | 32 | loads and fault injection |
+//! | `sim/drive_guard` | sim | 1 | 1 | 16 | the drive-side invariants the tests check |
 //!
 //! Safe overflow is on everywhere: a slow reader loses its oldest samples, never blocks a
 //! writer (the 1 kHz loop must not wait on anybody). Readers that must see every sample (the CAN
@@ -236,6 +237,8 @@ pub mod topics {
     pub const RELAY_STATE: Topic<RelayState> = topic("power/relay", 1, 1, 16);
     /// Commands to the simulator.
     pub const SIM_CONTROL: Topic<SimControl> = topic("sim/control", 8, 0, 32);
+    /// The simulator's drive-side check of every exchange.
+    pub const DRIVE_GUARD: Topic<DriveGuard> = topic("sim/drive_guard", 1, 1, 16);
 }
 
 pub(crate) fn service_name(full: &str) -> Result<ServiceName, ServiceError> {
@@ -437,7 +440,8 @@ has_header!(
     RelayState,
     ProcessDataOut,
     ProcessDataIn,
-    SimControl
+    SimControl,
+    DriveGuard
 );
 
 /// Errors of sending and receiving.

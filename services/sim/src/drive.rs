@@ -225,6 +225,8 @@ pub struct Drive {
     /// The last command was limited or the joint is on a hard stop.
     limited: bool,
     target_reached: bool,
+    /// Added to the position the encoder reports (an injected encoder fault).
+    encoder_offset: f64,
 }
 
 impl Drive {
@@ -248,7 +250,14 @@ impl Drive {
             injected_fault: false,
             limited: false,
             target_reached: false,
+            encoder_offset: 0.0,
         }
+    }
+
+    /// From now on the encoder reports `offset` (joint units) off the true position; 0 clears.
+    /// The motion is unaffected (the hard stops act on the true position).
+    pub fn set_encoder_offset(&mut self, offset: f64) {
+        self.encoder_offset = offset;
     }
 
     /// The parameters.
@@ -455,7 +464,7 @@ impl Drive {
             statusword: s,
             mode_display: self.mode_display,
             pad: 0,
-            position_actual: quantize(p.counts_of(self.q)),
+            position_actual: quantize(p.counts_of(self.q + self.encoder_offset)),
             velocity_actual: quantize(p.sign * self.v * p.counts_per_unit),
             error_code: self.error_code,
             pad2: 0,

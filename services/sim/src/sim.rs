@@ -6,8 +6,8 @@ use nalgebra::{Rotation3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use touchplan_ipc::{
-    CanFrame, DriveOutputs, MAX_JOINTS, PowerCommand, ProcessDataIn, ProcessDataOut, RelayState,
-    SimControl,
+    CanFrame, DriveGuard, DriveOutputs, MAX_JOINTS, PowerCommand, ProcessDataIn, ProcessDataOut,
+    RelayState, SimControl,
 };
 use touchplan_kinematics::{Chain, JointVector, LinkRef};
 use touchplan_tactile::{Load, SensorModel, WireFormat};
@@ -128,6 +128,13 @@ pub struct Sim {
     exchanges: u64,
     last_exchange_ns: Option<u64>,
     can_stats: CanStats,
+    /// Exchanges still to lose (`SimControl::EXCHANGE_STALL`).
+    exchange_stall: u64,
+    /// The outputs the drives hold: the last request that arrived.
+    last_out: ProcessDataOut,
+    guard: DriveGuard,
+    /// Per drive, the CSP target of the previous request while the drive was enabled.
+    prev_target: [Option<i32>; MAX_JOINTS],
 }
 
 impl Sim {
@@ -222,8 +229,16 @@ impl Sim {
             exchanges: 0,
             last_exchange_ns: None,
             can_stats: CanStats::default(),
+            exchange_stall: 0,
+            last_out: ProcessDataOut::default(),
+            guard: DriveGuard::default(),
+            prev_target: [None; MAX_JOINTS],
             chain,
         };
+        sim.guard.count = count as u32;
+        for (m, d) in sim.guard.max_velocity.iter_mut().zip(&sim.drives[..count]) {
+            *m = d.params().max_velocity;
+        }
         for (d, &j) in sim.drives[..count].iter().zip(&joint_of) {
             sim.q[j] = d.position();
         }
@@ -348,9 +363,31 @@ impl Sim {
                 self.can_drop = 0.0;
                 self.can_corrupt = 0.0;
                 self.can_stall = false;
+                self.exchange_stall = 0;
                 for d in &mut self.drives[..self.count] {
                     d.clear_fault();
+                    d.set_encoder_offset(0.0);
                 }
+            }
+            SimControl::EXCHANGE_STALL => {
+                let n = c.value[0];
+                if !(n.is_finite() && (1.0..=60_000.0).contains(&n) && n.fract() == 0.0) {
+                    return Err(SimError::BadValue(c.op));
+                }
+                self.exchange_stall = n as u64;
+            }
+            SimControl::ENCODER_OFFSET => {
+                let i = c.target as usize;
+                if i >= self.count {
+                    return Err(SimError::BadTarget {
+                        op: c.op,
+                        target: c.target,
+                    });
+                }
+                if !c.value[0].is_finite() {
+                    return Err(SimError::BadValue(c.op));
+                }
+                self.drives[i].set_encoder_offset(c.value[0]);
             }
             SimControl::OBSTACLE => self.band.set_enabled(c.value[0] != 0.0),
             op => return Err(SimError::UnknownOp(op)),
@@ -362,6 +399,74 @@ impl Sim {
     /// the drives take `out`, the world advances [`DT`], and the answer is returned with the
     /// module's frames when a reading falls due. Allocates nothing.
     pub fn step(&mut self, out: &ProcessDataOut, now_ns: u64) -> (ProcessDataIn, CanBurst) {
+        self.advance(out, now_ns, true)
+    }
+
+    /// One exchange as the bus delivers it: normally [`Sim::step`]; while an
+    /// `EXCHANGE_STALL` lasts the request is lost (`None`): the drives keep the outputs of the
+    /// last request that arrived, their process-data watchdog runs on, the world still advances
+    /// [`DT`] and the tactile module (on CAN, not EtherCAT) still sends. Allocates nothing.
+    pub fn exchange(
+        &mut self,
+        out: &ProcessDataOut,
+        now_ns: u64,
+    ) -> (Option<ProcessDataIn>, CanBurst) {
+        if self.exchange_stall > 0 {
+            self.exchange_stall -= 1;
+            self.guard.lost += 1;
+            let held = self.last_out;
+            let (_, burst) = self.advance(&held, now_ns, false);
+            return (None, burst);
+        }
+        let (pd, burst) = self.advance(out, now_ns, true);
+        (Some(pd), burst)
+    }
+
+    /// The drive guard: the drive-side check of every request taken (see [`DriveGuard`]).
+    pub fn guard(&self) -> &DriveGuard {
+        &self.guard
+    }
+
+    /// Checks one arrived request as a drive would see it (the counts of [`DriveGuard`]).
+    fn check(&mut self, out: &ProcessDataOut, powered: bool) {
+        let requested = (out.count as usize).min(self.count);
+        for i in 0..requested {
+            let o = &out.drives[i];
+            let p = *self.drives[i].params();
+            // One count of rounding on either side is the scaling's, not a violation.
+            let v = p.velocity_of(f64::from(o.target_velocity)).abs();
+            let count = 1.0 / p.counts_per_unit;
+            if v > p.max_velocity * (1.0 + 1e-9) + count {
+                self.guard.over_velocity += 1;
+            }
+            if powered {
+                self.guard.peak_velocity[i] = self.guard.peak_velocity[i].max(v);
+            }
+            let enabled = self.drives[i].state() == crate::drive::State::OperationEnabled;
+            if o.mode == crate::drive::mode::CSP && enabled {
+                let x = p.position_of(f64::from(o.target_position));
+                if x < p.lower - count || x > p.upper + count {
+                    self.guard.outside_range += 1;
+                }
+                if let Some(prev) = self.prev_target[i] {
+                    let dx = (f64::from(o.target_position) - f64::from(prev)).abs() * count;
+                    if dx > p.max_velocity * DT + 2.0 * count {
+                        self.guard.position_jumps += 1;
+                    }
+                }
+                self.prev_target[i] = Some(o.target_position);
+            } else {
+                self.prev_target[i] = None;
+            }
+        }
+    }
+
+    fn advance(
+        &mut self,
+        out: &ProcessDataOut,
+        now_ns: u64,
+        arrived: bool,
+    ) -> (ProcessDataIn, CanBurst) {
         self.relay.check(now_ns);
         let powered = self.relay.energized();
         if let Some(last) = self.last_exchange_ns {
@@ -373,7 +478,13 @@ impl Sim {
                 }
             }
         }
-        self.last_exchange_ns = Some(now_ns);
+        self.guard.exchanges += 1;
+        self.guard.header.cycle = out.header.cycle;
+        if arrived {
+            self.last_exchange_ns = Some(now_ns);
+            self.check(out, powered);
+            self.last_out = *out;
+        }
 
         let mut pd = ProcessDataIn {
             count: self.count as u32,

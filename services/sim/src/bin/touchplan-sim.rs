@@ -1,6 +1,7 @@
 //! `touchplan-sim`: the hardware stand-in stage. Answers every `ProcessDataOut` of the ethercat
 //! stage with one `ProcessDataIn` (one 1 ms physics step), sends the tactile module's CAN
-//! frames on the sim bus, obeys the power relay's dead-man refresh and `SimControl`.
+//! frames on the sim bus, obeys the power relay's dead-man refresh and `SimControl`, and
+//! publishes its drive guard (`sim/drive_guard`: what a drive would refuse, counted).
 //!
 //! `--power always-on` energizes the relay permanently: run the sim and the ethercat stage
 //! without a supervisor (that is what the earlier stages' tests do).
@@ -31,6 +32,9 @@ struct Args {
     #[arg(long, value_enum)]
     power: Option<PowerMode>,
 }
+
+/// The drive guard is published every this many exchanges (and at every violation).
+const GUARD_PERIOD: u64 = 10;
 
 /// No exchange for this long: the stage reports Ready instead of Running.
 const IDLE_NS: u64 = 100_000_000;
@@ -66,6 +70,7 @@ fn main() -> anyhow::Result<()> {
     let power = topics::POWER_COMMAND.subscriber(node, &ns, 16)?;
     let mut relay = topics::RELAY_STATE.publisher(node, &ns)?;
     let control = topics::SIM_CONTROL.subscriber(node, &ns, 32)?;
+    let mut guard = topics::DRIVE_GUARD.publisher(node, &ns)?;
     let timer = PeriodicTimer::new(Duration::from_millis(1))?;
     let pd_token = stage.attach(&pd_out_event)?;
     let timer_token = stage.attach(&timer)?;
@@ -75,7 +80,7 @@ fn main() -> anyhow::Result<()> {
     let mut last_exchange = 0u64;
     let mut bad_controls = 0u64;
     relay.send(sim.relay_state())?;
-    stage.set_state(StageState::Ready);
+    stage.ready()?;
     tracing::info!(%ns, seed, power = ?config.file.power.mode, drives = sim.drive_count(), "sim ready");
 
     loop {
@@ -106,12 +111,19 @@ fn main() -> anyhow::Result<()> {
                 let started = stage.begin_cycle();
                 let now = monotonic_ns();
                 let was_powered = sim.powered();
-                let (answer, frames) = sim.step(&out, now);
+                let violations = sim.guard().violations();
+                let (answer, frames) = sim.exchange(&out, now);
                 relay_changed |= was_powered != sim.powered();
-                pd_in.send(answer)?;
-                pd_in_event
-                    .notify()
-                    .map_err(|e| anyhow::anyhow!("notifying process data in: {e:?}"))?;
+                if let Some(answer) = answer {
+                    pd_in.send(answer)?;
+                    pd_in_event
+                        .notify()
+                        .map_err(|e| anyhow::anyhow!("notifying process data in: {e:?}"))?;
+                }
+                let g = sim.guard();
+                if g.violations() != violations || g.exchanges.is_multiple_of(GUARD_PERIOD) {
+                    guard.send(*g)?;
+                }
                 for f in frames.frames() {
                     can.send(*f)?;
                 }
@@ -143,6 +155,15 @@ fn main() -> anyhow::Result<()> {
             relay.send(sim.relay_state())?;
             last_relay_publish = now;
         }
+    }
+    let g = sim.guard();
+    if g.violations() > 0 {
+        tracing::error!(
+            over_velocity = g.over_velocity,
+            outside_range = g.outside_range,
+            position_jumps = g.position_jumps,
+            "drive guard: invalid drive outputs were sent"
+        );
     }
     if bad_controls > 0 {
         tracing::warn!(bad_controls, "SimControl commands refused");
