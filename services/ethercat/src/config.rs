@@ -557,6 +557,21 @@ pub struct EthercatConfig {
 }
 
 impl EthercatConfig {
+    /// Bad exchanges in a row after which the bus counts as lost (a Fault): the smallest
+    /// process-data watchdog of the drive table (`sm_watchdog_ms`), in cycles, at least 1.
+    pub fn bus_fault_limit(&self) -> u32 {
+        let ms = self
+            .drives
+            .iter()
+            .map(|d| d.sm_watchdog_ms)
+            .fold(f64::INFINITY, f64::min);
+        if !ms.is_finite() {
+            return 0;
+        }
+        let cycles = (ms * 1000.0 / self.cycle_period_us.max(1) as f64).ceil();
+        cycles.clamp(1.0, f64::from(u32::MAX)) as u32
+    }
+
     /// Loads `path`; relative paths inside resolve against the current directory.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
         Self::load_with_base(path, ".")

@@ -31,7 +31,9 @@
 //! 7. **Scaling** ([`crate::scaling`]) to counts, rounded and saturated.
 //!
 //! A bad exchange (`working_counter_ok == false`) keeps the last good inputs, sets
-//! [`INPUTS_STALE`] in `JointState::flags` and counts a bus miss.
+//! [`INPUTS_STALE`] in `JointState::flags` and counts a bus miss; `miss_limit` in a row make
+//! the stage Degraded, `bus_fault_limit` in a row (the drives' watchdog time) a Fault: the
+//! drives have stopped on their own by then, their state is unknown, the supervisor cuts power.
 
 use crate::cia402::{Cia402, DriveState, Target};
 use crate::config::{EthercatConfig, JointLimits, OperatingMode};
@@ -60,6 +62,10 @@ pub struct CycleConfig {
     pub dt: f64,
     /// Misses in a row before the hold ramp.
     pub miss_limit: u32,
+    /// Bad exchanges in a row after which the stage reports Fault: the drives' process-data
+    /// watchdog has expired by then (they stopped on their own) and their state is unknown, so
+    /// the supervisor must cut power. 0 = never.
+    pub bus_fault_limit: u32,
     /// Ramp to zero within this time (s).
     pub hold_ramp_s: f64,
     /// Fault-reset attempts per drive.
@@ -77,6 +83,7 @@ impl CycleConfig {
             mode: cfg.mode,
             dt: cfg.period_s(),
             miss_limit: cfg.miss_limit,
+            bus_fault_limit: cfg.bus_fault_limit(),
             hold_ramp_s: cfg.hold_ramp_s,
             fault_reset_retries: cfg.fault_reset_retries,
             limits: limits.to_vec(),
@@ -122,6 +129,7 @@ pub struct Cycle {
     mode: OperatingMode,
     dt: f64,
     miss_limit: u32,
+    bus_fault_limit: u32,
     hold_ramp_s: f64,
     limits: [JointLimits; MAX_JOINTS],
     scaling: [Scaling; MAX_JOINTS],
@@ -205,6 +213,7 @@ impl Cycle {
             mode: cfg.mode,
             dt: cfg.dt,
             miss_limit: cfg.miss_limit,
+            bus_fault_limit: cfg.bus_fault_limit,
             hold_ramp_s: cfg.hold_ramp_s,
             limits,
             scaling,
@@ -300,16 +309,22 @@ impl Cycle {
             .all(|s| s.state() == DriveState::OperationEnabled)
     }
 
+    /// `bus_fault_limit` bad exchanges in a row (see [`CycleConfig::bus_fault_limit`]).
+    pub fn bus_lost(&self) -> bool {
+        self.bus_fault_limit > 0 && self.bus_consecutive >= self.bus_fault_limit
+    }
+
     /// Some drive in Fault or Fault reaction active.
     pub fn any_fault(&self) -> bool {
         self.sm[..self.n].iter().any(|s| s.state().is_fault())
     }
 
-    /// The heartbeat state this cycle implies: Fault (a drive fault), Degraded (holding after
-    /// commands stopped, or `miss_limit` bad exchanges in a row), Running (following), Ready
-    /// (the clock runs, no planner yet).
+    /// The heartbeat state this cycle implies: Fault (a drive fault, or `bus_fault_limit` bad
+    /// exchanges in a row: the bus is lost for longer than the drives' watchdog), Degraded
+    /// (holding after commands stopped, or `miss_limit` bad exchanges in a row), Running
+    /// (following), Ready (the clock runs, no planner yet).
     pub fn stage_state(&self) -> StageState {
-        if self.any_fault() {
+        if self.any_fault() || self.bus_lost() {
             StageState::Fault
         } else if self.following == Following::Holding || self.bus_consecutive >= self.miss_limit {
             StageState::Degraded
@@ -553,6 +568,7 @@ mod tests {
             mode,
             dt: DT,
             miss_limit: 3,
+            bus_fault_limit: 100,
             hold_ramp_s: 0.1,
             fault_reset_retries: 3,
             limits: (0..n)
@@ -667,6 +683,15 @@ mod tests {
             }
             assert!(self.cycle.all_enabled());
             assert_ne!(self.last.flags & JointState::ENABLED, 0);
+        }
+        /// One cycle with a fresh command whose exchange fails (no answer).
+        fn bad_exchange(&mut self) {
+            let c = self.command(0.1);
+            self.k += 1;
+            self.cycle.prepare(self.k, Some(&c), &mut self.out);
+            self.last =
+                self.cycle
+                    .finish(self.k, self.k * 1_000_000, &[], ExchangeStatus::default());
         }
         fn follow(&mut self, v: f64, cycles: usize) {
             for _ in 0..cycles {
@@ -863,6 +888,34 @@ mod tests {
         assert_eq!(s.position[..2], before.position[..2]);
         assert_eq!(s.flags & (JointState::POWERED | JointState::FAULT), 0);
         assert_eq!(r.cycle.counters().bus_misses, 1);
+    }
+
+    #[test]
+    fn a_bus_lost_past_the_watchdog_is_a_fault() {
+        let mut r = Rig::new(2, OperatingMode::Csv);
+        r.enable();
+        r.follow(0.1, 10);
+        assert_eq!(r.cycle.stage_state(), StageState::Running);
+        for k in 0..100 {
+            r.bad_exchange();
+            let expect = if k + 1 < 3 {
+                StageState::Running
+            } else if k + 1 < 100 {
+                StageState::Degraded
+            } else {
+                StageState::Fault
+            };
+            assert_eq!(
+                r.cycle.stage_state(),
+                expect,
+                "after {} bad exchanges",
+                k + 1
+            );
+        }
+        assert!(r.cycle.bus_lost());
+        // One good exchange: the bus is back (the drives' own state decides from here).
+        r.follow(0.1, 1);
+        assert!(!r.cycle.bus_lost());
     }
 
     #[test]

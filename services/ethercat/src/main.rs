@@ -74,7 +74,7 @@ fn main() -> anyhow::Result<()> {
     let timer = PeriodicTimer::new(Duration::from_micros(cfg.cycle_period_us))?;
     let token = stage.attach(&timer)?;
     tracing::info!(%ns, backend = backend.name(), drives = n, config = %path.display(), "ethercat stage running");
-    stage.set_state(StageState::Ready);
+    stage.ready()?;
 
     let mut outputs = [DriveOutputs::default(); MAX_JOINTS];
     let mut inputs = [DriveInputs::default(); MAX_JOINTS];

@@ -335,6 +335,7 @@ proptest! {
             mode,
             dt: DT,
             miss_limit,
+            bus_fault_limit: 100,
             hold_ramp_s,
             fault_reset_retries: 3,
             limits: lim[..n].to_vec(),
@@ -428,6 +429,7 @@ proptest! {
             mode: if csp { OperatingMode::Csp } else { OperatingMode::Csv },
             dt,
             miss_limit,
+            bus_fault_limit: 100,
             hold_ramp_s,
             fault_reset_retries: 1,
             limits: vec![JointLimits { lower, upper, max_velocity }; n],
@@ -556,6 +558,7 @@ fn nan_limits_are_refused() {
             mode: OperatingMode::Csp,
             dt: DT,
             miss_limit: 3,
+            bus_fault_limit: 100,
             hold_ramp_s: 0.1,
             fault_reset_retries: 1,
             limits: vec![JointLimits {
