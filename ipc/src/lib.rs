@@ -25,6 +25,7 @@ pub mod iox;
 pub mod layout;
 pub mod rt;
 pub mod services;
+pub mod shm;
 pub mod signals;
 pub mod stage;
 pub mod testing;

@@ -115,11 +115,17 @@ pub enum StageError {
     /// The heartbeat could not be sent.
     #[error(transparent)]
     Port(#[from] crate::services::PortError),
+    /// `/dev/shm` is (nearly) full.
+    #[error(transparent)]
+    Shm(#[from] crate::shm::ShmError),
 }
 
 /// Creates an iceoryx2 node with touchplan's configuration and iceoryx2's own signal handling
-/// switched off (tools and tests that are not stages use this directly).
+/// switched off (tools and tests that are not stages use this directly). Refuses when
+/// `/dev/shm` has less than [`crate::shm::MIN_FREE_BYTES`] free (a clear error instead of a
+/// SIGBUS inside iceoryx2 later).
 pub fn create_node(name: &str, settings: &IoxSettings) -> Result<IoxNode, StageError> {
+    crate::shm::ensure_free(crate::shm::MIN_FREE_BYTES)?;
     let config = settings.config()?;
     let node_name = NodeName::new(name).map_err(|_| StageError::InvalidName(name.to_string()))?;
     NodeBuilder::new()
@@ -267,6 +273,18 @@ impl Stage {
     /// The current state.
     pub fn state(&self) -> StageState {
         self.state
+    }
+
+    /// Reports Ready after giving every page of the stage's own writable shared memory its memory
+    /// ([`crate::shm::populate`]): call it once every port is open. A full `/dev/shm` is then
+    /// this error at start rather than a SIGBUS in the cycle later.
+    pub fn ready(&mut self) -> Result<(), StageError> {
+        let done = crate::shm::populate(&self.settings.prefix)?;
+        if done.unsupported {
+            tracing::debug!("MADV_POPULATE_WRITE unsupported: shared memory not prefaulted");
+        }
+        self.set_state(StageState::Ready);
+        Ok(())
     }
 
     /// Changes the state; a change is reported at once (not at the next heartbeat).

@@ -66,7 +66,7 @@ fn main() -> anyhow::Result<()> {
     let cycle = topics::CYCLE.listener(stage.node(), &ns)?;
     let mut commands = topics::JOINT_COMMAND.publisher(stage.node(), &ns)?;
     let cycle_token = stage.attach(&cycle)?;
-    stage.set_state(StageState::Ready);
+    stage.ready()?;
     tracing::info!(
         joint = args.joint,
         offset = args.offset,

@@ -61,7 +61,7 @@ fn main() -> anyhow::Result<()> {
     let mut out = topics::CONTACT_FORCE.publisher(node, &ns)?;
     let ready = topics::CONTACT_FORCE_EVENT.notifier(node, &ns)?;
     let token = stage.attach(&cycle)?;
-    stage.set_state(StageState::Ready);
+    stage.ready()?;
     tracing::info!(config = %path.display(), modules = args.modules, "filter stage ready");
 
     let mut degraded = false;

@@ -206,7 +206,7 @@ fn main() -> anyhow::Result<()> {
     };
     let cycle_token = stage.attach(&cycle)?;
     let contact_token = stage.attach(&contact_event)?;
-    stage.set_state(StageState::Ready);
+    stage.ready()?;
     tracing::info!(
         config = %path.display(),
         controller = ?runner.planner.mode(),
@@ -218,6 +218,7 @@ fn main() -> anyhow::Result<()> {
     // The joint state of the newest cycle still waiting for its contact force.
     let mut pending: Option<JointState> = None;
     let mut last_stale_runs = 0;
+    let mut refused_goals = 0u64;
     loop {
         let deadline = pending.map(|js| js.header.t_cycle_ns + wait_ns);
         let wake = stage.wait(deadline)?;
@@ -280,9 +281,24 @@ fn main() -> anyhow::Result<()> {
                     max_accel: config.trajectory.max_accel,
                 }
             };
-            match runner.planner.set_path(&wps[..n], timing) {
+            // A count past the capacity is refused, not truncated.
+            let result = if g.count as usize > touchplan_ipc::MAX_WAYPOINTS {
+                Err(touchplan_planner::trajectory::TrajectoryError::Count(
+                    g.count as usize,
+                ))
+            } else {
+                runner.planner.set_path(&wps[..n], timing)
+            };
+            match result {
                 Ok(()) => tracing::info!(goal = g.goal_id, waypoints = n, "new goal"),
-                Err(e) => tracing::warn!(goal = g.goal_id, "goal refused: {e}"),
+                Err(e) => {
+                    // A flood of bad goals must not become a log line per cycle: the first,
+                    // then every power of two.
+                    refused_goals += 1;
+                    if refused_goals.is_power_of_two() {
+                        tracing::warn!(goal = g.goal_id, refused_goals, "goal refused: {e}");
+                    }
+                }
             }
         }
         let degraded = runner.stale_runs != last_stale_runs;

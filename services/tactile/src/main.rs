@@ -240,7 +240,7 @@ fn main() -> anyhow::Result<()> {
     let max_age_ns = module.max_age().as_nanos() as u64;
     let mut stale_reported = false;
     let mut next_stale_ns = 0u64;
-    stage.set_state(StageState::Ready);
+    stage.ready()?;
     tracing::info!(source = ?args.source, config = %config.display(), "tactile stage ready");
 
     loop {
