@@ -122,6 +122,13 @@ pub struct StageSpec {
     /// A running stage whose heartbeat is silent this long (ms) is killed and restarted.
     #[serde(default = "default_heartbeat_timeout_ms")]
     pub heartbeat_timeout_ms: u64,
+    /// A Running (or Degraded) stage whose heartbeat's `cycles` has not advanced for this long
+    /// (ms) is stalled (alive and beating, but its work stopped): killed and restarted like a
+    /// silent one. 0 (the default) = off. For stages that complete a cycle every tick whatever
+    /// their inputs (filter, planner); not for a stage whose work waits on an outside source
+    /// (the tactile stage waits on CAN: a silent bus is not its fault).
+    #[serde(default)]
+    pub stall_timeout_ms: u64,
     /// Whether a failure of this stage cuts power at once.
     #[serde(default)]
     pub critical: bool,
@@ -308,6 +315,12 @@ impl Launch {
                 return Err(bad(
                     format!("stage[{i}].heartbeat_timeout_ms"),
                     "must be at least 20 (stages beat every 5 ms)",
+                ));
+            }
+            if s.stall_timeout_ms != 0 && s.stall_timeout_ms < s.heartbeat_timeout_ms {
+                return Err(bad(
+                    format!("stage[{i}].stall_timeout_ms"),
+                    "must be 0 (off) or at least heartbeat_timeout_ms",
                 ));
             }
             if s.rt.fifo_priority.is_some_and(|p| !(1..=99).contains(&p)) {

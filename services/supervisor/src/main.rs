@@ -18,7 +18,7 @@ use touchplan_ipc::{ControlRequest, ControlResponse, Stage, StageState, Wake, cl
 use touchplan_ipc::{monotonic_ns, topics};
 use touchplan_supervisor::launch::Launch;
 use touchplan_supervisor::notify::Notifier;
-use touchplan_supervisor::power::Relay;
+use touchplan_supervisor::power::{Refresh, Relay};
 use touchplan_supervisor::watch::Watch;
 
 #[derive(Parser)]
@@ -124,6 +124,10 @@ fn up(common: &CommonArgs, path: &Path, duration: f64) -> anyhow::Result<()> {
         touchplan_ipc::PeriodicTimer::new(Duration::from_millis(launch.power.refresh_ms))?;
     let refresh_token = sup.attach(&refresh)?;
     let child_token = sup.attach_fd(sigchld.as_raw_fd())?;
+    // Our own shared memory gets its pages now: a full /dev/shm is an error here, not a SIGBUS
+    // of the supervisor later.
+    sup.ready()
+        .context("preparing the supervisor's shared memory")?;
     let mut notify = Notifier::from_env();
     let end = (duration > 0.0).then(|| Instant::now() + Duration::from_secs_f64(duration));
     // Leftovers of a crashed earlier run in this domain go before anything starts.
@@ -205,7 +209,14 @@ fn up(common: &CommonArgs, path: &Path, duration: f64) -> anyhow::Result<()> {
             }
         }
         watch.start_standbys(running && stop_reason.is_none());
-        relay.refresh(watch.energize());
+        if let Refresh::Lapsed(gap) = relay.refresh(watch.energize()) {
+            watch.cut(format!(
+                "the power refresh came {:.1} ms after the last one (relay timeout {} ms): the \
+                 relay dropped by its dead-man; power stays off (no restart after a power loss)",
+                gap as f64 / 1e6,
+                launch.power.timeout_ms
+            ));
+        }
         let state = if stop_reason.is_some() {
             StageState::Stopping
         } else if !running {

@@ -26,6 +26,21 @@ pub struct Relay {
     command: Publisher<PowerCommand>,
     timeout_ns: u64,
     gpio: Option<GpioRelay>,
+    /// When the last energizing refresh went out (0: none since the last cut).
+    last_on_ns: u64,
+}
+
+/// What a [`Relay::refresh`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Refresh {
+    /// Energized (or kept energized), or cut as asked.
+    Done,
+    /// Energizing was asked, but the previous energizing refresh is older than the relay's
+    /// timeout: the relay has dropped by its dead-man meanwhile (the supervisor was stalled).
+    /// The refresh went out as a cut instead: power does not come back by itself after a power
+    /// loss (no unexpected restart, EN 60204-1 7.5); the caller latches the cut. The value is
+    /// the gap (ns).
+    Lapsed(u64),
 }
 
 struct GpioRelay {
@@ -51,11 +66,26 @@ impl Relay {
             command,
             timeout_ns: spec.timeout_ms * 1_000_000,
             gpio,
+            last_on_ns: 0,
         })
     }
 
-    /// One refresh: energize (and keep energized) or cut now.
-    pub fn refresh(&mut self, energize: bool) {
+    /// One refresh: energize (and keep energized) or cut now; see [`Refresh`].
+    pub fn refresh(&mut self, energize: bool) -> Refresh {
+        let now = touchplan_ipc::monotonic_ns();
+        let gap = now.saturating_sub(self.last_on_ns);
+        let lapsed = energize && self.last_on_ns != 0 && gap > self.timeout_ns;
+        let energize = energize && !lapsed;
+        self.last_on_ns = if energize { now } else { 0 };
+        self.send(energize);
+        if lapsed {
+            Refresh::Lapsed(gap)
+        } else {
+            Refresh::Done
+        }
+    }
+
+    fn send(&mut self, energize: bool) {
         let _ = self.command.send(PowerCommand {
             energize: u32::from(energize),
             timeout_ns: self.timeout_ns,

@@ -6,8 +6,9 @@
 //! processes, no iceoryx2 ports, so the rules are in one place:
 //!
 //! - an exit, a heartbeat silent past `heartbeat_timeout_ms` (or no Ready within
-//!   `start_timeout_s`) and a reported Fault of a non-critical stage end the instance; its
-//!   restart policy and intensity decide ([`crate::policy`]);
+//!   `start_timeout_s`), a Running heartbeat whose `cycles` stands still past `stall_timeout_ms`
+//!   (a stage alive but stalled) and a reported Fault of a non-critical stage end the instance;
+//!   its restart policy and intensity decide ([`crate::policy`]);
 //! - a critical stage's failure cuts power at once (latched until the supervisor restarts); a
 //!   critical stage that reports Fault (the ethercat stage on a drive fault) keeps running and
 //!   holding the bus, with power cut;
@@ -46,6 +47,8 @@ pub struct Slot {
     standby_due: Option<Instant>,
     promote: bool,
     fault_seen: bool,
+    /// The newest `cycles` of a Running beat and when it last changed.
+    progress: Option<(u64, Instant)>,
 }
 
 impl Slot {
@@ -69,6 +72,7 @@ impl Slot {
             standby_due: None,
             promote: false,
             fault_seen: false,
+            progress: None,
         }
     }
 
@@ -94,6 +98,7 @@ impl Slot {
         self.beat = None;
         self.restart_at = None;
         self.kill_at = None;
+        self.progress = None;
         // The next standby when the new instance has settled.
         self.standby_due = Some(Instant::now() + STANDBY_DELAY);
         true
@@ -120,6 +125,7 @@ impl Slot {
         self.beat = None;
         self.restart_at = None;
         self.kill_at = None;
+        self.progress = None;
         Ok(())
     }
 
@@ -240,7 +246,8 @@ impl Watch {
         self.gave_up.as_deref()
     }
 
-    fn cut(&mut self, why: String) {
+    /// Cuts power (latched until the supervisor restarts), for `why`.
+    pub fn cut(&mut self, why: String) {
         if self.latched_off.is_none() {
             tracing::error!("power cut: {why}");
             self.latched_off = Some(why);
@@ -254,6 +261,13 @@ impl Watch {
             if s.child.is_some() && s.pid == b.pid {
                 s.last_beat = Some(now);
                 s.beat = Some(*b);
+                s.progress = match StageState::from_code(b.state) {
+                    Some(StageState::Running | StageState::Degraded) => match s.progress {
+                        Some((c, t)) if c == b.cycles => Some((c, t)),
+                        _ => Some((b.cycles, now)),
+                    },
+                    _ => None,
+                };
                 // A Fault between two looks must not be hidden by a later beat.
                 s.fault_seen |= StageState::from_code(b.state) == Some(StageState::Fault);
                 return;
@@ -365,6 +379,20 @@ impl Watch {
                 } else {
                     format!("no heartbeat within {} s of start", s.spec.start_timeout_s)
                 };
+                self.ended(i, Ending::Failure, &why);
+                continue;
+            }
+            let stall = Duration::from_millis(s.spec.stall_timeout_ms);
+            if let Some((cycles, since)) = s.progress
+                && s.spec.stall_timeout_ms > 0
+                && now.duration_since(since) > stall
+            {
+                s.kill();
+                let why = format!(
+                    "stalled: beating, but cycles stuck at {cycles} for more than {} ms",
+                    s.spec.stall_timeout_ms
+                );
+                tracing::warn!(stage = %s.spec.name, %why, "killing");
                 self.ended(i, Ending::Failure, &why);
                 continue;
             }
