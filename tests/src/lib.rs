@@ -181,3 +181,6 @@ impl Drop for Sandbox {
 }
 
 pub use touchplan_ipc::testing::until;
+
+pub mod pipeline;
+pub use pipeline::{InvariantReport, Invariants, Pipeline, STAGES, alive};

@@ -6,7 +6,7 @@ use std::collections::HashMap;
 use std::time::{Duration, Instant};
 use touchplan_ipc::testing::wait_for_running;
 use touchplan_ipc::*;
-use touchplan_tests::{Sandbox, repo_root, until};
+use touchplan_tests::{Invariants, Sandbox, repo_root, until};
 
 const STAGES: [&str; 5] = ["sim", "ethercat", "tactile", "filter", "planner"];
 
@@ -174,6 +174,7 @@ fn first_new_output(
 #[test]
 fn kill_9_of_each_non_critical_stage_restarts_it_while_the_robot_is_held() {
     let mut sb = Sandbox::new("kill9");
+    let checker = Invariants::start(&sb.settings, &sb.namespace);
     let mut up = sb.command("touchplan");
     up.args(["up", "config/launch/sim.toml"]);
     sb.spawn("supervisor", up);
@@ -277,11 +278,18 @@ fn kill_9_of_each_non_critical_stage_restarts_it_while_the_robot_is_held() {
             v[v.len() / 2],
             v[v.len() - 1]
         );
+        eprintln!(
+            "FAULT kind={} injected={} survived={} lost=nothing",
+            kind.replace(' ', ""),
+            v.len(),
+            v.len()
+        );
     }
     // Power stayed on throughout: non-critical stages do not cut it.
     let mut cut = false;
     relay.for_each(|r| cut |= r.energized == 0).expect("rx");
     assert!(!cut, "power was cut by a non-critical stage");
+    let inv = checker.finish();
     let st = sb
         .terminate("supervisor", Duration::from_secs(10))
         .expect("supervisor did not stop");
@@ -289,6 +297,13 @@ fn kill_9_of_each_non_critical_stage_restarts_it_while_the_robot_is_held() {
     drop((joints, relay, node));
     let left = sb.leftovers();
     assert!(left.is_empty(), "left behind: {left:#?}");
+    for (stage, pids) in &inv.pids {
+        for pid in pids {
+            assert!(!touchplan_tests::alive(*pid), "{stage} (pid {pid}) left");
+        }
+    }
+    eprintln!("{}", inv.summary());
+    inv.assert_clean();
 }
 
 #[test]
