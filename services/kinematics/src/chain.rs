@@ -228,6 +228,38 @@ impl Chain {
         }
     }
 
+    /// An upper bound of the distance from the base origin to the tip over every configuration
+    /// within the limits: the lengths between consecutive joint origins, plus every prismatic
+    /// joint's largest travel, plus the tip's offset from the last moving frame. A task-space
+    /// goal farther than this cannot be reached (the planner refuses it). Infinite if a
+    /// prismatic joint is unbounded.
+    pub fn reach(&self) -> f64 {
+        let mut r = self.tip.offset.translation.vector.norm();
+        for (i, step) in self.steps.iter().enumerate().take(self.dof) {
+            r += step.pre_translation.norm();
+            if self.prismatic & (1 << i) != 0 {
+                r += self.lower[i].abs().max(self.upper[i].abs());
+            }
+        }
+        r
+    }
+
+    /// An upper bound of the tip's speed with every joint at its velocity limit: each revolute
+    /// joint contributes its limit times [`reach`](Self::reach), each prismatic joint its limit
+    /// (m/s). A task-space motion faster than this cannot be followed.
+    pub fn max_tip_speed(&self) -> f64 {
+        let reach = self.reach();
+        (0..self.dof)
+            .map(|i| {
+                if self.prismatic & (1 << i) != 0 {
+                    self.max_velocity[i]
+                } else {
+                    self.max_velocity[i] * reach
+                }
+            })
+            .sum()
+    }
+
     /// `q` with every joint clamped into its position limits (entries beyond `dof` set to 0).
     /// NaN entries stay NaN: check with [`check`](Self::check).
     pub fn clamp_to_limits(&self, q: &JointVector) -> JointVector {

@@ -138,3 +138,61 @@ fn entries_beyond_dof_are_ignored_and_forward_into_matches() {
     assert_eq!(buf.dof(), 9);
     assert_eq!(buf.joint_axis(12), Vector3::zeros());
 }
+
+#[test]
+fn no_configuration_reaches_past_the_reach_bound() {
+    let chain = common::default_model();
+    let reach = chain.reach();
+    assert!(reach.is_finite() && reach > 0.5, "{reach}");
+    // Random configurations within the limits (a small LCG, deterministic), and the corners.
+    let mut x = 12345u64;
+    let mut best: f64 = 0.0;
+    for _ in 0..20_000 {
+        let mut q = JointVector::zeros();
+        for i in 0..chain.dof() {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let u = (x >> 11) as f64 / (1u64 << 53) as f64;
+            q[i] =
+                chain.lower_limits()[i] + u * (chain.upper_limits()[i] - chain.lower_limits()[i]);
+        }
+        let p = chain.forward(&q).point(&chain.tip(), &Vector3::zeros());
+        best = best.max(p.norm());
+        assert!(
+            p.norm() <= reach + 1e-9,
+            "|tip| {} > reach {reach} at {q:?}",
+            p.norm()
+        );
+    }
+    // The bound is not absurdly loose: some sampled pose gets within 40 % of it.
+    assert!(best > 0.6 * reach, "best {best} of reach {reach}");
+}
+
+#[test]
+fn the_tip_speed_bound_covers_full_joint_speed() {
+    let chain = common::default_model();
+    let bound = chain.max_tip_speed();
+    let q = chain.mid_configuration();
+    let h = 1e-6;
+    let mut qd = JointVector::zeros();
+    for i in 0..chain.dof() {
+        qd[i] = chain.velocity_limits()[i];
+    }
+    // The tip speed at full joint speed (finite differences of the forward kinematics), every
+    // sign pattern of the first four joints.
+    for signs in 0..16u32 {
+        let mut v = qd;
+        for i in 0..4 {
+            if signs & (1 << i) != 0 {
+                v[i] = -v[i];
+            }
+        }
+        let p0 = chain.forward(&q).point(&chain.tip(), &Vector3::zeros());
+        let p1 = chain
+            .forward(&(q + v * h))
+            .point(&chain.tip(), &Vector3::zeros());
+        let speed = (p1 - p0).norm() / h;
+        assert!(speed <= bound, "{speed} > {bound}");
+    }
+}

@@ -43,6 +43,7 @@ pub mod costs;
 pub mod extensions;
 pub mod feedback;
 pub mod framework;
+pub mod goal;
 pub mod gradient;
 pub mod planner;
 pub mod rmrc;

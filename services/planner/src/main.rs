@@ -17,6 +17,7 @@ use touchplan_ipc::{
     cli::CommonArgs, monotonic_ns, topics,
 };
 use touchplan_kinematics::Chain;
+use touchplan_planner::goal;
 use touchplan_planner::trajectory::Timing;
 use touchplan_planner::{ContactState, JointVector, Planner, PlannerConfig, PlannerInput};
 
@@ -219,6 +220,11 @@ fn main() -> anyhow::Result<()> {
     let mut pending: Option<JointState> = None;
     let mut last_stale_runs = 0;
     let mut refused_goals = 0u64;
+    let goal_limits = goal::GoalLimits {
+        default_speed: config.trajectory.max_speed,
+        speed_limit: runner.planner.chain().max_tip_speed(),
+        reach: runner.planner.chain().reach(),
+    };
     loop {
         let deadline = pending.map(|js| js.header.t_cycle_ns + wait_ns);
         let wake = stage.wait(deadline)?;
@@ -264,33 +270,26 @@ fn main() -> anyhow::Result<()> {
             }
         }
         while let Some(g) = goals.next()? {
-            let n = (g.count as usize).min(touchplan_ipc::MAX_WAYPOINTS);
-            let mut wps = [Vector3::zeros(); touchplan_ipc::MAX_WAYPOINTS];
-            for (w, src) in wps.iter_mut().zip(g.waypoints.iter()).take(n) {
-                *w = Vector3::from(*src);
-            }
-            let timing = if n > 0 && g.durations[..n].iter().all(|d| *d > 0.0) {
-                Timing::Durations(&g.durations[..n])
-            } else {
-                Timing::Limits {
-                    max_speed: if g.max_speed > 0.0 {
-                        g.max_speed
-                    } else {
-                        config.trajectory.max_speed
-                    },
-                    max_accel: config.trajectory.max_accel,
-                }
-            };
-            // A count past the capacity is refused, not truncated.
-            let result = if g.count as usize > touchplan_ipc::MAX_WAYPOINTS {
-                Err(touchplan_planner::trajectory::TrajectoryError::Count(
-                    g.count as usize,
-                ))
-            } else {
-                runner.planner.set_path(&wps[..n], timing)
-            };
+            // The goal policy (touchplan_planner::goal): refused whole, or a trajectory request.
+            let from = runner.planner.desired().position;
+            let result = goal::accept(&g, from, &goal_limits)
+                .map_err(|e| e.to_string())
+                .and_then(|a| {
+                    let timing = match &a.timing {
+                        goal::GoalTiming::Durations(d) => Timing::Durations(&d[..a.count]),
+                        goal::GoalTiming::Speed(v) => Timing::Limits {
+                            max_speed: *v,
+                            max_accel: config.trajectory.max_accel,
+                        },
+                    };
+                    runner
+                        .planner
+                        .set_path(a.waypoints(), timing)
+                        .map(|()| a.count)
+                        .map_err(|e| e.to_string())
+                });
             match result {
-                Ok(()) => tracing::info!(goal = g.goal_id, waypoints = n, "new goal"),
+                Ok(n) => tracing::info!(goal = g.goal_id, waypoints = n, "new goal"),
                 Err(e) => {
                     // A flood of bad goals must not become a log line per cycle: the first,
                     // then every power of two.
