@@ -43,6 +43,12 @@ pub struct Launch {
     /// Seconds a stage gets to exit after SIGTERM before it is killed (stop and restart).
     #[serde(default = "default_stop_timeout")]
     pub stop_timeout_s: f64,
+    /// The supervisor's own real-time settings. It refreshes the power relay every
+    /// `power.refresh_ms`, and a refresh later than `power.timeout_ms` cuts power for good: on
+    /// the robot give it SCHED_FIFO above the stages, on a CPU of its own. Stages never inherit
+    /// it (each gets its own `rt` or the normal scheduler).
+    #[serde(default)]
+    pub rt: touchplan_ipc::rt::RtSettings,
 }
 
 fn default_stop_timeout() -> f64 {
@@ -329,6 +335,13 @@ impl Launch {
                     "must be 1..=99",
                 ));
             }
+        }
+        if launch
+            .rt
+            .fifo_priority
+            .is_some_and(|p| !(1..=99).contains(&p))
+        {
+            return Err(bad("rt.fifo_priority".into(), "must be 1..=99"));
         }
         if launch.power.refresh_ms == 0 || launch.power.timeout_ms <= launch.power.refresh_ms {
             return Err(bad(

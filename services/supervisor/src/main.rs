@@ -111,6 +111,11 @@ fn up(common: &CommonArgs, path: &Path, duration: f64) -> anyhow::Result<()> {
     let sigchld =
         touchplan_ipc::signals::child_exit_signalfd().context("blocking SIGCHLD for the watch")?;
     let launch = Launch::load(path)?;
+    // The supervisor's own real-time settings (held until it ends); the stages reset them.
+    let _rt = launch
+        .rt
+        .apply()
+        .with_context(|| format!("{}: applying rt (the supervisor's own)", path.display()))?;
     let ns = common.namespace()?;
     let started = Instant::now();
     let mut sup = Stage::builder("supervisor")
@@ -210,9 +215,9 @@ fn up(common: &CommonArgs, path: &Path, duration: f64) -> anyhow::Result<()> {
         }
         watch.start_standbys(running && stop_reason.is_none());
         if let Refresh::Lapsed(gap) = relay.refresh(watch.energize()) {
+            // Short: it is also the status message (96 bytes).
             watch.cut(format!(
-                "the power refresh came {:.1} ms after the last one (relay timeout {} ms): the \
-                 relay dropped by its dead-man; power stays off (no restart after a power loss)",
+                "refresh lapsed ({:.0} ms > {} ms timeout): relay dropped, stays off",
                 gap as f64 / 1e6,
                 launch.power.timeout_ms
             ));

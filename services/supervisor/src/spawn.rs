@@ -132,13 +132,16 @@ pub fn spawn_as(
                 libc::_exit(1); // the supervisor died before the prctl
             }
             touchplan_ipc::signals::unblock_termination_signals()?;
-            if let Some(p) = fifo {
-                let param = libc::sched_param {
-                    sched_priority: i32::from(p),
-                };
-                if libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) != 0 {
-                    return Err(std::io::Error::last_os_error());
-                }
+            // The stage's own policy, never the supervisor's (which may run under SCHED_FIFO).
+            let (policy, prio) = match fifo {
+                Some(p) => (libc::SCHED_FIFO, i32::from(p)),
+                None => (libc::SCHED_OTHER, 0),
+            };
+            let param = libc::sched_param {
+                sched_priority: prio,
+            };
+            if libc::sched_setscheduler(0, policy, &param) != 0 {
+                return Err(std::io::Error::last_os_error());
             }
             if !cpus.is_empty() {
                 let mut set: libc::cpu_set_t = std::mem::zeroed();
