@@ -70,11 +70,7 @@ fn open(node: &IoxNode, ns: &Namespace) -> Result<Factory, ServiceError> {
         .enable_safe_overflow_for_requests(true)
         .enable_safe_overflow_for_responses(true)
         .open_or_create()
-        .map_err(|e| ServiceError::Iceoryx {
-            what: "cannot open",
-            service: full.clone(),
-            reason: format!("{e:?}"),
-        })?;
+        .map_err(ServiceError::iceoryx("cannot open", full.clone()))?;
     let sc = factory.static_config();
     if sc.max_servers() != 1 {
         return Err(ServiceError::QosMismatch {
@@ -99,11 +95,10 @@ impl ControlServer {
         let server = factory
             .server_builder()
             .create()
-            .map_err(|e| ServiceError::Iceoryx {
-                what: "cannot serve (is another supervisor running in this namespace?)",
-                service: ns.join(CONTROL_SERVICE),
-                reason: format!("{e:?}"),
-            })?;
+            .map_err(ServiceError::iceoryx(
+                "cannot serve (is another supervisor running in this namespace?)",
+                ns.join(CONTROL_SERVICE),
+            ))?;
         Ok(Self {
             server,
             _factory: factory,
@@ -145,11 +140,10 @@ impl ControlClient {
         let client = factory
             .client_builder()
             .create()
-            .map_err(|e| ServiceError::Iceoryx {
-                what: "cannot create a client of",
-                service: ns.join(CONTROL_SERVICE),
-                reason: format!("{e:?}"),
-            })?;
+            .map_err(ServiceError::iceoryx(
+                "cannot create a client of",
+                ns.join(CONTROL_SERVICE),
+            ))?;
         Ok(Self {
             client,
             namespace: ns.to_string(),

@@ -68,6 +68,21 @@ pub enum ServiceError {
     },
 }
 
+impl ServiceError {
+    /// The `map_err` of an iceoryx2 call: `what` was being done to `service`.
+    pub fn iceoryx<E: Debug>(
+        what: &'static str,
+        service: impl Into<String>,
+    ) -> impl FnOnce(E) -> Self {
+        let service = service.into();
+        move |e| Self::Iceoryx {
+            what,
+            service,
+            reason: format!("{e:?}"),
+        }
+    }
+}
+
 /// The namespace all service names start with.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Namespace(String);
@@ -242,11 +257,10 @@ pub mod topics {
 }
 
 pub(crate) fn service_name(full: &str) -> Result<ServiceName, ServiceError> {
-    ServiceName::new(full).map_err(|e| ServiceError::Iceoryx {
-        what: "invalid service name",
-        service: full.to_string(),
-        reason: format!("{e:?}"),
-    })
+    ServiceName::new(full).map_err(ServiceError::iceoryx(
+        "invalid service name",
+        full.to_string(),
+    ))
 }
 
 impl<T: Contract + ZeroCopySend + Debug> Topic<T> {
@@ -276,11 +290,7 @@ impl<T: Contract + ZeroCopySend + Debug> Topic<T> {
             .max_nodes(q.max_nodes)
             .enable_safe_overflow(true)
             .open_or_create()
-            .map_err(|e| ServiceError::Iceoryx {
-                what: "cannot open",
-                service: full.clone(),
-                reason: format!("{e:?}"),
-            })?;
+            .map_err(ServiceError::iceoryx("cannot open", full.clone()))?;
         let sc = factory.static_config();
         let found = PubSubQos {
             max_publishers: sc.max_publishers(),
@@ -308,11 +318,10 @@ impl<T: Contract + ZeroCopySend + Debug> Topic<T> {
         let inner = factory
             .publisher_builder()
             .create()
-            .map_err(|e| ServiceError::Iceoryx {
-                what: "cannot create a publisher on",
-                service: self.name(ns),
-                reason: format!("{e:?}"),
-            })?;
+            .map_err(ServiceError::iceoryx(
+                "cannot create a publisher on",
+                self.name(ns),
+            ))?;
         Ok(Publisher { inner, seq: 0 })
     }
 
@@ -328,11 +337,10 @@ impl<T: Contract + ZeroCopySend + Debug> Topic<T> {
             .subscriber_builder()
             .buffer_size(buffer.clamp(1, self.qos.subscriber_max_buffer))
             .create()
-            .map_err(|e| ServiceError::Iceoryx {
-                what: "cannot create a subscriber on",
-                service: self.name(ns),
-                reason: format!("{e:?}"),
-            })?;
+            .map_err(ServiceError::iceoryx(
+                "cannot create a subscriber on",
+                self.name(ns),
+            ))?;
         Ok(Subscriber { inner })
     }
 }
@@ -357,11 +365,7 @@ impl EventTopic {
             .max_listeners(self.max_listeners)
             .max_nodes(32)
             .open_or_create()
-            .map_err(|e| ServiceError::Iceoryx {
-                what: "cannot open",
-                service: full.clone(),
-                reason: format!("{e:?}"),
-            })?;
+            .map_err(ServiceError::iceoryx("cannot open", full.clone()))?;
         let sc = factory.static_config();
         if sc.max_notifiers() != self.max_notifiers || sc.max_listeners() != self.max_listeners {
             return Err(ServiceError::QosMismatch {
@@ -389,11 +393,10 @@ impl EventTopic {
         self.open(node, ns)?
             .notifier_builder()
             .create()
-            .map_err(|e| ServiceError::Iceoryx {
-                what: "cannot create a notifier on",
-                service: self.name(ns),
-                reason: format!("{e:?}"),
-            })
+            .map_err(ServiceError::iceoryx(
+                "cannot create a notifier on",
+                self.name(ns),
+            ))
     }
 
     /// A listener on this event.
@@ -405,11 +408,10 @@ impl EventTopic {
         self.open(node, ns)?
             .listener_builder()
             .create()
-            .map_err(|e| ServiceError::Iceoryx {
-                what: "cannot create a listener on",
-                service: self.name(ns),
-                reason: format!("{e:?}"),
-            })
+            .map_err(ServiceError::iceoryx(
+                "cannot create a listener on",
+                self.name(ns),
+            ))
     }
 }
 

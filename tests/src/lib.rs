@@ -145,6 +145,14 @@ impl Sandbox {
         None
     }
 
+    /// The pid of a spawned process (while it is the sandbox's).
+    pub fn pid_of(&self, name: &str) -> Option<u32> {
+        self.children
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, c)| c.id())
+    }
+
     /// Whether a spawned process is still alive.
     pub fn is_alive(&mut self, name: &str) -> bool {
         self.children

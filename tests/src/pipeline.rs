@@ -278,10 +278,22 @@ impl Pipeline {
 
     /// `touchplan up <launch>` in `sb`, waited for until every one of `stages` runs (at most
     /// 120 s: the first test may build the binaries).
-    pub fn launch(mut sb: Sandbox, launch: impl AsRef<OsStr>, stages: &[&str]) -> Self {
+    pub fn launch(sb: Sandbox, launch: impl AsRef<OsStr>, stages: &[&str]) -> Self {
+        Self::launch_with(sb, launch, stages, |_| {})
+    }
+
+    /// [`Pipeline::launch`] with `amend` applied to the `touchplan up` command first (an
+    /// environment variable, a PATH).
+    pub fn launch_with(
+        mut sb: Sandbox,
+        launch: impl AsRef<OsStr>,
+        stages: &[&str],
+        amend: impl FnOnce(&mut std::process::Command),
+    ) -> Self {
         let checker = Invariants::start(&sb.settings, &sb.namespace);
         let mut up = sb.command("touchplan");
         up.arg("up").arg(launch);
+        amend(&mut up);
         sb.spawn("supervisor", up);
         let node = sb.node("test");
         let running = wait_for_running(&node, &sb.namespace, stages, Duration::from_secs(120))

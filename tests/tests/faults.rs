@@ -480,30 +480,50 @@ fn impostors_publishing_nan_and_infinities_change_nothing() {
     let status = topics::PLANNER_STATUS
         .subscriber(&p.node, &ns, 16)
         .expect("status");
-    let bad = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 1e308, -0.0];
+    // The planner holds its start (no way-points configured): w_d stands still until a goal
+    // is taken.
+    let w_d0 = until(Duration::from_secs(5), || {
+        let mut w = None;
+        status.for_each(|s| w = Some(s.w_d)).expect("rx");
+        w
+    })
+    .expect("no planner status");
+    // Per field, values a goal must be refused for: non-finite, out of reach, negative, faster
+    // than the chain can move (the planner's goal policy, touchplan_planner::goal).
+    let nan = f64::NAN;
+    let inf = f64::INFINITY;
+    let waypoint = [nan, inf, -inf, 1e308, 1e6];
+    let speed = [nan, inf, -inf, 1e308, -1.0];
+    let duration = [nan, inf, -inf, -1.0, 1e-9];
+    let non_finite = [nan, inf, -inf, nan, -inf];
     let mut injected = 0u64;
     for round in 0..rounds() {
-        for (i, &x) in bad.iter().enumerate() {
-            // Goals: a non-finite way-point, speed, duration; a count past the capacity.
+        for i in 0..5 {
             let mut g = TaskGoal {
                 goal_id: 1000 * round + i as u64,
                 count: 2,
                 ..Default::default()
             };
             g.waypoints[0] = [0.5, -0.3, 0.8];
-            g.waypoints[1] = [x, 0.0, 0.8];
+            g.waypoints[1] = [waypoint[i], 0.0, 0.8];
             goals.send(g).expect("goal");
             let mut g2 = g;
             g2.waypoints[1] = [0.5, -0.2, 0.8];
-            g2.max_speed = x;
+            g2.max_speed = speed[i];
             goals.send(g2).expect("goal");
             let mut g3 = g2;
             g3.max_speed = 0.0;
-            g3.durations[..2].copy_from_slice(&[x, x]);
+            g3.durations[..2].copy_from_slice(&[duration[i], duration[i]]);
             goals.send(g3).expect("goal");
-            let mut g4 = g2;
-            g4.count = u32::MAX;
+            let mut g4 = g3;
+            g4.durations = [0.0; MAX_WAYPOINTS];
+            g4.count = if i % 2 == 0 {
+                u32::MAX
+            } else {
+                MAX_WAYPOINTS as u32 + 1
+            };
             goals.send(g4).expect("goal");
+            let x = non_finite[i];
             // Heartbeats claiming to be the planner and the ethercat stage, in Fault, from
             // pids the supervisor did not start: ignored (matched by pid).
             for stage in ["planner", "ethercat"] {
@@ -548,6 +568,12 @@ fn impostors_publishing_nan_and_infinities_change_nothing() {
     assert!(
         st.w.iter().chain(&st.w_d).all(|x| x.is_finite()),
         "non-finite planner state: {st:?}"
+    );
+    assert!(
+        st.w_d.iter().zip(&w_d0).all(|(a, b)| (a - b).abs() < 1e-9),
+        "a bad goal was taken: w_d {:?} -> {:?}",
+        w_d0,
+        st.w_d
     );
     // And a good goal after all of it is taken.
     let target = [st.w[0], st.w[1] + 0.05, st.w[2]];

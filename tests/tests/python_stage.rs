@@ -10,11 +10,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
-use touchplan_ipc::testing::wait_for_running;
 use touchplan_ipc::*;
-use touchplan_tests::{Sandbox, repo_root, until};
-
-const STAGES: [&str; 5] = ["sim", "ethercat", "tactile", "filter", "planner"];
+use touchplan_tests::{Pipeline, STAGES, Sandbox, repo_root, until};
 const IOX2_VERSION: &str = "0.10.0";
 
 fn python() -> String {
@@ -104,19 +101,15 @@ fn a_planner_written_in_python_runs_the_pipeline() {
             return;
         }
     };
-    let mut sb = Sandbox::new("python");
+    let sb = Sandbox::new("python");
     let shim = python3_shim(&sb, &exe);
     let path = std::env::var("PATH").unwrap_or_default();
-    let mut up = sb.command("touchplan");
-    up.args(["up", "examples/python/launch.toml"])
-        .env("PATH", format!("{}:{path}", shim.display()));
-    sb.spawn("supervisor", up);
-    let node = sb.node("test");
-    let all = wait_for_running(&node, &sb.namespace, &STAGES, Duration::from_secs(120))
-        .expect("the pipeline did not reach Running");
+    let p = Pipeline::launch_with(sb, "examples/python/launch.toml", &STAGES, |up| {
+        up.env("PATH", format!("{}:{path}", shim.display()));
+    });
 
     // The planner stage is a Python interpreter running examples/python/planner.py.
-    let planner_pid = all["planner"].pid;
+    let planner_pid = p.pid("planner");
     let exe = std::fs::read_link(format!("/proc/{planner_pid}/exe")).expect("planner exe");
     let cmdline = std::fs::read(format!("/proc/{planner_pid}/cmdline")).expect("cmdline");
     let cmdline = String::from_utf8_lossy(&cmdline).replace('\0', " ");
@@ -132,10 +125,10 @@ fn a_planner_written_in_python_runs_the_pipeline() {
     );
 
     let joints = topics::JOINT_STATE
-        .subscriber(&node, &sb.namespace, 16)
+        .subscriber(&p.node, &p.sb.namespace, 16)
         .expect("js");
     let commands = topics::JOINT_COMMAND
-        .subscriber(&node, &sb.namespace, 16)
+        .subscriber(&p.node, &p.sb.namespace, 16)
         .expect("commands");
     let powered = |js: &JointState| {
         js.flags & JointState::POWERED != 0 && js.flags & JointState::ENABLED != 0
@@ -190,11 +183,8 @@ fn a_planner_written_in_python_runs_the_pipeline() {
         );
     }
 
-    drop((joints, commands, node));
-    let st = sb
-        .terminate("supervisor", Duration::from_secs(10))
-        .expect("supervisor did not stop");
-    assert!(st.success(), "{st}");
-    let left = sb.leftovers();
-    assert!(left.is_empty(), "left behind: {left:#?}");
+    drop((joints, commands));
+    // Clean stop, nothing left, and the invariants held with a planner in Python.
+    let inv = p.stop();
+    eprintln!("{}", inv.summary());
 }

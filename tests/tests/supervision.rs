@@ -6,9 +6,7 @@ use std::collections::HashMap;
 use std::time::{Duration, Instant};
 use touchplan_ipc::testing::wait_for_running;
 use touchplan_ipc::*;
-use touchplan_tests::{Invariants, Sandbox, repo_root, until};
-
-const STAGES: [&str; 5] = ["sim", "ethercat", "tactile", "filter", "planner"];
+use touchplan_tests::{Pipeline, STAGES, Sandbox, alive, repo_root, until};
 
 fn beats(node: &IoxNode, ns: &Namespace) -> Subscriber<Heartbeat> {
     topics::HEARTBEAT.subscriber(node, ns, 256).expect("hb")
@@ -27,12 +25,8 @@ fn running(last: &HashMap<String, Heartbeat>, stage: &str) -> Option<u32> {
 
 #[test]
 fn a_stopped_stage_is_killed_and_restarted() {
-    let mut sb = Sandbox::new("sigstop");
-    let mut up = sb.command("touchplan");
-    up.args(["up", "config/launch/sim.toml"]);
-    sb.spawn("supervisor", up);
-    let node = sb.node("test");
-    let hb = beats(&node, &sb.namespace);
+    let p = Pipeline::up("sigstop");
+    let hb = beats(&p.node, &p.sb.namespace);
     let mut last: HashMap<String, Heartbeat> = HashMap::new();
     let drain = |last: &mut HashMap<String, Heartbeat>| {
         hb.for_each(|b| {
@@ -40,9 +34,7 @@ fn a_stopped_stage_is_killed_and_restarted() {
         })
         .expect("rx");
     };
-    let all = wait_for_running(&node, &sb.namespace, &STAGES, Duration::from_secs(120))
-        .expect("the pipeline did not reach Running");
-    let old = running(&all, "filter").expect("filter pid");
+    let old = p.pid("filter");
 
     // SAFETY: stopping our grandchild (the filter stage).
     unsafe { libc::kill(old as i32, libc::SIGSTOP) };
@@ -56,18 +48,13 @@ fn a_stopped_stage_is_killed_and_restarted() {
         "SIGSTOP of filter (pid {old}) -> new filter (pid {new}) Running after {:?}",
         t0.elapsed()
     );
-    // SAFETY: signal 0 checks existence only.
     assert!(
-        until(Duration::from_secs(5), || (unsafe {
-            libc::kill(old as i32, 0)
-        } != 0)
-            .then_some(()))
-        .is_some(),
+        until(Duration::from_secs(5), || (!alive(old)).then_some(())).is_some(),
         "the stopped instance was not killed"
     );
     // The pipeline runs again: the planner's commands reach the drives.
     let joints = topics::JOINT_STATE
-        .subscriber(&node, &sb.namespace, 16)
+        .subscriber(&p.node, &p.sb.namespace, 16)
         .expect("js");
     let js = until(Duration::from_secs(10), || {
         joints
@@ -76,6 +63,8 @@ fn a_stopped_stage_is_killed_and_restarted() {
             .filter(|js| js.flags & JointState::HOLDING == 0 && js.cmd_cycle + 3 >= js.header.cycle)
     });
     assert!(js.is_some(), "commands did not return after the restart");
+    drop((joints, hb));
+    eprintln!("{}", p.stop().summary());
 }
 
 #[test]
@@ -173,20 +162,10 @@ fn first_new_output(
 
 #[test]
 fn kill_9_of_each_non_critical_stage_restarts_it_while_the_robot_is_held() {
-    let mut sb = Sandbox::new("kill9");
-    let checker = Invariants::start(&sb.settings, &sb.namespace);
-    let mut up = sb.command("touchplan");
-    up.args(["up", "config/launch/sim.toml"]);
-    sb.spawn("supervisor", up);
-    let node = sb.node("test");
-    let mut all = wait_for_running(&node, &sb.namespace, &STAGES, Duration::from_secs(120))
-        .expect("the pipeline did not reach Running");
+    let mut p = Pipeline::up("kill9");
     let joints = topics::JOINT_STATE
-        .subscriber(&node, &sb.namespace, 16)
+        .subscriber(&p.node, &p.sb.namespace, 16)
         .expect("js");
-    let relay = topics::RELAY_STATE
-        .subscriber(&node, &sb.namespace, 16)
-        .expect("relay");
     // A random order and random moments; the seed prints, so a failure reproduces.
     let seed = std::env::var("TOUCHPLAN_TEST_SEED")
         .ok()
@@ -219,6 +198,10 @@ fn kill_9_of_each_non_critical_stage_restarts_it_while_the_robot_is_held() {
         p
     };
     let mut results: Vec<(&str, &str, f64)> = Vec::new();
+    // The restart intensity of sim.toml (3 restarts within 10 s, then the supervisor gives up by
+    // design): a stage is hit again only when its third-last hit is more than 10 s ago.
+    let window = Duration::from_millis(10_500);
+    let mut hits: HashMap<&str, Vec<Instant>> = HashMap::new();
     for round in 0..rounds {
         let mut order = vec!["tactile", "filter", "planner"];
         for i in (1..order.len()).rev() {
@@ -231,8 +214,14 @@ fn kill_9_of_each_non_critical_stage_restarts_it_while_the_robot_is_held() {
             } else {
                 ("kill -9", libc::SIGKILL)
             };
-            let old = running(&all, stage).expect("pid");
-            let mut watch = first_new_output(&node, &sb.namespace, stage);
+            let h = hits.entry(stage).or_default();
+            if h.len() >= 3 {
+                let third_last = h[h.len() - 3];
+                std::thread::sleep(window.saturating_sub(third_last.elapsed()));
+            }
+            h.push(Instant::now());
+            let old = p.pid(stage);
+            let mut watch = first_new_output(&p.node, &p.sb.namespace, stage);
             let peak_before = peak(&joints);
             let t_kill = monotonic_ns();
             // SAFETY: signalling our grandchild (a stage).
@@ -252,14 +241,10 @@ fn kill_9_of_each_non_critical_stage_restarts_it_while_the_robot_is_held() {
                 peak_during <= peak_before + 1e-6,
                 "velocity spike while {stage} was away: {peak_during} > {peak_before}"
             );
-            let gone = until(Duration::from_secs(5), || {
-                // SAFETY: signal 0 checks existence only.
-                (unsafe { libc::kill(old as i32, 0) } != 0).then_some(())
-            });
+            let gone = until(Duration::from_secs(5), || (!alive(old)).then_some(()));
             assert!(gone.is_some(), "old {stage} alive after {kind}");
-            all = wait_for_running(&node, &sb.namespace, &STAGES, Duration::from_secs(20))
-                .expect("the pipeline did not return to Running");
-            assert_ne!(running(&all, stage), Some(old));
+            p.wait_running(&STAGES, Duration::from_secs(20));
+            assert_ne!(p.pid(stage), old);
         }
     }
     for kind in ["kill -9", "SIGSTOP"] {
@@ -286,76 +271,54 @@ fn kill_9_of_each_non_critical_stage_restarts_it_while_the_robot_is_held() {
         );
     }
     // Power stayed on throughout: non-critical stages do not cut it.
-    let mut cut = false;
-    relay.for_each(|r| cut |= r.energized == 0).expect("rx");
-    assert!(!cut, "power was cut by a non-critical stage");
-    let inv = checker.finish();
-    let st = sb
-        .terminate("supervisor", Duration::from_secs(10))
-        .expect("supervisor did not stop");
-    assert!(st.success(), "{st}");
-    drop((joints, relay, node));
-    let left = sb.leftovers();
-    assert!(left.is_empty(), "left behind: {left:#?}");
-    for (stage, pids) in &inv.pids {
-        for pid in pids {
-            assert!(!touchplan_tests::alive(*pid), "{stage} (pid {pid}) left");
-        }
-    }
-    eprintln!("{}", inv.summary());
-    inv.assert_clean();
+    let inv = p.invariants();
+    let (on, _) = inv
+        .relay_change_after(0, true)
+        .expect("power never came on");
+    assert!(
+        inv.relay_change_after(on, false).is_none(),
+        "power was cut by a non-critical stage: {:?}",
+        inv.relay
+    );
+    drop(joints);
+    eprintln!("{}", p.stop().summary());
 }
 
 #[test]
 fn kill_9_of_the_ethercat_stage_cuts_power() {
-    let mut sb = Sandbox::new("kill9ec");
-    let mut up = sb.command("touchplan");
-    up.args(["up", "config/launch/sim.toml"]);
-    sb.spawn("supervisor", up);
-    let node = sb.node("test");
-    let all = wait_for_running(&node, &sb.namespace, &STAGES, Duration::from_secs(120))
-        .expect("the pipeline did not reach Running");
-    let relay = topics::RELAY_STATE
-        .subscriber(&node, &sb.namespace, 64)
-        .expect("relay");
-    let on = until(Duration::from_secs(10), || {
-        relay.latest().expect("rx").filter(|r| r.energized != 0)
-    });
-    assert!(on.is_some(), "power never came on");
-    let old = running(&all, "ethercat").expect("ethercat pid");
+    let p = Pipeline::up("kill9ec");
+    let (on, _) = p
+        .wait_relay(0, true, Duration::from_secs(10))
+        .expect("power never came on");
+    let old = p.pid("ethercat");
     let t_kill = monotonic_ns();
     // SAFETY: killing our grandchild (the ethercat stage).
     unsafe { libc::kill(old as i32, libc::SIGKILL) };
-    let off = until(Duration::from_secs(5), || {
-        relay.latest().expect("rx").filter(|r| r.energized == 0)
-    })
-    .expect("power was not cut");
+    let (off, reason) = p
+        .wait_relay(on, false, Duration::from_secs(5))
+        .expect("power was not cut");
     eprintln!(
-        "kill -9 ethercat -> relay off after {:.1} ms (reason {})",
-        off.header.t_produced_ns.saturating_sub(t_kill) as f64 / 1e6,
-        off.reason
+        "kill -9 ethercat -> relay off after {:.1} ms (reason {reason})",
+        off.saturating_sub(t_kill) as f64 / 1e6,
     );
     // Power stays off (latched) although the ethercat stage is restarted.
     let mut last = HashMap::new();
-    let hb = beats(&node, &sb.namespace);
+    let hb = beats(&p.node, &p.sb.namespace);
     let back = until(Duration::from_secs(20), || {
         hb.for_each(|b| {
             last.insert(b.stage_name().to_string(), *b);
         })
         .expect("rx");
-        running(&last, "ethercat").filter(|p| *p != old)
+        running(&last, "ethercat").filter(|pid| *pid != old)
     });
     assert!(back.is_some(), "the ethercat stage was not restarted");
     std::thread::sleep(Duration::from_millis(300));
-    let mut energized = false;
-    relay
-        .for_each(|r| energized |= r.energized != 0)
-        .expect("rx");
-    assert!(!energized, "power came back after a critical failure");
-    drop((relay, hb, node));
-    sb.terminate("supervisor", Duration::from_secs(10));
-    let left = sb.leftovers();
-    assert!(left.is_empty(), "left behind: {left:#?}");
+    assert!(
+        p.invariants().relay_change_after(off + 1, true).is_none(),
+        "power came back after a critical failure"
+    );
+    drop(hb);
+    eprintln!("{}", p.stop().summary());
 }
 
 #[test]
@@ -432,59 +395,102 @@ fn kill_9_of_the_supervisor_drops_the_relay_and_no_stage_survives() {
 
 #[test]
 fn a_drive_fault_cuts_power_and_the_ethercat_stage_keeps_running() {
-    let mut sb = Sandbox::new("drivefault");
-    let mut up = sb.command("touchplan");
-    up.args(["up", "config/launch/sim.toml"]);
-    sb.spawn("supervisor", up);
-    let node = sb.node("test");
-    let all = wait_for_running(&node, &sb.namespace, &STAGES, Duration::from_secs(120))
-        .expect("the pipeline did not reach Running");
-    let ethercat = running(&all, "ethercat").expect("ethercat pid");
-    let relay = topics::RELAY_STATE
-        .subscriber(&node, &sb.namespace, 64)
-        .expect("relay");
-    until(Duration::from_secs(10), || {
-        relay.latest().expect("rx").filter(|r| r.energized != 0)
-    })
-    .expect("power never came on");
-    let mut control = topics::SIM_CONTROL
-        .publisher(&node, &sb.namespace)
-        .expect("sim control");
+    let p = Pipeline::up("drivefault");
+    let ethercat = p.pid("ethercat");
+    let (on, _) = p
+        .wait_relay(0, true, Duration::from_secs(10))
+        .expect("power never came on");
+    let mut control = p.sim_control();
     let t0 = monotonic_ns();
-    control
-        .send(SimControl {
-            op: SimControl::DRIVE_FAULT,
-            target: 3,
-            ..Default::default()
-        })
-        .expect("send");
-    let off = until(Duration::from_secs(5), || {
-        relay.latest().expect("rx").filter(|r| r.energized == 0)
-    })
-    .expect("a drive fault did not cut power");
+    p.control(&mut control, SimControl::DRIVE_FAULT, 3, &[]);
+    let (off, reason) = p
+        .wait_relay(on, false, Duration::from_secs(5))
+        .expect("a drive fault did not cut power");
     eprintln!(
-        "drive fault -> relay off after {:.1} ms (reason {})",
-        off.header.t_produced_ns.saturating_sub(t0) as f64 / 1e6,
-        off.reason
+        "drive fault -> relay off after {:.1} ms (reason {reason})",
+        off.saturating_sub(t0) as f64 / 1e6,
     );
     // The ethercat stage was not killed (it holds the bus), power stays off.
     std::thread::sleep(Duration::from_millis(300));
-    // SAFETY: signal 0 checks existence only.
-    assert_eq!(
-        unsafe { libc::kill(ethercat as i32, 0) },
-        0,
-        "ethercat was killed"
+    assert!(alive(ethercat), "ethercat was killed");
+    assert!(
+        p.invariants().relay_change_after(off + 1, true).is_none(),
+        "power came back after a drive fault"
     );
-    let mut energized = false;
-    relay
-        .for_each(|r| energized |= r.energized != 0)
-        .expect("rx");
-    assert!(!energized, "power came back after a drive fault");
-    drop((relay, control, node));
-    let st = sb
-        .terminate("supervisor", Duration::from_secs(10))
-        .expect("supervisor did not stop");
-    assert!(st.success(), "{st}");
-    let left = sb.leftovers();
-    assert!(left.is_empty(), "left behind: {left:#?}");
+    drop(control);
+    eprintln!("{}", p.stop().summary());
+}
+
+#[test]
+fn power_lost_while_the_supervisor_stalled_does_not_come_back_by_itself() {
+    // Found by the fault suite on an overloaded machine: the supervisor was late with its
+    // refresh, the relay dropped by its dead-man, and the next refresh energized it again - a
+    // restart after a power loss. Now a lapsed refresh latches the cut.
+    let p = Pipeline::up("sup-stall");
+    let (on, _) = p
+        .wait_relay(0, true, Duration::from_secs(10))
+        .expect("power never came on");
+    let sup = p.sb.pid_of("supervisor").expect("supervisor pid");
+    // SAFETY: stopping and continuing our own child (the supervisor).
+    unsafe { libc::kill(sup as i32, libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_millis(150));
+    // SAFETY: as above.
+    unsafe { libc::kill(sup as i32, libc::SIGCONT) };
+    let (off, reason) = p
+        .wait_relay(on, false, Duration::from_secs(5))
+        .expect("the relay did not drop while the supervisor was stopped");
+    assert_eq!(reason, RelayState::CUT_TIMEOUT);
+    std::thread::sleep(Duration::from_millis(500));
+    let inv = p.invariants();
+    assert!(
+        inv.relay_change_after(off + 1, true).is_none(),
+        "power came back after the lapse: {:?}",
+        inv.relay
+    );
+    let st =
+        p.sb.command("touchplan")
+            .args(["status", "--json"])
+            .output()
+            .expect("touchplan status");
+    let status = String::from_utf8_lossy(&st.stdout);
+    assert!(
+        status.contains("refresh lapsed") && status.contains("relay dropped, stays off"),
+        "no reason in the status: {status}"
+    );
+    eprintln!("{}", p.stop().summary());
+}
+
+/// The scheduling policy of a process (`/proc/<pid>/stat` field 41: 0 normal, 1 FIFO).
+fn policy(pid: u32) -> u32 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).expect("stat");
+    let (_, rest) = stat.rsplit_once(')').expect("comm");
+    rest.split_whitespace()
+        .nth(41 - 3)
+        .and_then(|f| f.parse().ok())
+        .expect("policy field")
+}
+
+#[test]
+fn the_supervisors_real_time_priority_is_not_inherited_by_the_stages() {
+    // SAFETY: geteuid has no failure mode.
+    if unsafe { libc::geteuid() } != 0 {
+        eprintln!("NOTICE: not root: SCHED_FIFO needs CAP_SYS_NICE, test skipped");
+        return;
+    }
+    let sb = Sandbox::new("sup-rt");
+    let launch = sb.dir.join("rt.toml");
+    let text =
+        std::fs::read_to_string(repo_root().join("config/launch/sim.toml")).expect("sim.toml");
+    std::fs::write(&launch, format!("rt = {{ fifo_priority = 5 }}\n{text}")).expect("write");
+    let p = Pipeline::launch(sb, &launch, &STAGES);
+    let sup = p.sb.pid_of("supervisor").expect("supervisor pid");
+    assert_eq!(policy(sup), 1, "the supervisor is not under SCHED_FIFO");
+    for s in STAGES {
+        assert_eq!(
+            policy(p.pid(s)),
+            0,
+            "{s} inherited the supervisor's SCHED_FIFO"
+        );
+    }
+    eprintln!("{}", p.stop().summary());
 }

@@ -3,22 +3,17 @@
 //! what that planner says.
 
 use std::time::Duration;
-use touchplan_ipc::testing::wait_for_running;
 use touchplan_ipc::*;
-use touchplan_tests::{Sandbox, until};
-
-const STAGES: [&str; 5] = ["sim", "ethercat", "tactile", "filter", "planner"];
+use touchplan_tests::{Pipeline, STAGES, Sandbox, until};
 
 #[test]
 fn a_different_planner_executable_runs_the_pipeline() {
-    let mut sb = Sandbox::new("swap");
-    let mut up = sb.command("touchplan");
-    up.args(["up", "config/launch/example-joint-planner.toml"]);
-    sb.spawn("supervisor", up);
-    let node = sb.node("test");
-    let all = wait_for_running(&node, &sb.namespace, &STAGES, Duration::from_secs(120))
-        .expect("the pipeline did not reach Running");
-    let planner_pid = all["planner"].pid;
+    let p = Pipeline::launch(
+        Sandbox::new("swap"),
+        "config/launch/example-joint-planner.toml",
+        &STAGES,
+    );
+    let planner_pid = p.pid("planner");
     let exe = std::fs::read_link(format!("/proc/{planner_pid}/exe")).expect("planner exe");
     assert!(
         exe.to_string_lossy()
@@ -27,7 +22,7 @@ fn a_different_planner_executable_runs_the_pipeline() {
         exe.display()
     );
     let joints = topics::JOINT_STATE
-        .subscriber(&node, &sb.namespace, 16)
+        .subscriber(&p.node, &p.sb.namespace, 16)
         .expect("js");
     let powered = |js: &JointState| {
         js.flags & JointState::POWERED != 0 && js.flags & JointState::ENABLED != 0
@@ -59,11 +54,8 @@ fn a_different_planner_executable_runs_the_pipeline() {
             last.position[i]
         );
     }
-    drop((joints, node));
-    let st = sb
-        .terminate("supervisor", Duration::from_secs(10))
-        .expect("supervisor did not stop");
-    assert!(st.success(), "{st}");
-    let left = sb.leftovers();
-    assert!(left.is_empty(), "left behind: {left:#?}");
+    drop(joints);
+    // Clean stop, nothing left, and the invariants held with a planner of the user's.
+    let inv = p.stop();
+    eprintln!("{}", inv.summary());
 }

@@ -232,6 +232,9 @@ pub struct Matcher {
     js_misses_first: Option<u64>,
     js_misses_last: u64,
     js_misses_acc: u64,
+    /// The previous joint state showed new misses.
+    js_missing: bool,
+    js_episodes: u64,
     stages: [Option<StageEntry>; MAX_STAGES],
     /// Heartbeats of more stages than [`MAX_STAGES`].
     pub stages_dropped: u64,
@@ -257,6 +260,8 @@ impl Matcher {
             js_misses_first: None,
             js_misses_last: 0,
             js_misses_acc: 0,
+            js_missing: false,
+            js_episodes: 0,
             stages: [None; MAX_STAGES],
             stages_dropped: 0,
         }
@@ -313,14 +318,24 @@ impl Matcher {
             return;
         }
         self.topics[TopicId::JointState as usize].see(h.seq, h.t_produced_ns);
-        match self.js_misses_first {
-            None => self.js_misses_first = Some(js.deadline_misses),
+        let missing = match self.js_misses_first {
+            None => {
+                self.js_misses_first = Some(js.deadline_misses);
+                false
+            }
             Some(_) if js.deadline_misses < self.js_misses_last => {
                 // The ethercat stage restarted: keep what its earlier instance counted.
                 self.js_misses_acc += self.js_misses_last;
+                js.deadline_misses > 0
             }
-            _ => {}
+            Some(_) => js.deadline_misses > self.js_misses_last,
+        };
+        // An episode: a run of joint states with new misses (one stall that overruns several
+        // ticks is one episode, as it is one late sample for cyclictest).
+        if missing && !self.js_missing {
+            self.js_episodes += 1;
         }
+        self.js_missing = missing;
         self.js_misses_last = js.deadline_misses;
         if let Some(s) = self.slot(h.cycle) {
             s.js = h.t_produced_ns;
@@ -731,6 +746,9 @@ pub struct LatencyReport {
 pub struct DeadlineMisses {
     /// Delta of `JointState::deadline_misses` (the ethercat stage: command missing at a tick).
     pub joint_state: u64,
+    /// Runs of consecutive joint states with new misses: one stall that costs several ticks is
+    /// one episode (as it is one late sample for cyclictest).
+    pub episodes: u64,
     /// Sum of the stages' heartbeat counters' deltas.
     pub stages_total: u64,
 }
@@ -803,6 +821,7 @@ impl Matcher {
             commands: self.commands,
             deadline_misses: DeadlineMisses {
                 joint_state: self.joint_state_misses(),
+                episodes: self.js_episodes,
                 stages_total: stages.iter().map(|s| s.deadline_misses).sum(),
             },
             stages,
@@ -906,8 +925,9 @@ pub fn print_table(r: &LatencyReport) {
         );
     }
     println!(
-        "deadline misses during the run: joint state {}, stages total {}; late samples {}, matching resets {}",
+        "deadline misses during the run: joint state {} (in {} episodes), stages total {}; late samples {}, matching resets {}",
         r.deadline_misses.joint_state,
+        r.deadline_misses.episodes,
         r.deadline_misses.stages_total,
         r.late_samples,
         r.matching_resets
