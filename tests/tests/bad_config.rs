@@ -490,7 +490,10 @@ fn touchplan_up() {
             "power timeout not above refresh",
             "touchplan",
             &["up", "{dir}/l.toml"],
-            vec![("l.toml", edit(&launch, "timeout_ms = 100", "timeout_ms = 5"))],
+            vec![(
+                "l.toml",
+                edit(&launch, "timeout_ms = 100", "timeout_ms = 5"),
+            )],
             &["{dir}/l.toml", "power.timeout_ms"],
         ),
         case(
