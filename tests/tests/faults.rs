@@ -15,6 +15,7 @@
 //! suite many times and sums them. `TOUCHPLAN_FAULT_ROUNDS=N` repeats the injection of each test
 //! N times in one pipeline.
 
+use std::collections::HashMap;
 use std::time::{Duration, Instant};
 use touchplan_ipc::*;
 use touchplan_tests::{Pipeline, STAGES, Sandbox, repo_root, until};
@@ -57,7 +58,7 @@ fn fault_line(kind: &str, injected: u64, survived: u64, lost: &str) {
 }
 
 /// Every stage still runs the instance it ran at start.
-fn same_pids(p: &mut Pipeline, before: &std::collections::HashMap<String, Heartbeat>) {
+fn same_pids(p: &mut Pipeline, before: &HashMap<String, Heartbeat>) {
     p.wait_running(&STAGES, Duration::from_secs(20));
     for s in STAGES {
         assert_eq!(
@@ -72,6 +73,24 @@ fn power_on(p: &Pipeline) {
         p.wait_relay(0, true, Duration::from_secs(10)).is_some(),
         "power never came on"
     );
+}
+
+/// `Pipeline::up(tag)` with power on; the instances running then.
+fn up_powered(tag: &str) -> (Pipeline, HashMap<String, Heartbeat>) {
+    let p = Pipeline::up(tag);
+    power_on(&p);
+    let before = p.running.clone();
+    (p, before)
+}
+
+/// The end of every test whose fault is to be survived: the same instances as at the start,
+/// power on throughout, a clean stop with the invariants held, and the FAULT line.
+fn survived(mut p: Pipeline, before: &HashMap<String, Heartbeat>, kind: &str, injected: u64) {
+    same_pids(&mut p, before);
+    power_stayed_on(&p);
+    let inv = p.stop();
+    eprintln!("{}", inv.summary());
+    fault_line(kind, injected, injected, "nothing");
 }
 
 fn power_stayed_on(p: &Pipeline) {
@@ -89,9 +108,7 @@ fn power_stayed_on(p: &Pipeline) {
 
 #[test]
 fn a_silent_can_bus_makes_the_contact_stale_and_nothing_else() {
-    let mut p = Pipeline::up("can-silent");
-    power_on(&p);
-    let before = p.running.clone();
+    let (p, before) = up_powered("can-silent");
     let tactile = topics::TACTILE
         .subscriber(&p.node, &p.sb.namespace, 16)
         .expect("tactile");
@@ -154,18 +171,12 @@ fn a_silent_can_bus_makes_the_contact_stale_and_nothing_else() {
         eprintln!("round {round}: CAN silent -> stale after {after:?}, valid again after resume");
     }
     drop((tactile, status, control));
-    same_pids(&mut p, &before);
-    power_stayed_on(&p);
-    let inv = p.stop();
-    eprintln!("{}", inv.summary());
-    fault_line("can-silent", n, n, "nothing");
+    survived(p, &before, "can-silent", n);
 }
 
 #[test]
 fn garbage_on_the_can_bus_is_counted_and_dropped() {
-    let mut p = Pipeline::up("can-garbage");
-    power_on(&p);
-    let before = p.running.clone();
+    let (p, before) = up_powered("can-garbage");
     let mut rng = Lcg(seed());
     let tactile = topics::TACTILE
         .subscriber(&p.node, &p.sb.namespace, 16)
@@ -311,18 +322,12 @@ fn garbage_on_the_can_bus_is_counted_and_dropped() {
         total - sent[0]
     );
     drop((tactile, bus, inject, event));
-    same_pids(&mut p, &before);
-    power_stayed_on(&p);
-    let inv = p.stop();
-    eprintln!("{}", inv.summary());
-    fault_line("can-garbage", total, total, "nothing");
+    survived(p, &before, "can-garbage", total);
 }
 
 #[test]
 fn lost_ethercat_exchanges_within_the_watchdog_are_ridden_out() {
-    let mut p = Pipeline::up("ec-short-stall");
-    power_on(&p);
-    let before = p.running.clone();
+    let (p, before) = up_powered("ec-short-stall");
     let mut control = p.sim_control();
     let n = rounds();
     for round in 0..n {
@@ -338,12 +343,9 @@ fn lost_ethercat_exchanges_within_the_watchdog_are_ridden_out() {
         std::thread::sleep(Duration::from_millis(200));
     }
     drop(control);
-    same_pids(&mut p, &before);
-    power_stayed_on(&p);
-    let inv = p.stop();
+    let inv = p.invariants();
     assert_eq!(inv.fault, 0, "a drive faulted: {}", inv.summary());
-    eprintln!("{}", inv.summary());
-    fault_line("ethercat-stall-20ms", n, n, "nothing");
+    survived(p, &before, "ethercat-stall-20ms", n);
 }
 
 #[test]
@@ -467,9 +469,7 @@ fn a_planner_that_stalls_alive_is_restarted_and_the_robot_held_meanwhile() {
 
 #[test]
 fn impostors_publishing_nan_and_infinities_change_nothing() {
-    let mut p = Pipeline::up("nan-impostor");
-    power_on(&p);
-    let before = p.running.clone();
+    let (p, before) = up_powered("nan-impostor");
     let ns = p.sb.namespace.clone();
     let mut goals = topics::TASK_GOAL.publisher(&p.node, &ns).expect("goal");
     let mut beats = topics::HEARTBEAT.publisher(&p.node, &ns).expect("hb");
@@ -605,19 +605,13 @@ fn impostors_publishing_nan_and_infinities_change_nothing() {
         reached.is_some(),
         "a good goal after the bad ones was not taken"
     );
-    same_pids(&mut p, &before);
-    power_stayed_on(&p);
     drop((goals, beats, control, tactile, status));
-    let inv = p.stop();
-    eprintln!("{}", inv.summary());
-    fault_line("nan-impostor", injected, injected, "nothing");
+    survived(p, &before, "nan-impostor", injected);
 }
 
 #[test]
 fn a_joint_state_far_out_of_its_limits_moves_nothing_outward() {
-    let mut p = Pipeline::up("out-of-limits");
-    power_on(&p);
-    let before = p.running.clone();
+    let (p, before) = up_powered("out-of-limits");
     let joints = topics::JOINT_STATE
         .subscriber(&p.node, &p.sb.namespace, 16)
         .expect("js");
@@ -666,18 +660,12 @@ fn a_joint_state_far_out_of_its_limits_moves_nothing_outward() {
         .expect("the encoder offset did not clear");
     }
     drop((joints, control));
-    same_pids(&mut p, &before);
-    power_stayed_on(&p);
-    let inv = p.stop();
-    eprintln!("{}", inv.summary());
-    fault_line("joint-out-of-limits", n, n, "nothing");
+    survived(p, &before, "joint-out-of-limits", n);
 }
 
 #[test]
 fn a_force_far_past_the_sensor_range_is_flagged_and_stays_finite() {
-    let mut p = Pipeline::up("overforce");
-    power_on(&p);
-    let before = p.running.clone();
+    let (p, before) = up_powered("overforce");
     let tactile = topics::TACTILE
         .subscriber(&p.node, &p.sb.namespace, 16)
         .expect("tactile");
@@ -736,9 +724,5 @@ fn a_force_far_past_the_sensor_range_is_flagged_and_stays_finite() {
         std::thread::sleep(Duration::from_millis(300));
     }
     drop((tactile, status, control));
-    same_pids(&mut p, &before);
-    power_stayed_on(&p);
-    let inv = p.stop();
-    eprintln!("{}", inv.summary());
-    fault_line("overforce", n, n, "nothing");
+    survived(p, &before, "overforce", n);
 }
