@@ -628,7 +628,6 @@ fn a_joint_state_far_out_of_its_limits_moves_nothing_outward() {
         })
         .expect("the encoder offset did not show");
         let clamped0 = p.invariants().clamped;
-        let mut highest = first.position[3];
         let t = Instant::now();
         while t.elapsed() < Duration::from_secs(1) {
             joints
@@ -639,7 +638,6 @@ fn a_joint_state_far_out_of_its_limits_moves_nothing_outward() {
                         js.position[3],
                         first.position[3]
                     );
-                    highest = highest.max(js.position[3]);
                 })
                 .expect("rx");
             std::thread::sleep(Duration::from_millis(5));
