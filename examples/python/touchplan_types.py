@@ -165,14 +165,14 @@ class JointCommand(_Contract):
 
 
 class PlannerStatus(_Contract):
-    _type_name_ = "touchplan.PlannerStatus.v1"
-    _size_ = 248
+    _type_name_ = "touchplan.PlannerStatus.v2"
+    _size_ = 376
     _fields_ = [
         ("header", Header),
         ("controller", u32),
         ("flags", u32),
         ("active_contacts", u32),
-        ("pad", u32),
+        ("goal_state", u32),
         ("task_error", f64),
         ("w", f64 * 3),
         ("w_d", f64 * 3),
@@ -182,6 +182,17 @@ class PlannerStatus(_Contract):
         ("t_t", f64 * MAX_CONTACTS),
         ("q_dot_sq", f64),
         ("compute_ns", u64),
+        ("goal_id", u64),
+        ("goal_reached", u32),
+        ("refusal", u32),
+        ("goal_progress", f64),
+        ("refused_goal_id", u64),
+        ("refused_goals", u64),
+        ("stiffness", f64 * MAX_CONTACTS),
+        ("stiffness_valid", u32),
+        ("pad", u32),
+        ("contact_cycle", u64),
+        ("contact_age_ns", u64),
     ]
 
 

@@ -21,6 +21,7 @@ pub mod cli;
 pub mod clock;
 mod contract;
 pub mod control;
+pub mod exit;
 pub mod iox;
 pub mod layout;
 pub mod rt;
@@ -30,6 +31,7 @@ pub mod signals;
 pub mod stage;
 pub mod testing;
 pub mod time;
+pub mod trust;
 pub mod types;
 pub mod waiter;
 
@@ -37,8 +39,8 @@ pub use clock::{ClockError, PeriodicTimer, Tick};
 pub use contract::{Contract, FieldLayout};
 pub use iox::IoxSettings;
 pub use services::{
-    EventTopic, HasHeader, IoxNode, Namespace, PortError, PubSubQos, Publisher, Service,
-    ServiceError, Subscriber, Topic, topics,
+    EventTopic, HasHeader, IoxNode, Namespace, Origin, PortError, Producer, PubSubQos, Publisher,
+    Service, ServiceError, Subscriber, Topic, topics,
 };
 pub use stage::{
     CycleStart, STANDBY_ENV, STANDBY_SUFFIX, Stage, StageBuilder, StageError, StageState,

@@ -17,6 +17,9 @@
 //! | `planner/joint_command` | planner | 1 | 1 | 16 | a second planner must be refused |
 //! | `planner/status` | planner | 1 | 1 | 16 | |
 //! | `planner/goal` | any client | 4 | 1 | 8 | goals from users and tools |
+//! | `planner/active_goal` | planner | 1 | 1 | 8 | the followed goal and its progress, on change |
+//! | `supervisor/active_goal` | supervisor | 1 | 1 | 4 | the kept goal, for the next planner instance |
+//! | `supervisor/roster` | supervisor | 1 | 1 | 4 | which pid speaks for which stage |
 //! | `health/heartbeat` | every stage | 16 | 0 | 256 | the supervisor drains it |
 //! | `power/command` | supervisor | 1 | 1 | 16 | the dead-man refresh |
 //! | `power/relay` | relay owner | 1 | 1 | 16 | |
@@ -146,13 +149,25 @@ pub struct PubSubQos {
     pub max_nodes: usize,
 }
 
-/// A publish-subscribe service of the contract: a name below the namespace, a payload and a QoS.
+/// Who may publish on a service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Producer {
+    /// Only the stage of this name (its current instance, as the supervisor's roster says).
+    Stage(&'static str),
+    /// Anybody with access (clients, tools, a bus with many senders); the readers validate.
+    Any,
+}
+
+/// A publish-subscribe service of the contract: a name below the namespace, a payload, a QoS and
+/// its producer.
 #[derive(Debug)]
 pub struct Topic<T> {
     /// The name below the namespace (`area/name`).
     pub suffix: &'static str,
     /// Its QoS.
     pub qos: PubSubQos,
+    /// Who may publish on it.
+    pub producer: Producer,
     _payload: PhantomData<fn() -> T>,
 }
 
@@ -165,12 +180,14 @@ impl<T> Copy for Topic<T> {}
 
 const fn topic<T>(
     suffix: &'static str,
+    producer: Producer,
     max_publishers: usize,
     history: usize,
     buffer: usize,
 ) -> Topic<T> {
     Topic {
         suffix,
+        producer,
         qos: PubSubQos {
             max_publishers,
             max_subscribers: 16,
@@ -197,7 +214,13 @@ pub struct EventTopic {
 pub mod topics {
     use super::*;
     /// Joint state of cycle k (ethercat stage).
-    pub const JOINT_STATE: Topic<JointState> = topic("ethercat/joint_state", 1, 1, 16);
+    pub const JOINT_STATE: Topic<JointState> = topic(
+        "ethercat/joint_state",
+        Producer::Stage("ethercat"),
+        1,
+        1,
+        16,
+    );
     /// The cycle event: notified right after the joint state of a cycle is published.
     pub const CYCLE: EventTopic = EventTopic {
         suffix: "ethercat/cycle",
@@ -205,7 +228,8 @@ pub mod topics {
         max_listeners: 16,
     };
     /// Process data to the drives (sim backend).
-    pub const PROCESS_DATA_OUT: Topic<ProcessDataOut> = topic("bus/process_data_out", 1, 0, 2);
+    pub const PROCESS_DATA_OUT: Topic<ProcessDataOut> =
+        topic("bus/process_data_out", Producer::Stage("ethercat"), 1, 0, 2);
     /// Event: new output process data.
     pub const PROCESS_DATA_OUT_EVENT: EventTopic = EventTopic {
         suffix: "bus/process_data_out/event",
@@ -213,7 +237,8 @@ pub mod topics {
         max_listeners: 4,
     };
     /// Process data from the drives (sim backend).
-    pub const PROCESS_DATA_IN: Topic<ProcessDataIn> = topic("bus/process_data_in", 1, 0, 2);
+    pub const PROCESS_DATA_IN: Topic<ProcessDataIn> =
+        topic("bus/process_data_in", Producer::Stage("sim"), 1, 0, 2);
     /// Event: new input process data.
     pub const PROCESS_DATA_IN_EVENT: EventTopic = EventTopic {
         suffix: "bus/process_data_in/event",
@@ -221,7 +246,7 @@ pub mod topics {
         max_listeners: 4,
     };
     /// The sim CAN bus.
-    pub const CAN_BUS: Topic<CanFrame> = topic("bus/can", 4, 0, 64);
+    pub const CAN_BUS: Topic<CanFrame> = topic("bus/can", Producer::Any, 4, 0, 64);
     /// Event: frames on the sim CAN bus.
     pub const CAN_BUS_EVENT: EventTopic = EventTopic {
         suffix: "bus/can/event",
@@ -229,9 +254,11 @@ pub mod topics {
         max_listeners: 8,
     };
     /// Tactile samples (tactile stage).
-    pub const TACTILE: Topic<TactileSample> = topic("tactile/sample", 1, 1, 16);
+    pub const TACTILE: Topic<TactileSample> =
+        topic("tactile/sample", Producer::Stage("tactile"), 1, 1, 16);
     /// Filtered contact forces of cycle k (filter stage).
-    pub const CONTACT_FORCE: Topic<ContactForce> = topic("filter/contact_force", 1, 1, 16);
+    pub const CONTACT_FORCE: Topic<ContactForce> =
+        topic("filter/contact_force", Producer::Stage("filter"), 1, 1, 16);
     /// Event: the contact force of a cycle is published (wakes the planner).
     pub const CONTACT_FORCE_EVENT: EventTopic = EventTopic {
         suffix: "filter/contact_force/event",
@@ -239,21 +266,44 @@ pub mod topics {
         max_listeners: 8,
     };
     /// Joint commands (planner): single writer.
-    pub const JOINT_COMMAND: Topic<JointCommand> = topic("planner/joint_command", 1, 1, 16);
+    pub const JOINT_COMMAND: Topic<JointCommand> = topic(
+        "planner/joint_command",
+        Producer::Stage("planner"),
+        1,
+        1,
+        16,
+    );
     /// Planner status.
-    pub const PLANNER_STATUS: Topic<PlannerStatus> = topic("planner/status", 1, 1, 16);
+    pub const PLANNER_STATUS: Topic<PlannerStatus> =
+        topic("planner/status", Producer::Stage("planner"), 1, 1, 16);
     /// Task-space goals.
-    pub const TASK_GOAL: Topic<TaskGoal> = topic("planner/goal", 4, 1, 8);
+    pub const TASK_GOAL: Topic<TaskGoal> = topic("planner/goal", Producer::Any, 4, 1, 8);
+    /// The goal the planner follows and its progress (planner), on every change.
+    pub const ACTIVE_GOAL: Topic<ActiveGoal> =
+        topic("planner/active_goal", Producer::Stage("planner"), 1, 1, 8);
+    /// The goal the supervisor keeps for the next planner instance (latched).
+    pub const KEPT_GOAL: Topic<ActiveGoal> = topic(
+        "supervisor/active_goal",
+        Producer::Stage("supervisor"),
+        1,
+        1,
+        4,
+    );
+    /// Which process speaks for which stage (supervisor, latched).
+    pub const ROSTER: Topic<Roster> =
+        topic("supervisor/roster", Producer::Stage("supervisor"), 1, 1, 4);
     /// Heartbeats of every stage.
-    pub const HEARTBEAT: Topic<Heartbeat> = topic("health/heartbeat", 16, 0, 256);
+    pub const HEARTBEAT: Topic<Heartbeat> = topic("health/heartbeat", Producer::Any, 16, 0, 256);
     /// The supervisor's power refresh.
-    pub const POWER_COMMAND: Topic<PowerCommand> = topic("power/command", 1, 1, 16);
+    pub const POWER_COMMAND: Topic<PowerCommand> =
+        topic("power/command", Producer::Stage("supervisor"), 1, 1, 16);
     /// The relay's state.
-    pub const RELAY_STATE: Topic<RelayState> = topic("power/relay", 1, 1, 16);
+    pub const RELAY_STATE: Topic<RelayState> = topic("power/relay", Producer::Any, 1, 1, 16);
     /// Commands to the simulator.
-    pub const SIM_CONTROL: Topic<SimControl> = topic("sim/control", 8, 0, 32);
+    pub const SIM_CONTROL: Topic<SimControl> = topic("sim/control", Producer::Any, 8, 0, 32);
     /// The simulator's drive-side check of every exchange.
-    pub const DRIVE_GUARD: Topic<DriveGuard> = topic("sim/drive_guard", 1, 1, 16);
+    pub const DRIVE_GUARD: Topic<DriveGuard> =
+        topic("sim/drive_guard", Producer::Stage("sim"), 1, 1, 16);
 }
 
 pub(crate) fn service_name(full: &str) -> Result<ServiceName, ServiceError> {
@@ -341,7 +391,11 @@ impl<T: Contract + ZeroCopySend + Debug> Topic<T> {
                 "cannot create a subscriber on",
                 self.name(ns),
             ))?;
-        Ok(Subscriber { inner })
+        Ok(Subscriber {
+            inner,
+            producer: self.producer,
+            forged: std::cell::Cell::new(0),
+        })
     }
 }
 
@@ -437,6 +491,8 @@ has_header!(
     JointCommand,
     PlannerStatus,
     TaskGoal,
+    ActiveGoal,
+    Roster,
     Heartbeat,
     PowerCommand,
     RelayState,
@@ -504,16 +560,43 @@ impl<T: Contract + ZeroCopySend + Debug + HasHeader> Publisher<T> {
     }
 }
 
-/// A subscriber with the two ways stages read: the newest sample, or every sample in order.
+/// The process a sample came from: the pid of the iceoryx2 node that published it (from
+/// iceoryx2's own sample header, not from the payload, which anybody can fill in).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Origin {
+    /// Process id of the publishing node (0 if iceoryx2 cannot tell).
+    pub pid: u32,
+}
+
+fn origin_of<T: Debug + ZeroCopySend>(s: &iceoryx2::sample::Sample<Service, T, ()>) -> Origin {
+    use iceoryx2::service::header::payload_header::PayloadHeader;
+    let pid = s
+        .header()
+        .node_id()
+        .pid::<Service>()
+        .map_or(0, |p| p.value() as u32);
+    Origin { pid }
+}
+
+/// A subscriber with the two ways stages read: the newest sample, or every sample in order;
+/// each also in a trusted form that takes a sample only from the topic's producer as the
+/// supervisor's roster names it ([`crate::trust::Trust`]) and counts the others as forged.
 pub struct Subscriber<T: Contract + ZeroCopySend + Debug> {
     inner: IoxSubscriber<Service, T, ()>,
+    producer: Producer,
+    forged: std::cell::Cell<u64>,
 }
 
 impl<T: Contract + ZeroCopySend + Debug> Subscriber<T> {
     /// The next sample in order, copied out of shared memory.
     pub fn next(&self) -> Result<Option<T>, PortError> {
+        Ok(self.next_with_origin()?.map(|(v, _)| v))
+    }
+
+    /// The next sample in order with the process it came from.
+    pub fn next_with_origin(&self) -> Result<Option<(T, Origin)>, PortError> {
         match self.inner.receive() {
-            Ok(Some(s)) => Ok(Some(*s.payload())),
+            Ok(Some(s)) => Ok(Some((*s.payload(), origin_of(&s)))),
             Ok(None) => Ok(None),
             Err(e) => Err(PortError::Receive(format!("{e:?}"))),
         }
@@ -530,16 +613,70 @@ impl<T: Contract + ZeroCopySend + Debug> Subscriber<T> {
 
     /// Calls `f` for every buffered sample in order, without copying; returns how many.
     pub fn for_each(&self, mut f: impl FnMut(&T)) -> Result<usize, PortError> {
+        self.for_each_with_origin(|v, _| f(v))
+    }
+
+    /// Calls `f` for every buffered sample in order with the process it came from.
+    pub fn for_each_with_origin(&self, mut f: impl FnMut(&T, Origin)) -> Result<usize, PortError> {
         let mut n = 0;
         loop {
             match self.inner.receive() {
                 Ok(Some(s)) => {
-                    f(s.payload());
+                    f(s.payload(), origin_of(&s));
                     n += 1;
                 }
                 Ok(None) => return Ok(n),
                 Err(e) => return Err(PortError::Receive(format!("{e:?}"))),
             }
         }
+    }
+
+    fn admitted(&self, trust: &crate::trust::Trust, origin: Origin) -> bool {
+        if trust.admits(self.producer, origin.pid) {
+            return true;
+        }
+        self.forged.set(self.forged.get() + 1);
+        trust.note_forged(self.producer, origin.pid);
+        false
+    }
+
+    /// The next sample from the topic's producer (others are counted as forged and skipped).
+    pub fn next_trusted(&self, trust: &crate::trust::Trust) -> Result<Option<T>, PortError> {
+        while let Some((v, origin)) = self.next_with_origin()? {
+            if self.admitted(trust, origin) {
+                return Ok(Some(v));
+            }
+        }
+        Ok(None)
+    }
+
+    /// The newest sample from the topic's producer (drains the buffer; others are counted).
+    pub fn latest_trusted(&self, trust: &crate::trust::Trust) -> Result<Option<T>, PortError> {
+        let mut newest = None;
+        while let Some(v) = self.next_trusted(trust)? {
+            newest = Some(v);
+        }
+        Ok(newest)
+    }
+
+    /// [`Subscriber::for_each`] over the samples of the topic's producer only.
+    pub fn for_each_trusted(
+        &self,
+        trust: &crate::trust::Trust,
+        mut f: impl FnMut(&T),
+    ) -> Result<usize, PortError> {
+        let mut n = 0;
+        self.for_each_with_origin(|v, origin| {
+            if self.admitted(trust, origin) {
+                f(v);
+                n += 1;
+            }
+        })?;
+        Ok(n)
+    }
+
+    /// Samples refused by the trusted reads so far.
+    pub fn forged(&self) -> u64 {
+        self.forged.get()
     }
 }

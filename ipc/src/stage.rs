@@ -125,6 +125,8 @@ pub enum StageError {
 /// `/dev/shm` has less than [`crate::shm::MIN_FREE_BYTES`] free (a clear error instead of a
 /// SIGBUS inside iceoryx2 later).
 pub fn create_node(name: &str, settings: &IoxSettings) -> Result<IoxNode, StageError> {
+    // Nothing iceoryx2 creates is ever accessible to another user, not even for a moment.
+    crate::exit::restrict_umask();
     crate::shm::ensure_free(crate::shm::MIN_FREE_BYTES)?;
     let config = settings.config()?;
     let node_name = NodeName::new(name).map_err(|_| StageError::InvalidName(name.to_string()))?;

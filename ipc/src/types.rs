@@ -234,8 +234,10 @@ impl JointCommand {
 }
 
 contract! {
-    /// What the planner did in cycle k.
-    pub struct PlannerStatus as "touchplan.PlannerStatus.v1" {
+    /// What the planner did in cycle k, and where its goal stands (the acknowledgement a client
+    /// reads: its goal id as `goal_id` = accepted, as `refused_goal_id` = refused with
+    /// `refusal`).
+    pub struct PlannerStatus as "touchplan.PlannerStatus.v2" {
         /// `cycle` = k.
         pub header: Header,
         /// The active controller (see the planner's `ControllerKind` codes).
@@ -244,8 +246,8 @@ contract! {
         pub flags: u32,
         /// Number of contacts with a force past the threshold.
         pub active_contacts: u32,
-        /// Explicit padding, zero.
-        pub pad: u32,
+        /// [`GoalState`] code of the active goal.
+        pub goal_state: u32,
         /// |w_d - w| (m).
         pub task_error: f64,
         /// End-effector position w, world frame (m).
@@ -264,6 +266,30 @@ contract! {
         pub q_dot_sq: f64,
         /// Compute time of the step (ns).
         pub compute_ns: u64,
+        /// The active goal's id (`TaskGoal::goal_id`; 0 with [`GoalState::None`]).
+        pub goal_id: u64,
+        /// Way-points of the active goal reached so far.
+        pub goal_reached: u32,
+        /// [`GoalRefusal`] code of the last refused goal (0: none refused yet).
+        pub refusal: u32,
+        /// Fraction of the active goal's path length done (0..=1).
+        pub goal_progress: f64,
+        /// The id of the last refused goal.
+        pub refused_goal_id: u64,
+        /// Goals refused since the planner started.
+        pub refused_goals: u64,
+        /// The contact stiffness estimated online along the force direction, per contact (N/m);
+        /// meaningful where the contact's bit in `stiffness_valid` is set.
+        pub stiffness: [f64; MAX_CONTACTS],
+        /// Bit i: `stiffness[i]` is valid (enough excitation).
+        pub stiffness_valid: u32,
+        /// Explicit padding, zero.
+        pub pad: u32,
+        /// The cycle of the contact force this step used (0: none).
+        pub contact_cycle: u64,
+        /// Age of the newest tactile data behind that contact force at this cycle's start (ns):
+        /// `t_cycle_ns` minus the newest `Contact::source_t_ns` (0: no contact data).
+        pub contact_age_ns: u64,
     }
 }
 
@@ -276,6 +302,106 @@ impl PlannerStatus {
     pub const TASK_RELAXED: u32 = 4;
     /// The trajectory has reached its last way-point.
     pub const TRAJECTORY_DONE: u32 = 8;
+    /// The active goal was taken over from an earlier planner instance (resumed from the
+    /// measured pose at its progress).
+    pub const GOAL_RESUMED: u32 = 16;
+}
+
+/// Where a goal stands ([`PlannerStatus::goal_state`], [`ActiveGoal::state`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u32)]
+pub enum GoalState {
+    /// No goal: the planner follows its configured trajectory (or holds).
+    None = 0,
+    /// Following the goal.
+    Active = 1,
+    /// The goal's last way-point is reached; the planner holds there.
+    Done = 2,
+}
+
+impl GoalState {
+    /// From its code.
+    pub fn from_code(code: u32) -> Option<Self> {
+        Some(match code {
+            0 => Self::None,
+            1 => Self::Active,
+            2 => Self::Done,
+            _ => return None,
+        })
+    }
+
+    /// Lower-case name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::Active => "active",
+            Self::Done => "done",
+        }
+    }
+}
+
+/// Why a goal was refused ([`PlannerStatus::refusal`]). A refused goal changes nothing: the
+/// running trajectory stays.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u32)]
+pub enum GoalRefusal {
+    /// Not refused.
+    None = 0,
+    /// No way-points, or more than [`MAX_WAYPOINTS`].
+    Count = 1,
+    /// A way-point is not finite.
+    NotFinite = 2,
+    /// A way-point lies beyond the chain's reach.
+    OutOfReach = 3,
+    /// A way-point lies outside the configured workspace box.
+    OutsideWorkspace = 4,
+    /// A way-point, or the path between two, lies inside the robot's fixed collision geometry.
+    InCollision = 5,
+    /// `max_speed` is negative, not finite or above what the chain can do.
+    Speed = 6,
+    /// A duration is negative or not finite.
+    Duration = 7,
+    /// A segment's duration makes it faster than the chain can move.
+    TooFast = 8,
+    /// The trajectory could not be built (degenerate path).
+    Path = 9,
+}
+
+impl GoalRefusal {
+    /// Every refusal, in code order.
+    pub const ALL: [Self; 10] = [
+        Self::None,
+        Self::Count,
+        Self::NotFinite,
+        Self::OutOfReach,
+        Self::OutsideWorkspace,
+        Self::InCollision,
+        Self::Speed,
+        Self::Duration,
+        Self::TooFast,
+        Self::Path,
+    ];
+
+    /// From its code.
+    pub fn from_code(code: u32) -> Option<Self> {
+        Self::ALL.get(code as usize).copied()
+    }
+
+    /// Snake-case name (for logs, JSON and the command line).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::Count => "count",
+            Self::NotFinite => "not_finite",
+            Self::OutOfReach => "out_of_reach",
+            Self::OutsideWorkspace => "outside_workspace",
+            Self::InCollision => "in_collision",
+            Self::Speed => "speed",
+            Self::Duration => "duration",
+            Self::TooFast => "too_fast",
+            Self::Path => "path",
+        }
+    }
 }
 
 contract! {
@@ -283,7 +409,8 @@ contract! {
     pub struct TaskGoal as "touchplan.TaskGoal.v1" {
         /// Who sent it; `cycle` is unused (0).
         pub header: Header,
-        /// Caller-chosen id, echoed in logs.
+        /// Caller-chosen id, echoed in [`PlannerStatus`] (`goal_id` once accepted,
+        /// `refused_goal_id` when refused).
         pub goal_id: u64,
         /// Number of way-points.
         pub count: u32,
@@ -295,6 +422,82 @@ contract! {
         pub waypoints: [[f64; 3]; MAX_WAYPOINTS],
         /// Duration of each segment (s); 0 = from `max_speed`.
         pub durations: [f64; MAX_WAYPOINTS],
+    }
+}
+
+contract! {
+    /// The goal the planner follows and how far it got. The planner publishes it on
+    /// `planner/active_goal` whenever it changes (a goal accepted or refused, a way-point reached,
+    /// the goal done); the supervisor keeps the newest one of the current planner instance and
+    /// hands it on `supervisor/active_goal` to the next instance, which continues the same
+    /// trajectory from the measured pose: a goal outlives the planner instance that follows it.
+    pub struct ActiveGoal as "touchplan.ActiveGoal.v1" {
+        /// Sample header (`cycle`: the planner cycle of the change).
+        pub header: Header,
+        /// [`GoalState`] code.
+        pub state: u32,
+        /// Way-points of `goal` reached so far (the next one is `goal.waypoints[reached]`).
+        pub reached: u32,
+        /// `header.t_produced_ns` of the newest goal handled (accepted or refused): a goal sent
+        /// no later than this has been handled, and a new instance does not take it again.
+        pub handled_t_ns: u64,
+        /// The goal as accepted (all zero with [`GoalState::None`]).
+        pub goal: TaskGoal,
+    }
+}
+
+contract! {
+    /// One stage instance the supervisor started (inside [`Roster`]).
+    pub struct RosterEntry as "touchplan.RosterEntry.v1" {
+        /// The stage's name from the launch file, UTF-8, zero padded.
+        pub name: [u8; STAGE_NAME_LEN],
+        /// Process id of the current instance (0 = none).
+        pub pid: u32,
+        /// Process id of its warm standby (0 = none).
+        pub standby_pid: u32,
+    }
+}
+
+contract! {
+    /// Which process speaks for which stage: published by the supervisor on
+    /// `supervisor/roster` whenever an instance starts, is promoted or ends (before the
+    /// promotion signal, so the new instance is known before it speaks). A stage that trusts a
+    /// sample from one producer only (the ethercat stage a joint command from the planner)
+    /// takes it only from a process of that producer's entry; without a roster (no supervisor)
+    /// the single-writer QoS of the service is the only guard.
+    pub struct Roster as "touchplan.Roster.v1" {
+        /// Sample header; `seq` increments with every change.
+        pub header: Header,
+        /// Entries used in `entries`.
+        pub count: u32,
+        /// Explicit padding, zero.
+        pub pad: u32,
+        /// The stages in start order.
+        pub entries: [RosterEntry; MAX_STAGES],
+    }
+}
+
+impl Roster {
+    /// The entries in use.
+    pub fn entries(&self) -> &[RosterEntry] {
+        &self.entries[..(self.count as usize).min(MAX_STAGES)]
+    }
+
+    /// The entry of stage `name`.
+    pub fn get(&self, name: &str) -> Option<&RosterEntry> {
+        self.entries().iter().find(|e| read_name(&e.name) == name)
+    }
+}
+
+impl RosterEntry {
+    /// The stage name.
+    pub fn stage_name(&self) -> &str {
+        read_name(&self.name)
+    }
+
+    /// Whether `pid` is the stage's current instance or its standby.
+    pub fn speaks_for(&self, pid: u32) -> bool {
+        pid != 0 && (pid == self.pid || pid == self.standby_pid)
     }
 }
 
@@ -354,7 +557,7 @@ contract! {
 
 contract! {
     /// One stage as the supervisor sees it (inside [`ControlResponse`]).
-    pub struct StageStatus as "touchplan.StageStatus.v1" {
+    pub struct StageStatus as "touchplan.StageStatus.v2" {
         /// The stage's name from the launch file, UTF-8, zero padded.
         pub name: [u8; STAGE_NAME_LEN],
         /// Process id of the current instance (0 = not running).
@@ -365,6 +568,10 @@ contract! {
         pub restarts: u32,
         /// Stage-specific error code from its newest heartbeat.
         pub error_code: u32,
+        /// Process id of its warm standby (0 = none).
+        pub standby_pid: u32,
+        /// Heartbeats naming this stage from a process that is not its instance, ignored.
+        pub forged: u32,
         /// Cycles done (newest heartbeat).
         pub cycles: u64,
         /// Deadline misses since the instance started (newest heartbeat).
@@ -401,7 +608,7 @@ impl ControlRequest {
 
 contract! {
     /// The supervisor's answer to a [`ControlRequest`]: always the table of stages.
-    pub struct ControlResponse as "touchplan.ControlResponse.v1" {
+    pub struct ControlResponse as "touchplan.ControlResponse.v2" {
         /// 1 = the request was accepted.
         pub ok: u32,
         /// Entries used in `stages`.
@@ -416,6 +623,8 @@ contract! {
         pub pad: u32,
         /// Time since the supervisor started (ns).
         pub uptime_ns: u64,
+        /// The largest gap between two energizing refreshes of the power relay so far (ns).
+        pub max_refresh_gap_ns: u64,
         /// What happened, or why the request was refused, UTF-8, zero padded.
         pub message: [u8; CONTROL_TEXT_LEN],
         /// The stages in start order.

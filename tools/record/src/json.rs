@@ -276,7 +276,7 @@ fn planner_status(v: &PlannerStatus) -> Value {
         "controller": v.controller,
         "flags": v.flags,
         "active_contacts": v.active_contacts,
-        "pad": v.pad,
+        "goal_state": v.goal_state,
         "task_error": v.task_error,
         "w": v.w,
         "w_d": v.w_d,
@@ -286,6 +286,16 @@ fn planner_status(v: &PlannerStatus) -> Value {
         "t_t": v.t_t,
         "q_dot_sq": v.q_dot_sq,
         "compute_ns": v.compute_ns,
+        "goal_id": v.goal_id,
+        "goal_reached": v.goal_reached,
+        "refusal": v.refusal,
+        "goal_progress": v.goal_progress,
+        "refused_goal_id": v.refused_goal_id,
+        "refused_goals": v.refused_goals,
+        "stiffness": v.stiffness,
+        "stiffness_valid": v.stiffness_valid,
+        "contact_cycle": v.contact_cycle,
+        "contact_age_ns": v.contact_age_ns,
     })
 }
 
