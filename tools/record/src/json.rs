@@ -294,6 +294,7 @@ fn planner_status(v: &PlannerStatus) -> Value {
         "refused_goals": v.refused_goals,
         "stiffness": v.stiffness,
         "stiffness_valid": v.stiffness_valid,
+        "pad": v.pad,
         "contact_cycle": v.contact_cycle,
         "contact_age_ns": v.contact_age_ns,
     })
