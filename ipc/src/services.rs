@@ -558,6 +558,16 @@ impl<T: Contract + ZeroCopySend + Debug + HasHeader> Publisher<T> {
     pub fn next_seq(&self) -> u64 {
         self.seq
     }
+
+    /// Connects subscribers that appeared since the last send and hands them the history.
+    /// iceoryx2 does this only inside a send: a publisher that sends on change only (the roster,
+    /// the kept goal) must call this regularly, or a late subscriber never gets the newest sample.
+    pub fn update_connections(&self) -> Result<(), PortError> {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        self.inner
+            .update_connections()
+            .map_err(|e| PortError::Send(format!("{e:?}")))
+    }
 }
 
 /// The process a sample came from: the pid of the iceoryx2 node that published it (from

@@ -22,6 +22,36 @@ pub fn repo_root() -> PathBuf {
         .to_path_buf()
 }
 
+/// A shipped launch file's text (`rel` from the repository root) with its `root` made
+/// absolute, so that a copy written anywhere (a sandbox directory) runs the same stages with the
+/// same files.
+pub fn shipped_launch(rel: &str) -> String {
+    let path = repo_root().join(rel);
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let dir = path.parent().expect("a launch file's directory");
+    let mut out = String::with_capacity(text.len());
+    let mut done = false;
+    for line in text.lines() {
+        match line.strip_prefix("root = ") {
+            Some(v) if !done => {
+                let rel = v.trim().trim_matches('"');
+                let abs = dir
+                    .join(rel)
+                    .canonicalize()
+                    .expect("the launch file's root exists");
+                out.push_str(&format!("root = {:?}\n", abs.display().to_string()));
+                done = true;
+            }
+            _ => {
+                out.push_str(line);
+                out.push('\n');
+            }
+        }
+    }
+    assert!(done, "{rel} has no root line");
+    out
+}
+
 fn profile_dir() -> PathBuf {
     // target/<profile>/deps/<test-binary>
     let exe = std::env::current_exe().expect("current exe");
@@ -190,5 +220,6 @@ impl Drop for Sandbox {
 
 pub use touchplan_ipc::testing::until;
 
+pub mod failover;
 pub mod pipeline;
 pub use pipeline::{InvariantReport, Invariants, Pipeline, STAGES, alive};

@@ -430,7 +430,7 @@ fn planner() {
 
 #[test]
 fn touchplan_up() {
-    let launch = shipped("config/launch/sim.toml");
+    let launch = touchplan_tests::shipped_launch("config/launch/sim.toml");
     run_all(&[
         case(
             "missing launch file",
@@ -502,6 +502,74 @@ fn touchplan_up() {
             &["up", "{dir}/l.toml"],
             vec![("l.toml", edit(&launch, "[[stage]]", "[[stage]"))],
             &["{dir}/l.toml", "line"],
+        ),
+        // Found before anything starts (not when that stage's turn comes).
+        case(
+            "a stage command that does not exist",
+            "touchplan",
+            &["up", "{dir}/l.toml"],
+            vec![(
+                "l.toml",
+                edit(
+                    &launch,
+                    "command = \"touchplan-filter\"",
+                    "command = \"touchplan-no-such-filter\"",
+                ),
+            )],
+            &[
+                "{dir}/l.toml",
+                "stage[3].command",
+                "stage filter",
+                "touchplan-no-such-filter",
+                "not found",
+            ],
+        ),
+        case(
+            "a configuration file that does not exist",
+            "touchplan",
+            &["up", "{dir}/l.toml"],
+            vec![(
+                "l.toml",
+                edit(
+                    &launch,
+                    "\"config/filter/default.toml\"",
+                    "\"config/filter/no-such.toml\"",
+                ),
+            )],
+            &[
+                "{dir}/l.toml",
+                "stage[3].args[1]",
+                "stage filter",
+                "no-such.toml",
+            ],
+        ),
+        // The filter starts, finds its configuration wrong and exits with EX_CONFIG (78): not
+        // retried, the start stops at once and the stages already started end cleanly.
+        case(
+            "a stage that exits with a configuration error",
+            "touchplan",
+            &["up", "{dir}/l.toml"],
+            vec![
+                (
+                    "l.toml",
+                    edit(
+                        &launch,
+                        "\"config/filter/default.toml\"",
+                        "\"{DIR}/f.toml\"",
+                    ),
+                ),
+                (
+                    "f.toml",
+                    format!(
+                        "bogus_filter_key = 1\n{}",
+                        shipped("config/filter/default.toml")
+                    ),
+                ),
+            ],
+            &[
+                "stage filter cannot start: configuration error (exit 78); not retried",
+                "bogus_filter_key",
+            ],
         ),
     ]);
 }

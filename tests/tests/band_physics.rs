@@ -778,7 +778,7 @@ fn pipeline_follows_the_loop() {
     let planner_file = format!("{ctrl}.toml");
     let exp = Experiment::load(&planner_file);
     let mut sb = touchplan_tests::Sandbox::new("band");
-    let launch = std::fs::read_to_string(root().join("config/launch/sim.toml")).expect("launch");
+    let launch = touchplan_tests::shipped_launch("config/launch/sim.toml");
     let launch = launch
         .replace(
             "\"config/sim/default.toml\"",

@@ -6,7 +6,7 @@ use std::os::unix::net::UnixDatagram;
 use std::process::Output;
 use std::time::{Duration, Instant};
 use touchplan_ipc::testing::wait_for_running;
-use touchplan_tests::{Sandbox, repo_root, until};
+use touchplan_tests::{Sandbox, until};
 
 const STAGES: [&str; 5] = ["sim", "ethercat", "tactile", "filter", "planner"];
 
@@ -61,8 +61,7 @@ fn status_restart_and_stop_through_the_running_supervisor() {
     let mut sb = Sandbox::new("control");
     // A launch file that writes the planner's output to its own log file.
     let log_dir = sb.dir.join("log");
-    let text = std::fs::read_to_string(repo_root().join("config/launch/sim.toml"))
-        .expect("sim.toml")
+    let text = touchplan_tests::shipped_launch("config/launch/sim.toml")
         .replace(
             "dir = \"log\"",
             &format!("dir = {:?}", log_dir.display().to_string()),

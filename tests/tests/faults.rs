@@ -18,7 +18,7 @@
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 use touchplan_ipc::*;
-use touchplan_tests::{Pipeline, STAGES, Sandbox, repo_root, until};
+use touchplan_tests::{Pipeline, STAGES, Sandbox, until};
 
 fn rounds() -> u64 {
     std::env::var("TOUCHPLAN_FAULT_ROUNDS")
@@ -388,8 +388,7 @@ fn lost_ethercat_exchanges_past_the_watchdog_fault_the_drives_and_cut_power() {
 
 /// A launch file: sim.toml with `stage` replaced by the muting stand-in.
 fn mute_launch(sb: &Sandbox, role: &str) -> std::path::PathBuf {
-    let text =
-        std::fs::read_to_string(repo_root().join("config/launch/sim.toml")).expect("sim.toml");
+    let text = touchplan_tests::shipped_launch("config/launch/sim.toml");
     // The stand-in has no standby mode: its `standby = true` goes too.
     let old = format!(
         "name = \"{role}\"\ncommand = \"touchplan-{role}\"\nargs = [\"--config\", \"config/{role}/default.toml\"]\n"

@@ -73,7 +73,8 @@ fn a_stage_that_always_crashes_is_given_up_and_power_is_cut() {
     let launch = sb.dir.join("crash.toml");
     std::fs::write(
         &launch,
-        r#"
+        format!("root = {:?}\n", repo_root().display().to_string())
+            + r#"
 [power]
 timeout_ms = 50
 refresh_ms = 10
@@ -332,8 +333,7 @@ fn kill_9_of_the_supervisor_drops_the_relay_and_no_stage_survives() {
     sim.args(["--config", "config/sim/default.toml"]);
     sb.spawn("sim", sim);
     let launch = sb.dir.join("nosim.toml");
-    let text = std::fs::read_to_string(repo_root().join("config/launch/sim.toml"))
-        .expect("sim.toml")
+    let text = touchplan_tests::shipped_launch("config/launch/sim.toml")
         .replace(
             "[[stage]]\nname = \"sim\"\ncommand = \"touchplan-sim\"\nargs = [\"--config\", \"config/sim/default.toml\"]\ncritical = true\n",
             "",
@@ -481,12 +481,30 @@ fn the_supervisors_real_time_priority_is_not_inherited_by_the_stages() {
     }
     let sb = Sandbox::new("sup-rt");
     let launch = sb.dir.join("rt.toml");
-    let text =
-        std::fs::read_to_string(repo_root().join("config/launch/sim.toml")).expect("sim.toml");
+    let text = touchplan_tests::shipped_launch("config/launch/sim.toml");
     std::fs::write(&launch, format!("rt = {{ fifo_priority = 5 }}\n{text}")).expect("write");
     let p = Pipeline::launch(sb, &launch, &STAGES);
     let sup = p.sb.pid_of("supervisor").expect("supervisor pid");
-    assert_eq!(policy(sup), 1, "the supervisor is not under SCHED_FIFO");
+    // The launch file's `rt` is the dead-man thread's (the relay refresh); the watch thread
+    // runs under the normal scheduler.
+    let deadman = std::fs::read_dir(format!("/proc/{sup}/task"))
+        .expect("tasks")
+        .flatten()
+        .find(|t| {
+            std::fs::read_to_string(t.path().join("comm")).is_ok_and(|c| c.trim() == "deadman")
+        })
+        .and_then(|t| t.file_name().to_str().and_then(|n| n.parse::<u32>().ok()))
+        .expect("the supervisor's dead-man thread");
+    assert_eq!(
+        policy(deadman),
+        1,
+        "the dead-man thread is not under SCHED_FIFO"
+    );
+    assert_eq!(
+        policy(sup),
+        0,
+        "the watch thread should run under the normal scheduler"
+    );
     for s in STAGES {
         assert_eq!(
             policy(p.pid(s)),

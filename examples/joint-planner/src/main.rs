@@ -51,8 +51,12 @@ struct Args {
     max_speed: f64,
 }
 
-fn main() -> anyhow::Result<()> {
-    let args = Args::parse();
+fn main() -> std::process::ExitCode {
+    touchplan_ipc::exit::main_with(run)
+}
+
+fn run() -> anyhow::Result<()> {
+    let args: Args = touchplan_ipc::exit::parse_args();
     args.common.init_logging("example-planner");
     let ns = args.common.namespace()?;
     anyhow::ensure!(args.joint < MAX_JOINTS, "--joint must be < {MAX_JOINTS}");

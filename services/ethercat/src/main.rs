@@ -9,6 +9,7 @@ use touchplan_ethercat::backend::{Backend, ExchangeStatus};
 use touchplan_ethercat::config::{BackendKind, EthercatConfig};
 use touchplan_ethercat::cycle::{Cycle, CycleConfig};
 use touchplan_ipc::cli::CommonArgs;
+use touchplan_ipc::exit::ConfigContext;
 use touchplan_ipc::{
     DriveInputs, DriveOutputs, MAX_JOINTS, PeriodicTimer, Stage, StageState, Wake, topics,
 };
@@ -28,8 +29,12 @@ struct Args {
 
 const DEFAULT_CONFIG: &str = "config/ethercat/sim.toml";
 
-fn main() -> anyhow::Result<()> {
-    let args = Args::parse();
+fn main() -> std::process::ExitCode {
+    touchplan_ipc::exit::main_with(run)
+}
+
+fn run() -> anyhow::Result<()> {
+    let args: Args = touchplan_ipc::exit::parse_args();
     args.common.init_logging("ethercat");
     let ns = args.common.namespace()?;
     let path = args
@@ -37,10 +42,13 @@ fn main() -> anyhow::Result<()> {
         .config
         .clone()
         .unwrap_or_else(|| DEFAULT_CONFIG.into());
-    let cfg = EthercatConfig::load(&path).context("loading the ethercat configuration")?;
+    let cfg = EthercatConfig::load(&path)
+        .context("loading the ethercat configuration")
+        .config_error()?;
     let limits = cfg
         .joint_limits()
-        .context("matching drives to the robot model")?;
+        .context("matching drives to the robot model")
+        .config_error()?;
     if let Err(e) = cfg.rt.apply() {
         tracing::warn!(error = %e, "real-time settings not applied; continuing without them");
     }

@@ -12,6 +12,7 @@ use clap::Parser;
 use std::path::PathBuf;
 use touchplan_filter::ContactFilterConfig;
 use touchplan_filter::stage::ContactStage;
+use touchplan_ipc::exit::ConfigContext;
 use touchplan_ipc::{Stage, StageState, Wake, cli::CommonArgs, monotonic_ns, topics};
 
 #[global_allocator]
@@ -33,8 +34,12 @@ struct Args {
     stale_ms: f64,
 }
 
-fn main() -> anyhow::Result<()> {
-    let args = Args::parse();
+fn main() -> std::process::ExitCode {
+    touchplan_ipc::exit::main_with(run)
+}
+
+fn run() -> anyhow::Result<()> {
+    let args: Args = touchplan_ipc::exit::parse_args();
     args.common.init_logging("filter");
     let ns = args.common.namespace()?;
     let path = args
@@ -43,14 +48,17 @@ fn main() -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("config/filter/default.toml"));
     let config = ContactFilterConfig::from_toml_file(&path)
-        .with_context(|| format!("loading the filter configuration {}", path.display()))?;
+        .with_context(|| format!("loading the filter configuration {}", path.display()))
+        .config_error()?;
     let stale_ns = (args.stale_ms * 1e6) as u64;
     let mut contacts = ContactStage::new(&config, args.modules as usize, stale_ns)
-        .with_context(|| path.display().to_string())?;
+        .with_context(|| path.display().to_string())
+        .config_error()?;
     let mut stage = Stage::builder("filter").namespace(ns.clone()).create()?;
     let node = stage.node();
     let tactile = topics::TACTILE.subscriber(node, &ns, 16)?;
     let joints = topics::JOINT_STATE.subscriber(node, &ns, 1)?;
+    let mut trust = touchplan_ipc::trust::Trust::open(node, &ns)?;
     let cycle = topics::CYCLE.listener(node, &ns)?;
     // A warm standby waits here until the supervisor promotes it (its twin died).
     if !stage.standby()? {
@@ -74,10 +82,11 @@ fn main() -> anyhow::Result<()> {
             Wake::Ready(r) if r.contains(token) => {
                 cycle.try_wait(|_| {})?;
                 let started = stage.begin_cycle();
-                let Some(js) = joints.latest()? else {
+                trust.refresh()?;
+                let Some(js) = joints.latest_trusted(&trust)? else {
                     continue;
                 };
-                tactile.for_each(|s| contacts.hold(s))?;
+                tactile.for_each_trusted(&trust, |s| contacts.hold(s))?;
                 let (msg, any_stale) = contacts.cycle(&js, monotonic_ns());
                 out.send(msg)?;
                 ready.notify()?;

@@ -334,6 +334,31 @@ impl Default for TrajectoryConfig {
     }
 }
 
+/// `[goal]`: what a task-space goal may ask (a goal is refused whole otherwise, with its reason
+/// in `planner/status`).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GoalConfig {
+    /// Lower corner of the workspace box, world frame (m); default: the chain's reach around
+    /// the base, with z >= 0 (the mounting plane).
+    pub workspace_min: Option<[f64; 3]>,
+    /// Upper corner of the workspace box, world frame (m); default: the chain's reach.
+    pub workspace_max: Option<[f64; 3]>,
+    /// How close a way-point or the straight path to it may come to the robot's fixed collision
+    /// geometry (the URDF `<collision>` of the links before the first joint), m.
+    pub clearance: f64,
+}
+
+impl Default for GoalConfig {
+    fn default() -> Self {
+        Self {
+            workspace_min: None,
+            workspace_max: None,
+            clearance: 0.02,
+        }
+    }
+}
+
 /// A contact slot in `[[contacts]]`: one controller instance per contact link.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -387,6 +412,8 @@ pub struct PlannerConfig {
     pub scene: SceneConfig,
     /// Trajectory.
     pub trajectory: TrajectoryConfig,
+    /// What a goal may ask.
+    pub goal: GoalConfig,
     /// Contact slots (at most [`crate::MAX_CONTACTS`]).
     pub contacts: Vec<ContactSlotConfig>,
     /// Output guards.
@@ -405,6 +432,7 @@ impl Default for PlannerConfig {
             costs: CostsConfig::default(),
             scene: SceneConfig::default(),
             trajectory: TrajectoryConfig::default(),
+            goal: GoalConfig::default(),
             contacts: vec![ContactSlotConfig {
                 link: "tactile_link4".into(),
                 point: [0.0; 3],
@@ -554,6 +582,22 @@ impl PlannerConfig {
             non_negative(&format!("scene.capsules[{i}].radius"), o.radius)?;
             finite3(&format!("scene.capsules[{i}].a"), &o.a)?;
             finite3(&format!("scene.capsules[{i}].b"), &o.b)?;
+        }
+        let g = &self.goal;
+        non_negative("goal.clearance", g.clearance)?;
+        if let Some(p) = &g.workspace_min {
+            finite3("goal.workspace_min", p)?;
+        }
+        if let Some(p) = &g.workspace_max {
+            finite3("goal.workspace_max", p)?;
+        }
+        if let (Some(lo), Some(hi)) = (&g.workspace_min, &g.workspace_max)
+            && (0..3).any(|i| lo[i] >= hi[i])
+        {
+            return Err((
+                "goal.workspace_max".into(),
+                format!("must be above workspace_min {lo:?} on every axis, got {hi:?}"),
+            ));
         }
         let tr = &self.trajectory;
         positive("trajectory.max_speed", tr.max_speed)?;

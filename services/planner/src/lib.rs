@@ -14,6 +14,7 @@
 //! | [`feedback`] | eqs. (30)-(34): second-order feedback-linearising controller, continuous feedforward, integral transition |
 //! | [`extensions`] | IV-E: force threshold (35), nullspace velocity limitation, combined-controller blend |
 //! | [`trajectory`] | straight task-space lines through waypoints, minimum-jerk timing |
+//! | [`goal`], [`active_goal`] | the goal policy (reach, workspace, fixed geometry, speeds) and the followed goal, kept across instances |
 //! | [`config`] | [`PlannerConfig`] from TOML, section V values as defaults |
 //! | [`planner`] | [`Planner`]: the whole cycle, multiple contacts (IV-F), no allocation |
 //!
@@ -38,6 +39,7 @@
 //! assert!(out.status.fault.is_none() && out.q_dot.norm() < 1e-6); // holding still
 //! ```
 
+pub mod active_goal;
 pub mod config;
 pub mod costs;
 pub mod extensions;

@@ -12,13 +12,15 @@ use anyhow::Context;
 use clap::Parser;
 use nalgebra::Vector3;
 use std::path::PathBuf;
+use touchplan_ipc::exit::ConfigContext;
+use touchplan_ipc::trust::Trust;
 use touchplan_ipc::{
     Contact, ContactForce, JointCommand, JointState, MAX_JOINTS, Stage, StageState, Wake,
     cli::CommonArgs, monotonic_ns, topics,
 };
 use touchplan_kinematics::Chain;
-use touchplan_planner::goal;
-use touchplan_planner::trajectory::Timing;
+use touchplan_planner::active_goal::{GoalFollower, Offer};
+use touchplan_planner::goal::GoalLimits;
 use touchplan_planner::{ContactState, JointVector, Planner, PlannerConfig, PlannerInput};
 
 #[global_allocator]
@@ -60,8 +62,13 @@ fn joints(js: &JointState) -> (JointVector, JointVector) {
 struct Runner {
     planner: Planner,
     input: PlannerInput,
+    goals: GoalFollower,
+    /// The goal an earlier instance followed (from the supervisor), taken before the first step.
+    kept: touchplan_ipc::Subscriber<touchplan_ipc::ActiveGoal>,
     commands: touchplan_ipc::Publisher<JointCommand>,
     status: touchplan_ipc::Publisher<touchplan_ipc::PlannerStatus>,
+    active_goal: touchplan_ipc::Publisher<touchplan_ipc::ActiveGoal>,
+    trust: Trust,
     last_cycle: Option<u64>,
     stale_runs: u64,
 }
@@ -80,6 +87,12 @@ impl Runner {
         let k = js.header.cycle;
         if self.last_cycle.is_none() {
             self.planner.start_from(&q, &q_dot);
+            // A goal an earlier instance was following continues from here.
+            if let Some(kept) = self.kept.latest_trusted(&self.trust)?
+                && let Err(e) = self.goals.resume(&kept, &mut self.planner)
+            {
+                tracing::warn!(goal = kept.goal.goal_id, "cannot resume the kept goal: {e}");
+            }
         }
         let dt = match self.last_cycle {
             Some(prev) if k > prev => (k - prev) as f64 * 1e-3,
@@ -90,6 +103,7 @@ impl Runner {
         self.input.q = q;
         self.input.q_dot = q_dot;
         let mut stale = contacts.is_none();
+        let mut newest_source = 0u64;
         for (i, slot) in self.input.contacts.iter_mut().enumerate() {
             slot.force = Vector3::zeros();
             slot.state = ContactState::Absent;
@@ -101,6 +115,7 @@ impl Runner {
                 continue;
             }
             let c = &cf.contacts[i];
+            newest_source = newest_source.max(c.source_t_ns);
             if c.flags & Contact::VALID != 0 {
                 slot.state = ContactState::Fresh;
                 slot.threshold_applied = c.flags & Contact::THRESHOLD_APPLIED != 0;
@@ -115,6 +130,7 @@ impl Runner {
             }
         }
         let out = self.planner.step(&self.input);
+        self.goals.after_step(&self.planner);
         if stale {
             self.stale_runs += 1;
         }
@@ -144,6 +160,13 @@ impl Runner {
         };
         s.header.cycle = k;
         s.header.t_cycle_ns = js.header.t_cycle_ns;
+        if let Some(cf) = contacts {
+            s.contact_cycle = cf.header.cycle;
+            if newest_source > 0 {
+                s.contact_age_ns = js.header.t_cycle_ns.saturating_sub(newest_source);
+            }
+        }
+        self.goals.fill_status(&mut s, &self.planner);
         if stale {
             s.flags |= touchplan_ipc::PlannerStatus::CONTACT_STALE;
         }
@@ -166,12 +189,50 @@ impl Runner {
         }
         s.compute_ns = monotonic_ns().saturating_sub(t0);
         self.status.send(s)?;
+        self.publish_goal_change(k)?;
         Ok(())
+    }
+
+    /// The active goal on `planner/active_goal` if it changed (the supervisor keeps it).
+    fn publish_goal_change(&mut self, cycle: u64) -> anyhow::Result<()> {
+        if let Some(mut g) = self.goals.take_change() {
+            g.header.cycle = cycle;
+            self.active_goal.send(g)?;
+        }
+        Ok(())
+    }
+
+    /// A goal from `planner/goal`: accepted, refused (with the code in the status), or
+    /// handled before.
+    fn offer(&mut self, g: &touchplan_ipc::TaskGoal) -> anyhow::Result<()> {
+        match self.goals.offer(g, &mut self.planner) {
+            Offer::AlreadyHandled => {}
+            Offer::Accepted(n) => tracing::info!(goal = g.goal_id, waypoints = n, "new goal"),
+            Offer::Refused(code, why) => {
+                // A flood of bad goals must not become a log line per cycle: the first, then
+                // every power of two.
+                let refused = self.goals.refused_goals();
+                if refused.is_power_of_two() {
+                    tracing::warn!(
+                        goal = g.goal_id,
+                        reason = code.as_str(),
+                        refused,
+                        "goal refused: {why}"
+                    );
+                }
+            }
+        }
+        let cycle = self.last_cycle.unwrap_or(0);
+        self.publish_goal_change(cycle)
     }
 }
 
-fn main() -> anyhow::Result<()> {
-    let args = Args::parse();
+fn main() -> std::process::ExitCode {
+    touchplan_ipc::exit::main_with(run)
+}
+
+fn run() -> anyhow::Result<()> {
+    let args: Args = touchplan_ipc::exit::parse_args();
     args.common.init_logging("planner");
     let ns = args.common.namespace()?;
     let path = args
@@ -179,16 +240,22 @@ fn main() -> anyhow::Result<()> {
         .config
         .clone()
         .unwrap_or_else(|| PathBuf::from("config/planner/default.toml"));
-    let config = PlannerConfig::load(&path)?;
+    let config = PlannerConfig::load(&path).config_error()?;
     let chain = Chain::from_urdf_file(&args.urdf, &args.base, &args.tip)
-        .with_context(|| format!("loading {}", args.urdf.display()))?;
-    let planner = Planner::new(chain, &config).with_context(|| format!("{}", path.display()))?;
+        .with_context(|| format!("loading {}", args.urdf.display()))
+        .config_error()?;
+    let limits = GoalLimits::of(&chain, &config);
+    let planner = Planner::new(chain, &config)
+        .with_context(|| format!("{}", path.display()))
+        .config_error()?;
 
     let mut stage = Stage::builder("planner").namespace(ns.clone()).create()?;
     let node = stage.node();
     let joint_state = topics::JOINT_STATE.subscriber(node, &ns, 1)?;
     let contact = topics::CONTACT_FORCE.subscriber(node, &ns, 4)?;
     let goals = topics::TASK_GOAL.subscriber(node, &ns, 8)?;
+    let kept = topics::KEPT_GOAL.subscriber(node, &ns, 4)?;
+    let trust = Trust::open(node, &ns)?;
     let cycle = topics::CYCLE.listener(node, &ns)?;
     let contact_event = topics::CONTACT_FORCE_EVENT.listener(node, &ns)?;
     // A warm standby waits here until the supervisor promotes it (its twin died).
@@ -200,8 +267,12 @@ fn main() -> anyhow::Result<()> {
     let mut runner = Runner {
         input: planner.input_template(),
         planner,
+        goals: GoalFollower::new(limits, config.trajectory.max_accel),
+        kept,
         commands: topics::JOINT_COMMAND.publisher(node, &ns)?,
         status: topics::PLANNER_STATUS.publisher(node, &ns)?,
+        active_goal: topics::ACTIVE_GOAL.publisher(node, &ns)?,
+        trust,
         last_cycle: None,
         stale_runs: 0,
     };
@@ -219,16 +290,12 @@ fn main() -> anyhow::Result<()> {
     // The joint state of the newest cycle still waiting for its contact force.
     let mut pending: Option<JointState> = None;
     let mut last_stale_runs = 0;
-    let mut refused_goals = 0u64;
-    let goal_limits = goal::GoalLimits {
-        default_speed: config.trajectory.max_speed,
-        speed_limit: runner.planner.chain().max_tip_speed(),
-        reach: runner.planner.chain().reach(),
-    };
     loop {
         let deadline = pending.map(|js| js.header.t_cycle_ns + wait_ns);
         let wake = stage.wait(deadline)?;
         let started = stage.begin_cycle();
+        // Who speaks for the ethercat and filter stages (a restart changes it).
+        runner.trust.refresh()?;
         match wake {
             Wake::Terminate(sig) => {
                 tracing::info!(sig, "terminating");
@@ -237,7 +304,7 @@ fn main() -> anyhow::Result<()> {
             Wake::Ready(r) => {
                 if r.contains(cycle_token) {
                     cycle.try_wait(|_| {})?;
-                    if let Some(js) = joint_state.latest()? {
+                    if let Some(js) = joint_state.latest_trusted(&runner.trust)? {
                         if let Some(old) = pending.take() {
                             // A new cycle before the old one's contact: step the old one stale.
                             runner.step(&old, None)?;
@@ -248,11 +315,11 @@ fn main() -> anyhow::Result<()> {
                 if r.contains(contact_token) {
                     contact_event.try_wait(|_| {})?;
                 }
-                if let Some(cf) = contact.latest()? {
+                if let Some(cf) = contact.latest_trusted(&runner.trust)? {
                     let js = match pending {
                         Some(js) if js.header.cycle == cf.header.cycle => Some(js),
                         _ => joint_state
-                            .latest()?
+                            .latest_trusted(&runner.trust)?
                             .filter(|js| js.header.cycle == cf.header.cycle),
                     };
                     if let Some(js) = js {
@@ -270,35 +337,7 @@ fn main() -> anyhow::Result<()> {
             }
         }
         while let Some(g) = goals.next()? {
-            // The goal policy (touchplan_planner::goal): refused whole, or a trajectory request.
-            let from = runner.planner.desired().position;
-            let result = goal::accept(&g, from, &goal_limits)
-                .map_err(|e| e.to_string())
-                .and_then(|a| {
-                    let timing = match &a.timing {
-                        goal::GoalTiming::Durations(d) => Timing::Durations(&d[..a.count]),
-                        goal::GoalTiming::Speed(v) => Timing::Limits {
-                            max_speed: *v,
-                            max_accel: config.trajectory.max_accel,
-                        },
-                    };
-                    runner
-                        .planner
-                        .set_path(a.waypoints(), timing)
-                        .map(|()| a.count)
-                        .map_err(|e| e.to_string())
-                });
-            match result {
-                Ok(n) => tracing::info!(goal = g.goal_id, waypoints = n, "new goal"),
-                Err(e) => {
-                    // A flood of bad goals must not become a log line per cycle: the first,
-                    // then every power of two.
-                    refused_goals += 1;
-                    if refused_goals.is_power_of_two() {
-                        tracing::warn!(goal = g.goal_id, refused_goals, "goal refused: {e}");
-                    }
-                }
-            }
+            runner.offer(&g)?;
         }
         let degraded = runner.stale_runs != last_stale_runs;
         last_stale_runs = runner.stale_runs;

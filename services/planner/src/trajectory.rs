@@ -210,6 +210,16 @@ impl Trajectory {
         }
     }
 
+    /// How far into the current segment (0..=1 of its duration; 1 for a hold).
+    pub fn segment_fraction(&self) -> f64 {
+        let d = self.segments[self.index].duration;
+        if d > 0.0 {
+            (self.t / d).clamp(0.0, 1.0)
+        } else {
+            1.0
+        }
+    }
+
     /// True once the last waypoint is reached (and held).
     pub fn is_done(&self) -> bool {
         self.index + 1 == self.count && self.t >= self.segments[self.index].duration

@@ -43,12 +43,22 @@ pub struct Launch {
     /// Seconds a stage gets to exit after SIGTERM before it is killed (stop and restart).
     #[serde(default = "default_stop_timeout")]
     pub stop_timeout_s: f64,
-    /// The supervisor's own real-time settings. It refreshes the power relay every
-    /// `power.refresh_ms`, and a refresh later than `power.timeout_ms` cuts power for good: on
-    /// the robot give it SCHED_FIFO above the stages, on a CPU of its own. Stages never inherit
-    /// it (each gets its own `rt` or the normal scheduler).
+    /// The real-time settings of the supervisor's dead-man thread, which refreshes the power
+    /// relay every `power.refresh_ms` (a refresh later than `power.timeout_ms` cuts power for
+    /// good): on the robot SCHED_FIFO above the stages, on a CPU of its own. The watch (reaping,
+    /// starting, control requests) runs on another thread under the normal scheduler. Stages
+    /// never inherit it (each gets its own `rt` or the normal scheduler).
     #[serde(default)]
     pub rt: touchplan_ipc::rt::RtSettings,
+    /// The directory every relative path of the stages (commands, arguments, `logs.dir`) is
+    /// relative to, and the stages' working directory. Relative to the launch file's directory;
+    /// default: that directory. The shipped launch files use `"../.."` (the repository or
+    /// installation root), so `touchplan up` works from any directory.
+    #[serde(default)]
+    pub root: Option<PathBuf>,
+    /// `root` resolved to an absolute directory (set by [`Launch::load`] / [`Launch::parse`]).
+    #[serde(skip)]
+    pub root_dir: PathBuf,
 }
 
 fn default_stop_timeout() -> f64 {
@@ -75,7 +85,7 @@ pub struct LogSpec {
     /// The default for every stage (a stage may override it with its own `log`).
     #[serde(default)]
     pub mode: LogMode,
-    /// Directory of the per-stage files (relative to the working directory).
+    /// Directory of the per-stage files (relative to the launch file's `root`).
     #[serde(default = "default_log_dir")]
     pub dir: PathBuf,
 }
@@ -150,6 +160,46 @@ pub struct StageSpec {
     /// a process (a restart in milliseconds). Costs one idle process.
     #[serde(default)]
     pub standby: bool,
+    /// The executable `command` resolved to (set by [`Launch::check`]).
+    #[serde(skip)]
+    pub program: Option<PathBuf>,
+}
+
+/// The flags whose value is an input file that must exist (`--config FILE`, `--urdf=FILE`, ...;
+/// not `--...-file`, which is as often an output).
+const FILE_FLAGS: [&str; 4] = ["config", "urdf", "script", "model"];
+/// Extensions that make a bare argument a file reference.
+const FILE_EXTENSIONS: [&str; 8] = ["toml", "urdf", "xacro", "py", "json", "yaml", "yml", "csv"];
+
+/// The arguments of a stage that name input files: (index, path).
+pub fn file_arguments(args: &[String]) -> Vec<(usize, &str)> {
+    let names_file = |flag: &str| {
+        let name = flag.trim_start_matches('-');
+        FILE_FLAGS.iter().any(|f| name.contains(f))
+    };
+    let mut out = Vec::new();
+    let mut after_flag = false;
+    for (i, a) in args.iter().enumerate() {
+        if let Some(flag) = a.strip_prefix("--") {
+            match flag.split_once('=') {
+                Some((name, value)) if names_file(name) && !value.is_empty() => {
+                    out.push((i, &a[a.len() - value.len()..]));
+                    after_flag = false;
+                }
+                Some(_) => after_flag = false,
+                None => after_flag = names_file(flag),
+            }
+            continue;
+        }
+        let is_file_ext = Path::new(a)
+            .extension()
+            .is_some_and(|e| FILE_EXTENSIONS.iter().any(|x| e == *x));
+        if (after_flag || is_file_ext) && !a.starts_with('-') && !a.is_empty() {
+            out.push((i, a.as_str()));
+        }
+        after_flag = false;
+    }
+    out
 }
 
 /// When a stage is restarted (Erlang/OTP's terms).
@@ -192,6 +242,11 @@ pub struct PowerSpec {
     /// Refresh period (ms).
     #[serde(default = "default_refresh_ms")]
     pub refresh_ms: u64,
+    /// The supervisor's watch (reaping, heartbeats, restarts) must pass at least this often
+    /// (ms) for the dead-man thread to keep refreshing: a supervisor that no longer watches its
+    /// stages does not keep the robot powered.
+    #[serde(default = "default_watch_timeout_ms")]
+    pub watch_timeout_ms: u64,
     /// Who drives the relay: `sim` (the sim stage obeys `power/command`) or `gpio`.
     #[serde(default)]
     pub relay: RelayKind,
@@ -246,12 +301,16 @@ fn default_timeout_ms() -> u64 {
 fn default_refresh_ms() -> u64 {
     10
 }
+fn default_watch_timeout_ms() -> u64 {
+    1000
+}
 
 impl Default for PowerSpec {
     fn default() -> Self {
         Self {
             timeout_ms: default_timeout_ms(),
             refresh_ms: default_refresh_ms(),
+            watch_timeout_ms: default_watch_timeout_ms(),
             relay: RelayKind::default(),
             gpio: None,
         }
@@ -275,7 +334,7 @@ impl Launch {
             key: "(syntax)".into(),
             reason: e.to_string(),
         })?;
-        let launch: Launch =
+        let mut launch: Launch =
             serde_path_to_error::deserialize(de).map_err(|e| LaunchError::Invalid {
                 file: path.to_path_buf(),
                 key: e.path().to_string(),
@@ -349,6 +408,12 @@ impl Launch {
                 "must be larger than power.refresh_ms (> 0)",
             ));
         }
+        if launch.power.watch_timeout_ms < 10 * launch.power.refresh_ms {
+            return Err(bad(
+                "power.watch_timeout_ms".into(),
+                "must be at least 10 x power.refresh_ms",
+            ));
+        }
         if launch.power.relay == RelayKind::Gpio && launch.power.gpio.is_none() {
             return Err(bad(
                 "power.gpio".into(),
@@ -358,13 +423,66 @@ impl Launch {
         if !(launch.stop_timeout_s.is_finite() && launch.stop_timeout_s > 0.0) {
             return Err(bad("stop_timeout_s".into(), "must be > 0"));
         }
-        if launch.stages.len() > touchplan_ipc::MAX_STAGES {
+        // The roster holds the supervisor and every stage.
+        if launch.stages.len() > touchplan_ipc::MAX_STAGES - 1 {
             return Err(bad(
                 "stage".into(),
-                &format!("at most {} stages", touchplan_ipc::MAX_STAGES),
+                &format!("at most {} stages", touchplan_ipc::MAX_STAGES - 1),
             ));
         }
+        let base = path.parent().unwrap_or(Path::new("."));
+        let base = if base.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            base
+        };
+        let root = base.join(launch.root.as_deref().unwrap_or(Path::new(".")));
+        launch.root_dir = std::path::absolute(&root).unwrap_or(root);
         Ok(launch)
+    }
+
+    /// The checks before anything starts: the root directory exists; every stage command
+    /// resolves to an executable file (a bare name beside `touchplan`, then on `PATH`; a path
+    /// relative to the root); every file an argument names (the value of `--config`, `--urdf`,
+    /// ... and any argument ending in `.toml`, `.urdf`, `.py`, ...) is readable. Records the
+    /// resolved commands ([`StageSpec::program`]). Errors name the file, the stage and the key.
+    pub fn check(&mut self, path: &Path) -> Result<(), LaunchError> {
+        let bad = |key: String, reason: String| LaunchError::Invalid {
+            file: path.to_path_buf(),
+            key,
+            reason,
+        };
+        if !self.root_dir.is_dir() {
+            return Err(bad(
+                "root".into(),
+                format!("{} is not a directory", self.root_dir.display()),
+            ));
+        }
+        let root = self.root_dir.clone();
+        for (i, s) in self.stages.iter_mut().enumerate() {
+            let program = crate::spawn::resolve_in(&s.command, &root).map_err(|why| {
+                bad(
+                    format!("stage[{i}].command"),
+                    format!("stage {}: {why}", s.name),
+                )
+            })?;
+            s.program = Some(program);
+            for (j, file) in file_arguments(&s.args) {
+                let p = root.join(file);
+                if let Err(e) = std::fs::File::open(&p) {
+                    return Err(bad(
+                        format!("stage[{i}].args[{j}]"),
+                        format!("stage {}: cannot read {}: {e}", s.name, p.display()),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The directory of the per-stage log files (`logs.dir` relative to the root).
+    pub fn log_dir(&self) -> PathBuf {
+        self.root_dir.join(&self.logs.dir)
     }
 
     /// Where a stage's output goes.
@@ -396,6 +514,74 @@ mod tests {
         .expect_err("unknown key accepted");
         let msg = e.to_string();
         assert!(msg.contains("l.toml") && msg.contains("bogus"), "{msg}");
+    }
+
+    #[test]
+    fn file_arguments_are_the_values_of_file_flags_and_files_by_extension() {
+        let a: Vec<String> = [
+            "--config",
+            "c.toml",
+            "--source",
+            "sim",
+            "--urdf=r.urdf",
+            "x.py",
+            "--out",
+            "o.mcap",
+            "--model",
+            "m",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        assert_eq!(
+            file_arguments(&a),
+            vec![(1, "c.toml"), (4, "r.urdf"), (5, "x.py"), (9, "m")]
+        );
+    }
+
+    #[test]
+    fn relative_paths_are_relative_to_the_launch_file() {
+        let l = Launch::parse(
+            "root = \"../..\"\n[[stage]]\nname = \"a\"\ncommand = \"x\"\n",
+            Path::new("/opt/tp/config/launch/l.toml"),
+        )
+        .expect("parse");
+        assert_eq!(l.root_dir, Path::new("/opt/tp/config/launch/../.."));
+        assert_eq!(l.log_dir(), Path::new("/opt/tp/config/launch/../../log"));
+        let l = Launch::parse(
+            "[[stage]]\nname = \"a\"\ncommand = \"x\"\n",
+            Path::new("/e/l.toml"),
+        )
+        .expect("parse");
+        assert_eq!(l.root_dir, Path::new("/e"));
+    }
+
+    #[test]
+    fn the_check_names_the_stage_the_key_and_the_missing_file() {
+        let dir = std::env::temp_dir().join(format!("tp-launch-check-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let file = dir.join("l.toml");
+        let text = "[[stage]]\nname = \"a\"\ncommand = \"/bin/true\"\nargs = [\"--config\", \"nope.toml\"]\n";
+        let mut l = Launch::parse(text, &file).expect("parse");
+        let e = l.check(&file).expect_err("missing config").to_string();
+        assert!(
+            e.contains("stage[0].args[1]") && e.contains("nope.toml") && e.contains("l.toml"),
+            "{e}"
+        );
+        std::fs::write(dir.join("nope.toml"), "").expect("write");
+        l.check(&file).expect("now it exists");
+        assert_eq!(l.stages[0].program.as_deref(), Some(Path::new("/bin/true")));
+        let mut l = Launch::parse(
+            "[[stage]]\nname = \"b\"\ncommand = \"touchplan-no-such-stage\"\n",
+            &file,
+        )
+        .expect("parse");
+        let e = l.check(&file).expect_err("missing command").to_string();
+        assert!(
+            e.contains("stage[0].command") && e.contains("touchplan-no-such-stage"),
+            "{e}"
+        );
+        let _ = std::fs::remove_dir_all(dir);
     }
 
     #[test]

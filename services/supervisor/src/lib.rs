@@ -9,9 +9,13 @@
 //! fails or a stage is given up, answers `touchplan status | stop | restart` over iceoryx2
 //! request-response ([`touchplan_ipc::control`]) and tells systemd how it is ([`notify`]).
 
+pub mod deadman;
 pub mod launch;
+pub mod lifecycle;
 pub mod notify;
 pub mod policy;
 pub mod power;
 pub mod spawn;
+pub mod tail;
+pub mod up;
 pub mod watch;

@@ -2,11 +2,53 @@
 //! mask, its real-time settings, and its output (prefixed lines, a per-stage file, or inherited).
 
 use crate::launch::{LogMode, StageSpec};
+use crate::tail::Tail;
 use anyhow::Context;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use touchplan_ipc::cli::{CommonArgs, LogFormat};
+
+/// A stage command as an executable file: a bare name beside the running executable first (the
+/// touchplan binaries are installed together), then on `PATH`; a relative path against `root`
+/// (the launch file's root); an absolute path as it is. Why not, if it is not one.
+pub fn resolve_in(command: &str, root: &Path) -> Result<PathBuf, String> {
+    use std::os::unix::fs::PermissionsExt;
+    let executable = |p: &Path| {
+        std::fs::metadata(p).is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0)
+    };
+    let p = Path::new(command);
+    if p.components().count() > 1 {
+        let full = root.join(p);
+        return if executable(&full) {
+            Ok(full)
+        } else if full.exists() {
+            Err(format!("{} is not an executable file", full.display()))
+        } else {
+            Err(format!("{} does not exist", full.display()))
+        };
+    }
+    let beside = std::env::current_exe()
+        .ok()
+        .and_then(|e| e.parent().map(|d| d.join(command)));
+    if let Some(b) = beside.as_ref().filter(|b| executable(b)) {
+        return Ok(b.clone());
+    }
+    let path = std::env::var_os("PATH").unwrap_or_default();
+    for dir in std::env::split_paths(&path) {
+        let c = dir.join(command);
+        if executable(&c) {
+            return Ok(c);
+        }
+    }
+    Err(format!(
+        "command {command:?} not found beside {} nor on PATH",
+        beside
+            .as_ref()
+            .and_then(|b| b.parent())
+            .map_or_else(|| "touchplan".to_string(), |d| d.display().to_string())
+    ))
+}
 
 /// Finds a bare command name beside the running executable first (the touchplan binaries are
 /// installed together), then on `PATH`; a path is used as it is.
@@ -26,12 +68,14 @@ pub fn resolve(command: &str) -> PathBuf {
     p.to_path_buf()
 }
 
-/// Forwards a child's output line by line, prefixed with the stage name.
-fn forward(name: String, stream: impl std::io::Read + Send + 'static) {
+/// Forwards a child's output line by line, prefixed with the stage name, keeping the newest
+/// lines in `tail`.
+fn forward(name: String, stream: impl std::io::Read + Send + 'static, tail: Tail) {
     std::thread::spawn(move || {
         use std::io::BufRead;
         let reader = std::io::BufReader::new(stream);
         for line in reader.lines().map_while(Result::ok) {
+            tail.push(&line);
             eprintln!("{name:>9} | {line}");
         }
     });
@@ -40,8 +84,8 @@ fn forward(name: String, stream: impl std::io::Read + Send + 'static) {
 /// Where a stage's output goes.
 #[derive(Debug, Clone)]
 pub enum Output {
-    /// Prefixed lines in the supervisor's stderr.
-    Prefix,
+    /// Prefixed lines in the supervisor's stderr (the newest kept for failure reports).
+    Prefix(Tail),
     /// Appended to this file.
     File(PathBuf),
     /// The supervisor's own stdout/stderr.
@@ -52,26 +96,37 @@ impl Output {
     /// From the launch file's mode.
     pub fn new(mode: LogMode, dir: &Path, stage: &str) -> Self {
         match mode {
-            LogMode::Prefix => Self::Prefix,
+            LogMode::Prefix => Self::Prefix(Tail::default()),
             LogMode::File => Self::File(dir.join(format!("{stage}.log"))),
             LogMode::Inherit => Self::Inherit,
         }
     }
+
+    /// The newest lines the stage printed (none for `inherit`: they went to the terminal).
+    pub fn last_lines(&self) -> Vec<String> {
+        match self {
+            Self::Prefix(t) => t.lines(),
+            Self::File(p) => crate::tail::file_tail(p, crate::tail::TAIL_LINES),
+            Self::Inherit => Vec::new(),
+        }
+    }
 }
 
-/// Starts one instance of a stage.
-pub fn spawn(spec: &StageSpec, common: &CommonArgs, output: &Output) -> anyhow::Result<Child> {
-    spawn_as(spec, common, output, false)
-}
-
-/// Starts one instance of a stage, as a warm standby (`TOUCHPLAN_STANDBY=1`) if asked.
+/// Starts one instance of a stage in `cwd` (the launch file's root), as a warm standby
+/// (`TOUCHPLAN_STANDBY=1`) if asked.
 pub fn spawn_as(
     spec: &StageSpec,
     common: &CommonArgs,
     output: &Output,
+    cwd: &Path,
     standby: bool,
 ) -> anyhow::Result<Child> {
-    let mut cmd = Command::new(resolve(&spec.command));
+    let program = spec
+        .program
+        .clone()
+        .unwrap_or_else(|| resolve(&spec.command));
+    let mut cmd = Command::new(program);
+    cmd.current_dir(cwd);
     if standby {
         cmd.env(touchplan_ipc::STANDBY_ENV, "1");
     }
@@ -90,7 +145,7 @@ pub fn spawn_as(
         .envs(&spec.env)
         .stdin(Stdio::null());
     match output {
-        Output::Prefix => {
+        Output::Prefix(_) => {
             cmd.stdout(Stdio::piped()).stderr(Stdio::piped());
         }
         Output::Inherit => {}
@@ -158,11 +213,15 @@ pub fn spawn_as(
     let mut child = cmd
         .spawn()
         .with_context(|| format!("starting stage {} ({})", spec.name, spec.command))?;
+    let tail = match output {
+        Output::Prefix(t) => t.clone(),
+        _ => Tail::default(),
+    };
     if let Some(out) = child.stdout.take() {
-        forward(spec.name.clone(), out);
+        forward(spec.name.clone(), out, tail.clone());
     }
     if let Some(err) = child.stderr.take() {
-        forward(spec.name.clone(), err);
+        forward(spec.name.clone(), err, tail);
     }
     Ok(child)
 }

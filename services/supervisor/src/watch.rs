@@ -1,229 +1,227 @@
-//! The watch: every stage's current instance, its exits (reaped on SIGCHLD), its heartbeats and
-//! reported state, restarts by policy, and what that means for power.
+//! The watch: every stage's processes (current instance and warm standby), their exits (reaped
+//! on SIGCHLD), their heartbeats (taken only from the instance itself), and what that means for
+//! power. The rules are [`crate::lifecycle`]'s; the watch carries out its actions on processes
+//! and reports to the [`Bus`] (the supervisor's iceoryx2 side: the roster, dead-node cleanup).
 //!
-//! The supervisor's main loop feeds it ([`Watch::on_beat`], [`Watch::reap`], [`Watch::check`],
-//! [`Watch::start_due`]) and reads [`Watch::energize`]; everything here is plain data and
-//! processes, no iceoryx2 ports, so the rules are in one place:
-//!
-//! - an exit, a heartbeat silent past `heartbeat_timeout_ms` (or no Ready within
-//!   `start_timeout_s`), a Running heartbeat whose `cycles` stands still past `stall_timeout_ms`
-//!   (a stage alive but stalled) and a reported Fault of a non-critical stage end the instance;
-//!   its restart policy and intensity decide ([`crate::policy`]);
-//! - a critical stage's failure cuts power at once (latched until the supervisor restarts); a
-//!   critical stage that reports Fault (the ethercat stage on a drive fault) keeps running and
-//!   holding the bus, with power cut;
-//! - a stage past its restart intensity is given up: power cut, the supervisor stops.
+//! Claims are bound to the instance: a heartbeat is taken for a stage only when iceoryx2's own
+//! sample header says it comes from the process the supervisor started for it (its pid is in
+//! the payload too, but anybody can write a payload). Anything else naming the stage is
+//! counted as forged, logged once per episode, and never acted on: it can neither cut power,
+//! nor get an instance killed, nor hide a hung one.
 
 use crate::launch::{Launch, StageSpec};
-use crate::policy::{Decision, Ending, RestartTracker};
-use crate::spawn::{Output, spawn, spawn_as};
+use crate::lifecycle::{Action, Exit, Lifecycle, Phase};
+use crate::spawn::{Output, spawn_as};
+use std::path::PathBuf;
 use std::process::Child;
 use std::time::{Duration, Instant};
 use touchplan_ipc::cli::CommonArgs;
 use touchplan_ipc::{
-    ControlResponse, Heartbeat, MAX_STAGES, StageState, StageStatus, write_name, write_text,
+    ControlResponse, Heartbeat, MAX_STAGES, Origin, Roster, RosterEntry, StageState, StageStatus,
+    write_name, write_text,
 };
 
-/// One stage of the launch file and its current instance.
+/// What the watch needs of the supervisor's iceoryx2 side.
+pub trait Bus {
+    /// Removes the iceoryx2 resources of dead nodes (a dead instance's); returns how many.
+    fn remove_dead_nodes(&mut self) -> usize;
+    /// Publishes who speaks for which stage.
+    fn publish_roster(&mut self, roster: &Roster);
+}
+
+/// A quiet gap this long ends an episode of forged heartbeats (the next one is logged again).
+const FORGED_EPISODE_GAP: Duration = Duration::from_secs(1);
+/// How many earlier instances' pids a slot remembers (their late heartbeats are not forged).
+const PAST_PIDS: usize = 8;
+
+/// One stage of the launch file and its processes.
 pub struct Slot {
-    /// The launch settings.
-    pub spec: StageSpec,
+    life: Lifecycle,
     output: Output,
     child: Option<Child>,
-    /// Process id of the current instance (0 = none).
-    pub pid: u32,
-    started: Instant,
-    last_beat: Option<Instant>,
-    beat: Option<Heartbeat>,
-    tracker: RestartTracker,
-    restart_at: Option<Instant>,
-    /// Restarts done.
-    pub restarts: u32,
-    note: String,
-    kill_at: Option<Instant>,
-    manual_restart: bool,
     standby: Option<Child>,
-    standby_ready: bool,
-    standby_due: Option<Instant>,
-    promote: bool,
-    fault_seen: bool,
-    /// The newest `cycles` of a Running beat and when it last changed.
-    progress: Option<(u64, Instant)>,
+    past_pids: Vec<u32>,
+    forged: u32,
+    forged_episode: Option<(Instant, u32)>,
 }
 
 impl Slot {
-    fn new(spec: &StageSpec, output: Output) -> Self {
-        Self {
-            spec: spec.clone(),
-            output,
-            child: None,
-            pid: 0,
-            started: Instant::now(),
-            last_beat: None,
-            beat: None,
-            tracker: RestartTracker::new(spec),
-            restart_at: None,
-            restarts: 0,
-            note: String::new(),
-            kill_at: None,
-            manual_restart: false,
-            standby: None,
-            standby_ready: false,
-            standby_due: None,
-            promote: false,
-            fault_seen: false,
-            progress: None,
-        }
+    /// The launch settings.
+    pub fn spec(&self) -> &StageSpec {
+        self.life.spec()
     }
-
-    fn standby_pid(&self) -> Option<u32> {
-        self.standby.as_ref().map(Child::id)
+    /// Its life cycle.
+    pub fn life(&self) -> &Lifecycle {
+        &self.life
     }
-
-    /// Makes the ready standby the current instance (SIGUSR1); false if there is none.
-    fn promote_standby(&mut self) -> bool {
-        if !self.standby_ready {
-            return false;
-        }
-        let Some(child) = self.standby.take() else {
-            return false;
-        };
-        self.standby_ready = false;
-        // SAFETY: signalling our own child.
-        unsafe { libc::kill(child.id() as i32, libc::SIGUSR1) };
-        self.pid = child.id();
-        self.child = Some(child);
-        self.started = Instant::now();
-        self.last_beat = None;
-        self.beat = None;
-        self.restart_at = None;
-        self.kill_at = None;
-        self.progress = None;
-        // The next standby when the new instance has settled.
-        self.standby_due = Some(Instant::now() + STANDBY_DELAY);
-        true
+    /// Process id of the current instance (0 = none).
+    pub fn pid(&self) -> u32 {
+        self.life.pid()
     }
-
-    fn kill_standby(&mut self) {
-        if let Some(mut c) = self.standby.take() {
-            // SAFETY: signalling our own child's process group and the child.
-            unsafe {
-                libc::kill(-(c.id() as i32), libc::SIGKILL);
-            }
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-        self.standby_ready = false;
-    }
-
-    fn start(&mut self, common: &CommonArgs) -> anyhow::Result<()> {
-        let child = spawn(&self.spec, common, &self.output)?;
-        self.pid = child.id();
-        self.child = Some(child);
-        self.started = Instant::now();
-        self.last_beat = None;
-        self.beat = None;
-        self.restart_at = None;
-        self.kill_at = None;
-        self.progress = None;
-        Ok(())
-    }
-
-    /// The state of the newest heartbeat of the current instance.
+    /// The state of the current instance's newest heartbeat.
     pub fn state(&self) -> Option<StageState> {
-        self.beat.and_then(|b| StageState::from_code(b.state))
+        self.life.beat().and_then(|b| b.state)
     }
-
-    /// Running and Ready (or Running / Degraded) in its heartbeat.
+    /// Whether the instance reported Ready (or Running / Degraded).
     pub fn is_ready(&self) -> bool {
-        self.child.is_some()
-            && matches!(
-                self.state(),
-                Some(StageState::Ready | StageState::Running | StageState::Degraded)
-            )
+        self.child.is_some() && self.life.is_up()
     }
-
-    /// Whether an instance is running.
-    pub fn is_alive(&self) -> bool {
-        self.child.is_some()
-    }
-
-    fn signal(&self, sig: i32) {
-        if self.child.is_some() && self.pid > 0 {
-            // SAFETY: signalling our own child's process group and the child.
-            unsafe {
-                libc::kill(-(self.pid as i32), sig);
-                libc::kill(self.pid as i32, sig);
-            }
-        }
-    }
-
-    /// SIGKILL to the stage's process group, then reap it.
-    fn kill(&mut self) {
-        if let Some(mut c) = self.child.take() {
-            self.signal(libc::SIGKILL);
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-        self.kill_at = None;
+    /// Heartbeats naming this stage that did not come from its instance.
+    pub fn forged(&self) -> u32 {
+        self.forged
     }
 
     fn status(&self) -> StageStatus {
         let mut s = StageStatus::default();
-        write_name(&mut s.name, &self.spec.name);
+        write_name(&mut s.name, &self.spec().name);
         if self.child.is_some() {
-            s.pid = self.pid;
-            s.uptime_ns = self.started.elapsed().as_nanos() as u64;
+            s.pid = self.pid();
+            s.uptime_ns = self.life.started_at().elapsed().as_nanos() as u64;
         }
-        s.restarts = self.restarts;
-        if let Some(b) = &self.beat {
-            s.state = b.state;
-            s.error_code = b.error_code;
-            s.cycles = b.cycles;
-            s.deadline_misses = b.deadline_misses;
-            s.worst_compute_ns = b.worst_compute_ns;
+        s.standby_pid = self.life.standby_pid();
+        s.restarts = self.life.restarts();
+        s.forged = self.forged;
+        if let Some(b) = self.life.beat() {
+            let hb = &b.heartbeat;
+            s.state = hb.state;
+            s.error_code = hb.error_code;
+            s.cycles = hb.cycles;
+            s.deadline_misses = hb.deadline_misses;
+            s.worst_compute_ns = hb.worst_compute_ns;
         }
-        write_text(&mut s.last_error, &self.note);
+        write_text(&mut s.last_error, self.life.note());
         s
+    }
+
+    fn signal(&self, sig: i32) {
+        let pid = self.pid();
+        if self.child.is_some() && pid > 0 {
+            // SAFETY: signalling our own child's process group and the child.
+            unsafe {
+                libc::kill(-(pid as i32), sig);
+                libc::kill(pid as i32, sig);
+            }
+        }
+    }
+
+    /// SIGKILL to the instance's process group, then reap it.
+    fn kill(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            // SAFETY: signalling our own child's process group.
+            unsafe { libc::kill(-(c.id() as i32), libc::SIGKILL) };
+            let _ = c.kill();
+            let _ = c.wait();
+            self.remember(c.id());
+        }
+    }
+
+    fn kill_standby(&mut self) {
+        if let Some(mut c) = self.standby.take() {
+            // SAFETY: signalling our own child's process group.
+            unsafe { libc::kill(-(c.id() as i32), libc::SIGKILL) };
+            let _ = c.kill();
+            let _ = c.wait();
+            self.remember(c.id());
+        }
+    }
+
+    fn remember(&mut self, pid: u32) {
+        if self.past_pids.len() == PAST_PIDS {
+            self.past_pids.remove(0);
+        }
+        self.past_pids.push(pid);
+    }
+
+    /// A heartbeat naming this stage, from `origin`: taken, or counted as forged. Returns
+    /// whether it was taken.
+    fn beat(&mut self, b: &Heartbeat, origin: Origin, now: Instant) -> bool {
+        let instance = self.pid();
+        let standby = self.life.standby_pid();
+        if origin.pid != 0 && origin.pid == b.pid {
+            if b.pid == instance && self.child.is_some() {
+                self.life.beat_from_instance(b, now);
+                return true;
+            }
+            if b.pid == standby {
+                self.life.standby_beat(StageState::from_code(b.state));
+                return true;
+            }
+            if self.past_pids.contains(&b.pid) {
+                return false; // a dead instance's last words
+            }
+        }
+        self.forged += 1;
+        let episode = match self.forged_episode {
+            Some((last, n)) if now.duration_since(last) <= FORGED_EPISODE_GAP => (now, n + 1),
+            _ => {
+                tracing::warn!(
+                    stage = %self.spec().name,
+                    claimed_pid = b.pid,
+                    sender_pid = origin.pid,
+                    claimed_state = StageState::from_code(b.state).map_or("unknown", StageState::as_str),
+                    total = self.forged,
+                    "ignoring a heartbeat that does not come from the stage's instance (forged)"
+                );
+                (now, 1)
+            }
+        };
+        self.forged_episode = Some(episode);
+        false
     }
 }
 
-/// How long after a stage's (re)start its next warm standby is started.
-const STANDBY_DELAY: Duration = Duration::from_millis(500);
-
 /// Every stage and the power decision.
 pub struct Watch {
-    /// The stages in start order.
-    pub slots: Vec<Slot>,
+    slots: Vec<Slot>,
     energize: bool,
     latched_off: Option<String>,
     gave_up: Option<String>,
     stop_timeout: Duration,
     common: CommonArgs,
+    root: PathBuf,
     started: Instant,
+    roster_dirty: bool,
 }
 
 impl Watch {
-    /// An empty watch for a launch file (stages are added by [`Watch::start_next`]).
+    /// The watch of a launch file: every stage Pending.
     pub fn new(launch: &Launch, common: &CommonArgs) -> Self {
+        let now = Instant::now();
+        let slots = launch
+            .stages
+            .iter()
+            .map(|spec| Slot {
+                life: Lifecycle::new(spec, now),
+                output: Output::new(launch.log_mode(spec), &launch.log_dir(), &spec.name),
+                child: None,
+                standby: None,
+                past_pids: Vec::new(),
+                forged: 0,
+                forged_episode: None,
+            })
+            .collect();
         Self {
-            slots: Vec::with_capacity(launch.stages.len()),
+            slots,
             energize: false,
             latched_off: None,
             gave_up: None,
             stop_timeout: Duration::from_secs_f64(launch.stop_timeout_s),
             common: common.clone(),
-            started: Instant::now(),
+            root: launch.root_dir.clone(),
+            started: now,
+            roster_dirty: true,
         }
     }
 
-    /// Starts the next stage of the launch file; returns its index.
-    pub fn start_next(&mut self, launch: &Launch, spec: &StageSpec) -> anyhow::Result<usize> {
-        let output = Output::new(launch.log_mode(spec), &launch.logs.dir, &spec.name);
-        let mut slot = Slot::new(spec, output);
-        slot.start(&self.common)?;
-        self.slots.push(slot);
-        Ok(self.slots.len() - 1)
+    /// The stages in start order.
+    pub fn slots(&self) -> &[Slot] {
+        &self.slots
+    }
+
+    /// Starts stage `i` (its turn in the start order).
+    pub fn start(&mut self, i: usize, bus: &mut dyn Bus) {
+        let actions = self.slots[i].life.start();
+        self.run(i, actions, bus);
     }
 
     /// Whether the relay should be energized now.
@@ -254,255 +252,204 @@ impl Watch {
         }
     }
 
-    /// A heartbeat (any stage's; matched by pid to the current instance).
-    pub fn on_beat(&mut self, b: &Heartbeat) {
+    /// A heartbeat from `origin` (any stage's: matched by name and bound to the instance).
+    pub fn on_beat(&mut self, b: &Heartbeat, origin: Origin) {
         let now = Instant::now();
-        for s in &mut self.slots {
-            if s.child.is_some() && s.pid == b.pid {
-                s.last_beat = Some(now);
-                s.beat = Some(*b);
-                s.progress = match StageState::from_code(b.state) {
-                    Some(StageState::Running | StageState::Degraded) => match s.progress {
-                        Some((c, t)) if c == b.cycles => Some((c, t)),
-                        _ => Some((b.cycles, now)),
-                    },
-                    _ => None,
-                };
-                // A Fault between two looks must not be hidden by a later beat.
-                s.fault_seen |= StageState::from_code(b.state) == Some(StageState::Fault);
-                return;
-            }
-            if s.standby_pid() == Some(b.pid) {
-                s.standby_ready = StageState::from_code(b.state) == Some(StageState::Ready);
-                return;
-            }
+        let name = b.stage_name();
+        let base = name
+            .strip_suffix(touchplan_ipc::STANDBY_SUFFIX)
+            .unwrap_or(name);
+        if let Some(s) = self.slots.iter_mut().find(|s| s.spec().name == base) {
+            s.beat(b, origin, now);
         }
     }
 
-    fn ended(&mut self, i: usize, ending: Ending, why: &str) {
+    /// Reaps every exited instance and standby (call it on SIGCHLD, and from every pass).
+    pub fn reap(&mut self, bus: &mut dyn Bus) {
         let now = Instant::now();
-        let s = &mut self.slots[i];
-        s.note = why.to_string();
-        if std::mem::take(&mut s.manual_restart) {
-            tracing::info!(stage = %s.spec.name, %why, "restarting on request");
-            s.promote = s.standby_ready;
-            s.restart_at = Some(now);
-            return;
-        }
-        if s.spec.critical {
-            let msg = format!("critical stage {} failed ({why})", s.spec.name);
-            self.cut(msg);
-        }
-        let s = &mut self.slots[i];
-        match s.tracker.on_end(ending, now) {
-            Decision::Restart(d) => {
-                s.promote = s.standby_ready;
-                tracing::warn!(stage = %s.spec.name, %why, restart_in_ms = d.as_millis() as u64,
-                    restarts = s.tracker.total(), standby = s.promote, "restarting");
-                s.restart_at = Some(now + d);
-            }
-            Decision::Leave => {
-                tracing::info!(stage = %s.spec.name, %why, "ended; not restarted (policy)")
-            }
-            Decision::GiveUp => {
-                let msg = format!(
-                    "stage {} failed again ({why}) after {} restarts within {} s: giving up, power cut",
-                    s.spec.name, s.spec.max_restarts, s.spec.restart_window_s
-                );
-                tracing::error!("{msg}");
-                self.cut(msg.clone());
-                self.gave_up = Some(msg);
-            }
-        }
-    }
-
-    /// Reaps every exited instance (call it on SIGCHLD, and from every tick to be safe).
-    pub fn reap(&mut self) -> usize {
-        let mut n = 0;
         for i in 0..self.slots.len() {
             let s = &mut self.slots[i];
             if let Some(c) = s.standby.as_mut()
                 && let Ok(Some(st)) = c.try_wait()
             {
-                tracing::warn!(stage = %s.spec.name, status = %st, "standby instance ended");
+                let pid = c.id();
+                tracing::warn!(stage = %s.life.spec().name, status = %st, "standby instance ended");
                 s.standby = None;
-                s.standby_ready = false;
-                s.standby_due = Some(Instant::now() + STANDBY_DELAY * 4);
+                s.remember(pid);
+                s.life.standby_gone(now);
+                self.roster_dirty = true;
             }
+            let s = &mut self.slots[i];
             let Some(c) = s.child.as_mut() else { continue };
-            if let Ok(Some(st)) = c.try_wait() {
-                s.child = None;
-                s.kill_at = None;
-                n += 1;
-                let ending = if st.success() {
-                    Ending::Clean
-                } else {
-                    Ending::Failure
-                };
-                self.ended(i, ending, &format!("exited: {st}"));
-            }
+            let Ok(Some(st)) = c.try_wait() else { continue };
+            let pid = c.id();
+            s.child = None;
+            s.remember(pid);
+            use std::os::unix::process::ExitStatusExt;
+            let exit = match (st.code(), st.signal()) {
+                (Some(code), _) => Exit::Code(code),
+                (None, Some(sig)) => Exit::Signal(sig),
+                _ => Exit::Killed,
+            };
+            let why = format!("exited: {st}");
+            self.report_failure(i, exit, &why);
+            let actions = self.slots[i].life.exited(exit, &why, now);
+            self.run(i, actions, bus);
         }
-        n
     }
 
-    /// Kills the silent and the faulted, and the ones past their stop timeout.
-    pub fn check(&mut self) {
+    /// The failure report: the reason and the stage's last lines (a clean exit is no failure).
+    fn report_failure(&self, i: usize, exit: Exit, why: &str) {
+        let s = &self.slots[i];
+        if exit == Exit::Code(0) || matches!(s.life.phase(), Phase::Stopping { .. }) {
+            tracing::info!(stage = %s.spec().name, %why, "instance ended");
+            return;
+        }
+        let lines = s.output.last_lines();
+        if lines.is_empty() {
+            tracing::warn!(stage = %s.spec().name, pid = s.pid(), reason = %why, "stage failed");
+        } else {
+            tracing::warn!(
+                stage = %s.spec().name,
+                pid = s.pid(),
+                reason = %why,
+                "stage failed; its last lines:\n    {}",
+                lines.join("\n    ")
+            );
+        }
+    }
+
+    /// Timeouts, faults, due restarts and standbys. `running`: the pipeline is up.
+    pub fn check(&mut self, running: bool, bus: &mut dyn Bus) {
         let now = Instant::now();
         for i in 0..self.slots.len() {
+            let actions = self.slots[i].life.tick(now, running);
+            if actions.first() == Some(&Action::Kill) {
+                let why = self.slots[i].life.note().to_string();
+                self.report_failure(i, Exit::Killed, &why);
+            }
+            self.run(i, actions, bus);
+        }
+        if std::mem::take(&mut self.roster_dirty) {
+            bus.publish_roster(&self.roster());
+        }
+    }
+
+    /// Carries out a stage's actions (and what they lead to).
+    fn run(&mut self, i: usize, actions: Vec<Action>, bus: &mut dyn Bus) {
+        let now = Instant::now();
+        let mut queue = std::collections::VecDeque::from(actions);
+        while let Some(a) = queue.pop_front() {
             let s = &mut self.slots[i];
-            if s.child.is_none() {
-                continue;
-            }
-            if s.kill_at.is_some_and(|t| now >= t) {
-                tracing::warn!(stage = %s.spec.name, "no exit after SIGTERM: SIGKILL");
-                s.kill();
-                self.ended(i, Ending::Failure, "killed: no exit after SIGTERM");
-                continue;
-            }
-            let hb = Duration::from_millis(s.spec.heartbeat_timeout_ms);
-            let start_grace = Duration::from_secs_f64(s.spec.start_timeout_s);
-            // Until it reports Ready a stage may be busy setting up (config, model, services)
-            // between beats: the start timeout applies, the heartbeat timeout after that.
-            let starting = matches!(s.state(), None | Some(StageState::Starting));
-            let silent = match (s.last_beat, starting) {
-                (Some(t), false) => now.duration_since(t) > hb,
-                (Some(t), true) => now.duration_since(t) > start_grace,
-                (None, _) => now.duration_since(s.started) > start_grace,
-            };
-            if silent {
-                s.kill();
-                let why = if s.last_beat.is_some() {
-                    format!(
-                        "heartbeat silent for more than {} ms",
-                        s.spec.heartbeat_timeout_ms
-                    )
-                } else {
-                    format!("no heartbeat within {} s of start", s.spec.start_timeout_s)
-                };
-                self.ended(i, Ending::Failure, &why);
-                continue;
-            }
-            let stall = Duration::from_millis(s.spec.stall_timeout_ms);
-            if let Some((cycles, since)) = s.progress
-                && s.spec.stall_timeout_ms > 0
-                && now.duration_since(since) > stall
-            {
-                s.kill();
-                let why = format!(
-                    "stalled: beating, but cycles stuck at {cycles} for more than {} ms",
-                    s.spec.stall_timeout_ms
-                );
-                tracing::warn!(stage = %s.spec.name, %why, "killing");
-                self.ended(i, Ending::Failure, &why);
-                continue;
-            }
-            if std::mem::take(&mut s.fault_seen) || s.state() == Some(StageState::Fault) {
-                if s.spec.critical {
-                    let msg = format!(
-                        "stage {} reports Fault (error code {})",
-                        s.spec.name,
-                        s.beat.map_or(0, |b| b.error_code)
-                    );
-                    s.note = msg.clone();
-                    self.cut(msg);
-                } else {
+            match a {
+                Action::Spawn => {
+                    if s.child.is_some() {
+                        s.kill(); // never two instances
+                    }
+                    if s.life.restarts() > 0 || s.life.phase() != Phase::Pending {
+                        // The dead instance's iceoryx2 resources, before the new one opens its
+                        // single-writer publishers (a new node also removes dead ones).
+                        bus.remove_dead_nodes();
+                    }
+                    let s = &mut self.slots[i];
+                    match spawn_as(s.spec(), &self.common, &s.output, &self.root, false) {
+                        Ok(c) => {
+                            let first = s.life.phase() == Phase::Pending;
+                            s.life.started(c.id(), now);
+                            if !first {
+                                tracing::warn!(stage = %s.spec().name, pid = c.id(), restarts = s.life.restarts(), "restarting (cold start)");
+                            }
+                            s.child = Some(c);
+                        }
+                        Err(e) => {
+                            tracing::error!(stage = %s.spec().name, "{e:#}");
+                            s.life.start_failed(&format!("{e:#}"), now);
+                        }
+                    }
+                    self.roster_dirty = true;
+                }
+                Action::Promote(pid) => {
+                    // The dead instance's single-writer slots first.
+                    let t0 = Instant::now();
+                    let removed = bus.remove_dead_nodes();
+                    let cleanup_us = t0.elapsed().as_micros() as u64;
+                    let s = &mut self.slots[i];
+                    let child = s.standby.take().filter(|c| c.id() == pid);
+                    bus.publish_roster(&roster_of(&self.slots));
+                    let s = &mut self.slots[i];
+                    // SAFETY: signalling our own child.
+                    let ok =
+                        child.is_some() && unsafe { libc::kill(pid as i32, libc::SIGUSR1) } == 0;
+                    if ok {
+                        tracing::info!(stage = %s.spec().name, pid, removed_nodes = removed, cleanup_us, restarts = s.life.restarts(), "standby promoted");
+                        s.child = child;
+                    } else {
+                        tracing::warn!(stage = %s.spec().name, pid, "standby gone before its promotion: cold start");
+                        queue.extend(s.life.promote_failed(now));
+                    }
+                    self.roster_dirty = true;
+                }
+                Action::SpawnStandby => {
+                    match spawn_as(s.spec(), &self.common, &s.output, &self.root, true) {
+                        Ok(c) => {
+                            tracing::info!(stage = %s.spec().name, pid = c.id(), "standby started");
+                            s.life.standby_started(c.id());
+                            s.standby = Some(c);
+                        }
+                        Err(e) => {
+                            tracing::warn!("standby of {}: {e:#}", s.spec().name);
+                            s.life.standby_gone(now);
+                        }
+                    }
+                    self.roster_dirty = true;
+                }
+                Action::Kill => {
+                    tracing::warn!(stage = %s.spec().name, pid = s.pid(), reason = %s.life.note(), "killing");
                     s.kill();
-                    self.ended(i, Ending::Failure, "reported Fault");
+                }
+                Action::Terminate => s.signal(libc::SIGTERM),
+                Action::KillStandby(_) => {
+                    s.kill_standby();
+                    self.roster_dirty = true;
+                }
+                Action::CutPower(why) => self.cut(why),
+                Action::GiveUp(why) => {
+                    tracing::error!("{why}");
+                    self.cut(why.clone());
+                    self.gave_up.get_or_insert(why);
                 }
             }
         }
     }
 
-    /// Starts the instances whose restart is due; returns how many were started.
-    pub fn start_due(&mut self) -> usize {
-        let now = Instant::now();
-        let mut n = 0;
-        for s in &mut self.slots {
-            if s.child.is_some() || s.restart_at.is_none_or(|t| t > now) {
-                continue;
-            }
-            if std::mem::take(&mut s.promote) && s.promote_standby() {
-                s.restarts += 1;
-                n += 1;
-                tracing::info!(stage = %s.spec.name, pid = s.pid, "standby promoted");
-                continue;
-            }
-            match s.start(&self.common) {
-                Ok(()) => {
-                    s.restarts += 1;
-                    n += 1;
-                    s.standby_due = Some(now + STANDBY_DELAY);
-                    tracing::info!(stage = %s.spec.name, pid = s.pid, "restarted");
-                }
-                Err(e) => {
-                    tracing::error!("{e:#}");
-                    s.restart_at = Some(now + Duration::from_millis(100));
-                }
-            }
-        }
-        n
+    /// The roster: who speaks for which stage (the supervisor itself first).
+    pub fn roster(&self) -> Roster {
+        roster_of(&self.slots)
     }
 
-    /// Whether a due restart will promote a standby (the caller removes the dead instance's
-    /// iceoryx2 resources first: the standby's single-writer publishers need the slots).
-    pub fn promotion_due(&self) -> bool {
-        let now = Instant::now();
-        self.slots
-            .iter()
-            .any(|s| s.promote && s.child.is_none() && s.restart_at.is_some_and(|t| t <= now))
+    /// The earliest time [`Watch::check`] has a timer due.
+    pub fn next_due(&self) -> Option<Instant> {
+        self.slots.iter().filter_map(|s| s.life.next_due()).min()
     }
 
-    /// Starts the warm standbys that are due (only while `running`: not during the start).
-    pub fn start_standbys(&mut self, running: bool) {
-        let now = Instant::now();
-        for s in &mut self.slots {
-            if !s.spec.standby || s.standby.is_some() || s.child.is_none() {
-                continue;
-            }
-            let due = *s.standby_due.get_or_insert(now + STANDBY_DELAY);
-            if !running || due > now {
-                continue;
-            }
-            match spawn_as(&s.spec, &self.common, &s.output, true) {
-                Ok(c) => {
-                    tracing::info!(stage = %s.spec.name, pid = c.id(), "standby started");
-                    s.standby = Some(c);
-                    s.standby_ready = false;
-                }
-                Err(e) => {
-                    tracing::warn!("standby of {}: {e:#}", s.spec.name);
-                    s.standby_due = Some(now + STANDBY_DELAY * 4);
-                }
-            }
-        }
-    }
-
-    /// The earliest pending restart.
-    pub fn next_restart(&self) -> Option<Instant> {
-        self.slots.iter().filter_map(|s| s.restart_at).min()
-    }
-
-    /// `touchplan restart STAGE`: SIGTERM now, SIGKILL after the stop timeout, then start again
-    /// at once (not counted against the restart intensity).
-    pub fn request_restart(&mut self, name: &str) -> Result<String, String> {
-        let timeout = self.stop_timeout;
-        let Some(s) = self.slots.iter_mut().find(|s| s.spec.name == name) else {
-            let names: Vec<_> = self.slots.iter().map(|s| s.spec.name.as_str()).collect();
+    /// `touchplan restart STAGE`.
+    pub fn request_restart(&mut self, name: &str, bus: &mut dyn Bus) -> Result<String, String> {
+        let Some(i) = self.slots.iter().position(|s| s.spec().name == name) else {
+            let names: Vec<_> = self.slots.iter().map(|s| s.spec().name.as_str()).collect();
             return Err(format!("no stage {name:?} (stages: {})", names.join(", ")));
         };
-        if s.child.is_none() {
-            s.restart_at = Some(Instant::now());
-            return Ok(format!("starting {name}"));
-        }
-        if s.spec.critical && self.energize && self.latched_off.is_none() {
-            return Err(format!(
-                "{name} is critical: restarting it would cut power; stop the pipeline instead"
-            ));
-        }
-        s.manual_restart = true;
-        s.signal(libc::SIGTERM);
-        s.kill_at = Some(Instant::now() + timeout);
-        Ok(format!("restarting {name} (pid {})", s.pid))
+        let power = self.energize();
+        let old = self.slots[i].pid();
+        let actions =
+            self.slots[i]
+                .life
+                .request_restart(Instant::now(), self.stop_timeout, power)?;
+        self.run(i, actions, bus);
+        Ok(if old == 0 {
+            format!("starting {name}")
+        } else {
+            format!("restarting {name} (pid {old} ends; the new instance reports Ready)")
+        })
     }
 
     /// The status table.
@@ -541,13 +488,14 @@ impl Watch {
             let Some(child) = s.child.as_mut() else {
                 continue;
             };
+            let pid = child.id();
             // SAFETY: signalling our own child.
-            unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+            unsafe { libc::kill(pid as i32, libc::SIGTERM) };
             let t0 = Instant::now();
             loop {
                 match child.try_wait() {
                     Ok(Some(st)) => {
-                        tracing::info!(stage = %s.spec.name, status = %st, "stopped");
+                        tracing::info!(stage = %s.spec().name, status = %st, "stopped");
                         s.child = None;
                         break;
                     }
@@ -555,7 +503,7 @@ impl Watch {
                         std::thread::sleep(Duration::from_millis(1));
                     }
                     _ => {
-                        tracing::warn!(stage = %s.spec.name, "no exit after SIGTERM: SIGKILL");
+                        tracing::warn!(stage = %s.spec().name, "no exit after SIGTERM: SIGKILL");
                         s.kill();
                         break;
                     }
@@ -563,7 +511,7 @@ impl Watch {
             }
             // Its process group too (a stage's own children).
             // SAFETY: signalling the (now leaderless) process group of our child.
-            unsafe { libc::kill(-(s.pid as i32), libc::SIGKILL) };
+            unsafe { libc::kill(-(pid as i32), libc::SIGKILL) };
         }
         let t0 = Instant::now();
         for s in &mut self.slots {
@@ -578,4 +526,22 @@ impl Watch {
             }
         }
     }
+}
+
+fn roster_of(slots: &[Slot]) -> Roster {
+    let mut r = Roster::default();
+    let mut entries = r.entries.iter_mut();
+    if let Some(e) = entries.next() {
+        write_name(&mut e.name, "supervisor");
+        e.pid = std::process::id();
+        r.count = 1;
+    }
+    for (e, s) in entries.zip(slots) {
+        *e = RosterEntry::default();
+        write_name(&mut e.name, &s.spec().name);
+        e.pid = if s.child.is_some() { s.pid() } else { 0 };
+        e.standby_pid = s.standby.as_ref().map_or(0, Child::id);
+        r.count += 1;
+    }
+    r
 }

@@ -4,11 +4,12 @@
 //! publishes a `TactileSample` per reading; a STALE sample when no complete reading arrived
 //! within the module's `max_age`.
 
-use anyhow::{Context, bail};
+use anyhow::Context;
 use clap::{Parser, ValueEnum};
 use nalgebra::{Rotation3, UnitQuaternion};
 use std::path::PathBuf;
 use std::time::Duration;
+use touchplan_ipc::exit::ConfigContext;
 use touchplan_ipc::{
     CanFrame, JointState, Stage, StageState, TactileSample, Wake, cli::CommonArgs, monotonic_ns,
     topics,
@@ -160,8 +161,12 @@ impl TactilePath {
     }
 }
 
-fn main() -> anyhow::Result<()> {
-    let args = Args::parse();
+fn main() -> std::process::ExitCode {
+    touchplan_ipc::exit::main_with(run)
+}
+
+fn run() -> anyhow::Result<()> {
+    let args: Args = touchplan_ipc::exit::parse_args();
     args.common.init_logging("tactile");
     let ns = args.common.namespace()?;
     let config = args
@@ -169,20 +174,25 @@ fn main() -> anyhow::Result<()> {
         .config
         .clone()
         .unwrap_or_else(|| PathBuf::from("config/tactile/link4.toml"));
-    let module = Module::load(&config).with_context(|| format!("loading {}", config.display()))?;
+    let module = Module::load(&config)
+        .with_context(|| format!("loading {}", config.display()))
+        .config_error()?;
     let chain = Chain::from_urdf_file(&args.urdf, "base_link", "tool0")
-        .with_context(|| format!("loading {}", args.urdf.display()))?;
+        .with_context(|| format!("loading {}", args.urdf.display()))
+        .config_error()?;
     let frame_name = module.config().frame.clone();
     let Some(link) = chain.link(&frame_name) else {
-        bail!(
+        return Err(anyhow::anyhow!(
             "{}: frame = {frame_name:?} is not a link of {}",
             config.display(),
             args.urdf.display()
-        );
+        ))
+        .config_error();
     };
     let mut stage = Stage::builder("tactile").namespace(ns.clone()).create()?;
     let node = stage.node();
     let joints = topics::JOINT_STATE.subscriber(node, &ns, 1)?;
+    let mut trust = touchplan_ipc::trust::Trust::open(node, &ns)?;
 
     // The frame source: the sim bus is event-driven; socketcan and replay are polled.
     let mut sim_bus = None;
@@ -255,7 +265,8 @@ fn main() -> anyhow::Result<()> {
                 break;
             }
             Wake::Ready(r) => {
-                if let Some(js) = joints.latest()? {
+                trust.refresh()?;
+                if let Some(js) = joints.latest_trusted(&trust)? {
                     path.last_js = Some(js);
                 }
                 if r.contains(can_token) {

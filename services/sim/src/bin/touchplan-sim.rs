@@ -9,6 +9,7 @@
 use anyhow::Context;
 use clap::Parser;
 use std::time::Duration;
+use touchplan_ipc::exit::ConfigContext;
 use touchplan_ipc::{
     PeriodicTimer, Stage, StageState, Wake, cli::CommonArgs, monotonic_ns, topics,
 };
@@ -39,8 +40,12 @@ const GUARD_PERIOD: u64 = 10;
 /// No exchange for this long: the stage reports Ready instead of Running.
 const IDLE_NS: u64 = 100_000_000;
 
-fn main() -> anyhow::Result<()> {
-    let args = Args::parse();
+fn main() -> std::process::ExitCode {
+    touchplan_ipc::exit::main_with(run)
+}
+
+fn run() -> anyhow::Result<()> {
+    let args: Args = touchplan_ipc::exit::parse_args();
     args.common.init_logging("sim");
     let ns = args.common.namespace()?;
     let path = args
@@ -48,13 +53,16 @@ fn main() -> anyhow::Result<()> {
         .config
         .clone()
         .unwrap_or_else(|| "config/sim/default.toml".into());
-    let mut config =
-        SimConfig::load(&path).with_context(|| format!("loading {}", path.display()))?;
+    let mut config = SimConfig::load(&path)
+        .with_context(|| format!("loading {}", path.display()))
+        .config_error()?;
     if let Some(p) = args.power {
         config.file.power.mode = p;
     }
     let seed = args.seed.unwrap_or(config.file.seed);
-    let mut sim = Sim::new(&config, seed).context("building the simulator")?;
+    let mut sim = Sim::new(&config, seed)
+        .context("building the simulator")
+        .config_error()?;
 
     let mut stage = Stage::builder("sim")
         .namespace(ns.clone())

@@ -1,0 +1,774 @@
+//! The life cycle of one stage of a launch file as the supervisor sees it: plain data and
+//! decisions, no processes. The watch ([`crate::watch`]) feeds it what happened (an instance
+//! started, a heartbeat, an exit, time passing) and carries out the [`Action`]s it returns, so
+//! every rule below is unit-tested without starting anything.
+//!
+//! ```text
+//!            start order            Ready / Running           exit, silent, stalled, Fault
+//! Pending ---------------> Starting ---------------> Up ----------------------------------+
+//!                            ^  ^                                                          |
+//!                            |  |  standby ready: Promote at once (no backoff)             |
+//!                            |  +----------------------------------------------------------+
+//!                            |     no standby: BackingOff (0, backoff, 2 backoff, ...)     |
+//!                            +------ BackingOff <-----------------------------------------+
+//!                                                 policy: Left | intensity / config: GivenUp
+//! `touchplan restart`: Up -> Stopping (SIGTERM, SIGKILL at the stop timeout) -> Starting
+//! ```
+//!
+//! - An instance that fails is replaced by its warm standby at once when one is ready
+//!   (whatever the backoff: the backoff paces cold starts only); a new standby is started
+//!   [`STANDBY_DELAY`] later. A promoted instance that fails too falls back to a cold start.
+//! - The restart intensity (at most `max_restarts` in `restart_window_s`) counts promotions and
+//!   cold starts alike; past it the stage is given up (power cut, the supervisor stops).
+//! - An instance that exits with a configuration error ([`EX_CONFIG`], or [`EX_USAGE`]) before
+//!   it ever reported Ready is not retried: starting it again cannot help. The stage is given up.
+//! - A critical stage's failure cuts power at once (latched); a critical stage reporting Fault
+//!   keeps running (it holds the bus) with power cut.
+
+use crate::launch::StageSpec;
+use crate::policy::{Decision, Ending, RestartTracker};
+use std::time::{Duration, Instant};
+use touchplan_ipc::exit::{EX_CONFIG, EX_USAGE};
+use touchplan_ipc::{Heartbeat, StageState};
+
+/// How long after a stage's (re)start its next warm standby is started.
+pub const STANDBY_DELAY: Duration = Duration::from_millis(500);
+/// The wait before retrying a start that failed to spawn (the command vanished, fork failed).
+pub const SPAWN_RETRY: Duration = Duration::from_millis(100);
+
+/// Where a stage stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    /// Its turn in the start order has not come.
+    Pending,
+    /// An instance was started (or a standby promoted); it has not reported Ready yet.
+    Starting,
+    /// The instance reported Ready, Running or Degraded.
+    Up,
+    /// SIGTERM sent on request (`touchplan restart`); SIGKILL at `kill_at`; then started again.
+    Stopping {
+        /// When the instance is killed if it has not exited.
+        kill_at: Instant,
+    },
+    /// Ended; the next instance starts at `at` (the restart backoff).
+    BackingOff {
+        /// When.
+        at: Instant,
+    },
+    /// Ended, and its policy leaves it stopped.
+    Left,
+    /// Failed past its restart intensity, or with a configuration error.
+    GivenUp,
+}
+
+impl Phase {
+    /// Lower-case name.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Self::Pending => "pending",
+            Self::Starting => "starting",
+            Self::Up => "up",
+            Self::Stopping { .. } => "stopping",
+            Self::BackingOff { .. } => "backing off",
+            Self::Left => "left",
+            Self::GivenUp => "given up",
+        }
+    }
+}
+
+/// The warm standby beside the instance.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Standby {
+    /// None (the stage has no standby, or none is due).
+    None,
+    /// One is to be started at this time.
+    Due(Instant),
+    /// Started, not yet Ready.
+    Starting(u32),
+    /// Ready to be promoted.
+    Ready(u32),
+}
+
+/// What the watch must do for a stage.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Action {
+    /// Start a new instance; report it with [`Lifecycle::started`] or
+    /// [`Lifecycle::start_failed`].
+    Spawn,
+    /// Promote the ready standby (pid) with SIGUSR1: it is the instance now (already recorded
+    /// here). Remove the dead instance's iceoryx2 resources first: the standby's single-writer
+    /// publishers need its slots.
+    Promote(u32),
+    /// Start a warm standby; report it with [`Lifecycle::standby_started`].
+    SpawnStandby,
+    /// SIGKILL the current instance's process group and reap it.
+    Kill,
+    /// SIGTERM the current instance.
+    Terminate,
+    /// SIGKILL the standby (pid) and reap it.
+    KillStandby(u32),
+    /// Cut power for this reason (latched until the supervisor restarts).
+    CutPower(String),
+    /// Give up on the stage with this report: power cut, the supervisor stops.
+    GiveUp(String),
+}
+
+/// How an instance ended, as the watch saw it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Exit {
+    /// It exited with this code.
+    Code(i32),
+    /// A signal ended it.
+    Signal(i32),
+    /// The watch killed it (silent, stalled, Fault, no exit after SIGTERM).
+    Killed,
+}
+
+impl Exit {
+    fn ending(self) -> Ending {
+        match self {
+            Self::Code(0) => Ending::Clean,
+            _ => Ending::Failure,
+        }
+    }
+}
+
+/// The newest heartbeat of the current instance, as far as the rules need it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Beat {
+    /// Its state (None: a code this supervisor does not know).
+    pub state: Option<StageState>,
+    /// The whole heartbeat (for the status table).
+    pub heartbeat: Heartbeat,
+    /// When it came.
+    pub at: Instant,
+}
+
+/// One stage's life cycle.
+#[derive(Debug, Clone)]
+pub struct Lifecycle {
+    spec: StageSpec,
+    phase: Phase,
+    pid: u32,
+    standby: Standby,
+    started: Instant,
+    beat: Option<Beat>,
+    ever_ready: bool,
+    /// The newest `cycles` of a Running beat and when it last changed.
+    progress: Option<(u64, Instant)>,
+    fault_seen: bool,
+    tracker: RestartTracker,
+    restarts: u32,
+    note: String,
+}
+
+impl Lifecycle {
+    /// A stage not started yet.
+    pub fn new(spec: &StageSpec, now: Instant) -> Self {
+        Self {
+            spec: spec.clone(),
+            phase: Phase::Pending,
+            pid: 0,
+            standby: Standby::None,
+            started: now,
+            beat: None,
+            ever_ready: false,
+            progress: None,
+            fault_seen: false,
+            tracker: RestartTracker::new(spec),
+            restarts: 0,
+            note: String::new(),
+        }
+    }
+
+    /// The launch settings.
+    pub fn spec(&self) -> &StageSpec {
+        &self.spec
+    }
+    /// Where it stands.
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+    /// The current instance's pid (0: none).
+    pub fn pid(&self) -> u32 {
+        self.pid
+    }
+    /// The standby.
+    pub fn standby(&self) -> Standby {
+        self.standby
+    }
+    /// The standby's pid (0: none).
+    pub fn standby_pid(&self) -> u32 {
+        match self.standby {
+            Standby::Starting(p) | Standby::Ready(p) => p,
+            _ => 0,
+        }
+    }
+    /// Restarts so far (promotions and cold starts after the first start).
+    pub fn restarts(&self) -> u32 {
+        self.restarts
+    }
+    /// The newest heartbeat of the current instance.
+    pub fn beat(&self) -> Option<&Beat> {
+        self.beat.as_ref()
+    }
+    /// The supervisor's last note on the stage (why its instance ended, ...).
+    pub fn note(&self) -> &str {
+        &self.note
+    }
+    /// When the current instance was started (or promoted).
+    pub fn started_at(&self) -> Instant {
+        self.started
+    }
+    /// Whether an instance is alive (started, up or stopping).
+    pub fn is_alive(&self) -> bool {
+        matches!(
+            self.phase,
+            Phase::Starting | Phase::Up | Phase::Stopping { .. }
+        )
+    }
+    /// Whether the instance reported Ready (or Running / Degraded).
+    pub fn is_up(&self) -> bool {
+        self.phase == Phase::Up
+    }
+
+    fn reset_instance(&mut self, pid: u32, now: Instant) {
+        self.pid = pid;
+        self.phase = Phase::Starting;
+        self.started = now;
+        self.beat = None;
+        self.ever_ready = false;
+        self.progress = None;
+        self.fault_seen = false;
+    }
+
+    /// A cold start succeeded: instance `pid` runs.
+    pub fn started(&mut self, pid: u32, now: Instant) {
+        if self.phase != Phase::Pending {
+            self.restarts += 1;
+        }
+        self.reset_instance(pid, now);
+        if self.spec.standby && self.standby == Standby::None {
+            self.standby = Standby::Due(now + STANDBY_DELAY);
+        }
+    }
+
+    /// A start could not spawn the process; it is retried after [`SPAWN_RETRY`].
+    pub fn start_failed(&mut self, why: &str, now: Instant) {
+        self.note = why.to_string();
+        self.pid = 0;
+        self.phase = Phase::BackingOff {
+            at: now + SPAWN_RETRY,
+        };
+    }
+
+    /// The standby was started as `pid`.
+    pub fn standby_started(&mut self, pid: u32) {
+        self.standby = Standby::Starting(pid);
+    }
+
+    /// The standby could not be started, or it ended: another is due later.
+    pub fn standby_gone(&mut self, now: Instant) {
+        self.standby = if self.spec.standby {
+            Standby::Due(now + STANDBY_DELAY * 4)
+        } else {
+            Standby::None
+        };
+    }
+
+    /// A heartbeat of the standby.
+    pub fn standby_beat(&mut self, state: Option<StageState>) {
+        if let Standby::Starting(p) | Standby::Ready(p) = self.standby {
+            self.standby = if state == Some(StageState::Ready) {
+                Standby::Ready(p)
+            } else {
+                Standby::Starting(p)
+            };
+        }
+    }
+
+    /// A heartbeat of the current instance (its origin already checked by the watch).
+    pub fn beat_from_instance(&mut self, hb: &Heartbeat, now: Instant) {
+        let state = StageState::from_code(hb.state);
+        self.beat = Some(Beat {
+            state,
+            heartbeat: *hb,
+            at: now,
+        });
+        self.progress = match state {
+            Some(StageState::Running | StageState::Degraded) => match self.progress {
+                Some((c, t)) if c == hb.cycles => Some((c, t)),
+                _ => Some((hb.cycles, now)),
+            },
+            _ => None,
+        };
+        // A Fault between two looks must not be hidden by a later beat.
+        self.fault_seen |= state == Some(StageState::Fault);
+        if matches!(
+            state,
+            Some(StageState::Ready | StageState::Running | StageState::Degraded)
+        ) {
+            self.ever_ready = true;
+            if self.phase == Phase::Starting {
+                self.phase = Phase::Up;
+            }
+        }
+    }
+
+    /// The current instance ended (`exit`) for `why`: what follows.
+    pub fn exited(&mut self, exit: Exit, why: &str, now: Instant) -> Vec<Action> {
+        let mut actions = Vec::new();
+        self.note = why.to_string();
+        let requested = matches!(self.phase, Phase::Stopping { .. });
+        self.pid = 0;
+        if requested {
+            // `touchplan restart`: at once, not counted against the intensity.
+            self.restart_now(now, &mut actions);
+            return actions;
+        }
+        if self.spec.critical {
+            actions.push(Action::CutPower(format!(
+                "critical stage {} failed ({why})",
+                self.spec.name
+            )));
+        }
+        if let Exit::Code(code) = exit
+            && (code == i32::from(EX_CONFIG) || code == i32::from(EX_USAGE))
+            && !self.ever_ready
+        {
+            self.phase = Phase::GivenUp;
+            actions.extend(self.drop_standby());
+            actions.push(Action::GiveUp(format!(
+                "stage {} cannot start: {} (exit {code}); not retried: fix the configuration",
+                self.spec.name,
+                if code == i32::from(EX_CONFIG) {
+                    "configuration error"
+                } else {
+                    "command-line error"
+                }
+            )));
+            return actions;
+        }
+        match self.tracker.on_end(exit.ending(), now) {
+            Decision::Restart(delay) => match self.standby {
+                // A ready standby is promoted at once, whatever the backoff.
+                Standby::Ready(_) => self.promote(now, &mut actions),
+                _ if delay.is_zero() => actions.push(Action::Spawn),
+                _ => self.phase = Phase::BackingOff { at: now + delay },
+            },
+            Decision::Leave => {
+                self.phase = Phase::Left;
+                actions.extend(self.drop_standby());
+            }
+            Decision::GiveUp => {
+                self.phase = Phase::GivenUp;
+                actions.extend(self.drop_standby());
+                actions.push(Action::GiveUp(format!(
+                    "stage {} failed again ({why}) after {} restarts within {} s: giving up, power cut",
+                    self.spec.name, self.spec.max_restarts, self.spec.restart_window_s
+                )));
+            }
+        }
+        if matches!(actions.last(), Some(Action::Spawn)) {
+            // Spawned by the watch right away: the phase follows with `started`.
+            self.phase = Phase::BackingOff { at: now };
+        }
+        actions
+    }
+
+    fn drop_standby(&mut self) -> Option<Action> {
+        let pid = self.standby_pid();
+        self.standby = Standby::None;
+        (pid != 0).then_some(Action::KillStandby(pid))
+    }
+
+    fn promote(&mut self, now: Instant, actions: &mut Vec<Action>) {
+        let Standby::Ready(pid) = self.standby else {
+            return;
+        };
+        self.restarts += 1;
+        self.reset_instance(pid, now);
+        self.standby = if self.spec.standby {
+            Standby::Due(now + STANDBY_DELAY)
+        } else {
+            Standby::None
+        };
+        actions.push(Action::Promote(pid));
+    }
+
+    fn restart_now(&mut self, now: Instant, actions: &mut Vec<Action>) {
+        if matches!(self.standby, Standby::Ready(_)) {
+            self.promote(now, actions);
+        } else {
+            self.phase = Phase::BackingOff { at: now };
+            actions.push(Action::Spawn);
+        }
+    }
+
+    /// The promotion signal could not be delivered (the standby died meanwhile): a cold start.
+    pub fn promote_failed(&mut self, now: Instant) -> Vec<Action> {
+        self.pid = 0;
+        self.phase = Phase::BackingOff { at: now };
+        vec![Action::Spawn]
+    }
+
+    /// The stage's turn in the start order.
+    pub fn start(&mut self) -> Vec<Action> {
+        if self.phase == Phase::Pending {
+            vec![Action::Spawn]
+        } else {
+            Vec::new()
+        }
+    }
+
+    /// Time passes: timeouts of the instance, due restarts and standbys. `running`: the
+    /// pipeline is up (standbys are started only then).
+    pub fn tick(&mut self, now: Instant, running: bool) -> Vec<Action> {
+        let mut actions = Vec::new();
+        match self.phase {
+            Phase::BackingOff { at } if at <= now => {
+                actions.push(Action::Spawn);
+                return actions;
+            }
+            Phase::Stopping { kill_at } if kill_at <= now => {
+                actions.push(Action::Kill);
+                actions.extend(self.exited(Exit::Killed, "killed: no exit after SIGTERM", now));
+                return actions;
+            }
+            Phase::Starting | Phase::Up => {}
+            _ => return actions,
+        }
+        if let Some(why) = self.failure(now) {
+            actions.push(Action::Kill);
+            actions.extend(self.exited(Exit::Killed, &why, now));
+            return actions;
+        }
+        if std::mem::take(&mut self.fault_seen)
+            || self
+                .beat
+                .is_some_and(|b| b.state == Some(StageState::Fault))
+        {
+            let code = self.beat.map_or(0, |b| b.heartbeat.error_code);
+            if self.spec.critical {
+                let msg = format!("stage {} reports Fault (error code {code})", self.spec.name);
+                self.note = msg.clone();
+                actions.push(Action::CutPower(msg));
+            } else {
+                actions.push(Action::Kill);
+                actions.extend(self.exited(
+                    Exit::Killed,
+                    &format!("reported Fault (error code {code})"),
+                    now,
+                ));
+                return actions;
+            }
+        }
+        if running
+            && let Standby::Due(at) = self.standby
+            && at <= now
+            && self.phase == Phase::Up
+        {
+            actions.push(Action::SpawnStandby);
+        }
+        actions
+    }
+
+    /// Why the instance must be ended now, if it must: silent past its heartbeat timeout (or
+    /// no Ready within its start timeout), or stalled (beating Running, cycles standing still).
+    fn failure(&self, now: Instant) -> Option<String> {
+        let hb = Duration::from_millis(self.spec.heartbeat_timeout_ms);
+        let start_grace = Duration::from_secs_f64(self.spec.start_timeout_s);
+        // Until it reports Ready a stage may be busy setting up (config, model, services)
+        // between beats: the start timeout applies, the heartbeat timeout after that.
+        let setting_up = self.phase == Phase::Starting;
+        match (self.beat, setting_up) {
+            (Some(b), false) if now.duration_since(b.at) > hb => {
+                return Some(format!(
+                    "heartbeat silent for more than {} ms",
+                    self.spec.heartbeat_timeout_ms
+                ));
+            }
+            (Some(b), true) if now.duration_since(b.at) > start_grace => {
+                return Some(format!(
+                    "heartbeat silent for more than {} s while starting",
+                    self.spec.start_timeout_s
+                ));
+            }
+            (None, _) if now.duration_since(self.started) > start_grace => {
+                return Some(format!(
+                    "no heartbeat within {} s of start",
+                    self.spec.start_timeout_s
+                ));
+            }
+            _ => {}
+        }
+        let stall = Duration::from_millis(self.spec.stall_timeout_ms);
+        if let Some((cycles, since)) = self.progress
+            && self.spec.stall_timeout_ms > 0
+            && now.duration_since(since) > stall
+        {
+            return Some(format!(
+                "stalled: beating, but cycles stuck at {cycles} for more than {} ms",
+                self.spec.stall_timeout_ms
+            ));
+        }
+        None
+    }
+
+    /// `touchplan restart`: SIGTERM now, SIGKILL after `stop_timeout`, then started again at
+    /// once (not counted against the restart intensity). `power_on`: the relay is energized
+    /// (a critical stage is then refused: restarting it would cut power).
+    pub fn request_restart(
+        &mut self,
+        now: Instant,
+        stop_timeout: Duration,
+        power_on: bool,
+    ) -> Result<Vec<Action>, String> {
+        let name = &self.spec.name;
+        match self.phase {
+            Phase::Starting | Phase::Up => {}
+            Phase::Stopping { .. } => return Err(format!("{name} is already restarting")),
+            Phase::GivenUp => return Err(format!("{name} was given up")),
+            Phase::Pending => return Err(format!("{name} has not been started yet")),
+            Phase::BackingOff { .. } | Phase::Left => {
+                self.phase = Phase::BackingOff { at: now };
+                return Ok(vec![Action::Spawn]);
+            }
+        }
+        if self.spec.critical && power_on {
+            return Err(format!(
+                "{name} is critical: restarting it would cut power; stop the pipeline instead"
+            ));
+        }
+        self.phase = Phase::Stopping {
+            kill_at: now + stop_timeout,
+        };
+        Ok(vec![Action::Terminate])
+    }
+
+    /// The earliest time [`Lifecycle::tick`] has something to do for a timer (a backoff, a kill
+    /// deadline, a standby).
+    pub fn next_due(&self) -> Option<Instant> {
+        let phase = match self.phase {
+            Phase::BackingOff { at } => Some(at),
+            Phase::Stopping { kill_at } => Some(kill_at),
+            _ => None,
+        };
+        let standby = match self.standby {
+            Standby::Due(at) => Some(at),
+            _ => None,
+        };
+        phase.into_iter().chain(standby).min()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::launch::Launch;
+    use std::path::Path;
+
+    fn spec(extra: &str) -> StageSpec {
+        let text = format!("[[stage]]\nname = \"planner\"\ncommand = \"x\"\n{extra}\n");
+        Launch::parse(&text, Path::new("t.toml"))
+            .expect("launch")
+            .stages[0]
+            .clone()
+    }
+
+    fn beat(state: StageState, cycles: u64) -> Heartbeat {
+        Heartbeat {
+            state: state as u32,
+            cycles,
+            pid: 10,
+            ..Default::default()
+        }
+    }
+
+    fn up(l: &mut Lifecycle, now: Instant) {
+        assert_eq!(l.start(), vec![Action::Spawn]);
+        l.started(10, now);
+        assert_eq!(l.phase(), Phase::Starting);
+        l.beat_from_instance(&beat(StageState::Ready, 0), now);
+        assert_eq!(l.phase(), Phase::Up);
+        l.beat_from_instance(&beat(StageState::Running, 1), now);
+    }
+
+    fn with_ready_standby(l: &mut Lifecycle, t: Instant) -> Instant {
+        let t = t + STANDBY_DELAY;
+        l.beat_from_instance(&beat(StageState::Running, 9), t);
+        assert_eq!(l.tick(t, true), vec![Action::SpawnStandby]);
+        l.standby_started(11);
+        l.standby_beat(Some(StageState::Ready));
+        assert_eq!(l.standby(), Standby::Ready(11));
+        t
+    }
+
+    #[test]
+    fn a_ready_standby_is_promoted_at_once_whatever_the_backoff() {
+        let t0 = Instant::now();
+        let mut l = Lifecycle::new(
+            &spec("standby = true\nbackoff_ms = 1000\nmax_restarts = 10"),
+            t0,
+        );
+        up(&mut l, t0);
+        let mut t = with_ready_standby(&mut l, t0);
+        // Three failures in a row, each with a ready standby: promoted at once every time.
+        for i in 0..3 {
+            t += Duration::from_millis(10);
+            let a = l.exited(Exit::Signal(9), "exited: signal 9", t);
+            assert_eq!(a, vec![Action::Promote(11)], "failure {i}");
+            assert_eq!(
+                (l.pid(), l.phase(), l.restarts()),
+                (11, Phase::Starting, i + 1)
+            );
+            l.beat_from_instance(&beat(StageState::Running, 5), t);
+            t = with_ready_standby(&mut l, t);
+        }
+    }
+
+    #[test]
+    fn without_a_ready_standby_cold_starts_back_off() {
+        let t0 = Instant::now();
+        let mut l = Lifecycle::new(&spec("backoff_ms = 10\nmax_restarts = 5"), t0);
+        up(&mut l, t0);
+        // The first restart in a window is immediate.
+        assert_eq!(l.exited(Exit::Code(1), "exited 1", t0), vec![Action::Spawn]);
+        l.started(20, t0);
+        let a = l.exited(Exit::Code(1), "exited 1", t0);
+        assert!(a.is_empty(), "{a:?}");
+        assert_eq!(
+            l.phase(),
+            Phase::BackingOff {
+                at: t0 + Duration::from_millis(10)
+            }
+        );
+        assert!(l.tick(t0 + Duration::from_millis(5), true).is_empty());
+        assert_eq!(
+            l.tick(t0 + Duration::from_millis(10), true),
+            vec![Action::Spawn]
+        );
+    }
+
+    #[test]
+    fn a_promoted_instance_that_fails_too_falls_back_to_a_cold_start() {
+        let t0 = Instant::now();
+        let mut l = Lifecycle::new(&spec("standby = true\nmax_restarts = 10"), t0);
+        up(&mut l, t0);
+        let t = with_ready_standby(&mut l, t0);
+        assert_eq!(l.exited(Exit::Signal(9), "k", t), vec![Action::Promote(11)]);
+        // The promoted one dies before the next standby: a cold start (backoff 10 ms).
+        let a = l.exited(Exit::Signal(9), "k", t);
+        assert!(a.is_empty(), "{a:?}");
+        assert!(matches!(l.phase(), Phase::BackingOff { .. }));
+        assert_eq!(
+            l.tick(t + Duration::from_millis(10), true),
+            vec![Action::Spawn]
+        );
+    }
+
+    #[test]
+    fn a_configuration_error_before_ready_is_not_retried() {
+        let t0 = Instant::now();
+        let mut l = Lifecycle::new(&spec("standby = true"), t0);
+        assert_eq!(l.start(), vec![Action::Spawn]);
+        l.started(10, t0);
+        let a = l.exited(Exit::Code(78), "exited: exit status: 78", t0);
+        assert!(
+            matches!(a.as_slice(), [Action::GiveUp(m)] if m.contains("configuration error")),
+            "{a:?}"
+        );
+        assert_eq!(l.phase(), Phase::GivenUp);
+        // After it was once Ready, exit 78 is an ordinary failure (restarted).
+        let mut l = Lifecycle::new(&spec(""), t0);
+        up(&mut l, t0);
+        assert_eq!(l.exited(Exit::Code(78), "78", t0), vec![Action::Spawn]);
+    }
+
+    #[test]
+    fn silent_stalled_and_faulted_instances_are_ended() {
+        let t0 = Instant::now();
+        let mut l = Lifecycle::new(
+            &spec("heartbeat_timeout_ms = 200\nstall_timeout_ms = 1000\nmax_restarts = 10"),
+            t0,
+        );
+        up(&mut l, t0);
+        assert!(l.tick(t0 + Duration::from_millis(150), true).is_empty());
+        let a = l.tick(t0 + Duration::from_millis(201), true);
+        assert_eq!(a.first(), Some(&Action::Kill));
+        assert!(l.note().contains("silent"), "{}", l.note());
+        // Stalled: beats keep coming, cycles do not move.
+        l.started(12, t0);
+        let mut t = t0;
+        l.beat_from_instance(&beat(StageState::Running, 7), t);
+        for _ in 0..10 {
+            t += Duration::from_millis(100);
+            l.beat_from_instance(&beat(StageState::Running, 7), t);
+            assert!(l.tick(t, true).is_empty());
+        }
+        t += Duration::from_millis(100);
+        l.beat_from_instance(&beat(StageState::Running, 7), t);
+        assert_eq!(l.tick(t, true).first(), Some(&Action::Kill));
+        assert!(l.note().contains("stalled"), "{}", l.note());
+        // A Fault seen between two looks is not hidden by a later Running beat.
+        l.started(13, t);
+        l.beat_from_instance(&beat(StageState::Fault, 1), t);
+        l.beat_from_instance(&beat(StageState::Running, 2), t);
+        assert_eq!(l.tick(t, true).first(), Some(&Action::Kill));
+    }
+
+    #[test]
+    fn a_critical_stage_cuts_power_on_failure_and_on_fault() {
+        let t0 = Instant::now();
+        let mut l = Lifecycle::new(&spec("critical = true"), t0);
+        up(&mut l, t0);
+        l.beat_from_instance(&beat(StageState::Fault, 2), t0);
+        let a = l.tick(t0, true);
+        assert!(
+            matches!(a.as_slice(), [Action::CutPower(m)] if m.contains("reports Fault")),
+            "{a:?}"
+        );
+        assert!(l.is_alive(), "a faulted critical stage keeps running");
+        let a = l.exited(Exit::Signal(9), "exited: signal 9", t0);
+        assert!(matches!(a.first(), Some(Action::CutPower(m)) if m.contains("critical")));
+    }
+
+    #[test]
+    fn past_the_intensity_the_stage_is_given_up() {
+        let t0 = Instant::now();
+        let mut l = Lifecycle::new(&spec("max_restarts = 1\nstandby = true"), t0);
+        up(&mut l, t0);
+        assert_eq!(l.exited(Exit::Code(1), "x", t0), vec![Action::Spawn]);
+        l.started(20, t0);
+        l.beat_from_instance(&beat(StageState::Running, 1), t0);
+        let t = with_ready_standby(&mut l, t0);
+        let a = l.exited(Exit::Code(1), "x", t);
+        assert_eq!(a[0], Action::KillStandby(11));
+        assert!(matches!(&a[1], Action::GiveUp(m) if m.contains("giving up")));
+        assert_eq!(l.phase(), Phase::GivenUp);
+    }
+
+    #[test]
+    fn a_requested_restart_terminates_then_starts_again_uncounted() {
+        let t0 = Instant::now();
+        let mut l = Lifecycle::new(&spec("max_restarts = 0"), t0);
+        up(&mut l, t0);
+        let stop = Duration::from_secs(2);
+        assert_eq!(
+            l.request_restart(t0, stop, true),
+            Ok(vec![Action::Terminate])
+        );
+        assert!(l.request_restart(t0, stop, true).is_err(), "twice");
+        // It exits on SIGTERM: started again at once, although max_restarts = 0.
+        assert_eq!(l.exited(Exit::Code(0), "exited 0", t0), vec![Action::Spawn]);
+        l.started(30, t0);
+        // One that ignores SIGTERM is killed at the stop timeout, then started again.
+        l.beat_from_instance(&beat(StageState::Running, 1), t0);
+        l.request_restart(t0, stop, true).expect("restart");
+        assert!(l.tick(t0 + Duration::from_secs(1), true).is_empty());
+        assert_eq!(l.tick(t0 + stop, true), vec![Action::Kill, Action::Spawn]);
+        let mut c = Lifecycle::new(&spec("critical = true"), t0);
+        up(&mut c, t0);
+        assert!(c.request_restart(t0, stop, true).is_err());
+    }
+}

@@ -1,0 +1,97 @@
+//! Failover with a goal in progress (issue "correct under load"): the planner is killed with
+//! SIGKILL again and again, 1-3 s apart, while it follows a goal whose client has gone away.
+//! What must hold: power never lapses, the goal completes to its end point (a new instance
+//! continues it from the measured pose: the way-points reached never go back), and every
+//! failover is a promotion of the warm standby, never a wait for the cold-start backoff (the
+//! launch sets it to 1 s: a restart that waited for it would show). The restart figures are
+//! printed (`FAILOVER` lines). `TOUCHPLAN_FAULT_ROUNDS=N` sets the number of kills (default 5;
+//! the long version in tools/faults/run uses 20).
+//!
+//! A second run does the same with a tight dead-man (`power.timeout_ms = 25`, `refresh_ms = 5`):
+//! the relay's refresh runs on a thread of its own, so restarts do not delay it.
+
+use std::time::Duration;
+use touchplan_tests::failover::{Failovers, failover_launch};
+use touchplan_tests::{Pipeline, STAGES, Sandbox};
+
+fn rounds(default: usize) -> usize {
+    std::env::var("TOUCHPLAN_FAULT_ROUNDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+fn seed() -> u64 {
+    std::env::var("TOUCHPLAN_TEST_SEED")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| std::process::id() as u64)
+}
+
+fn check(label: &str, r: &touchplan_tests::failover::FailoverReport, n: usize) {
+    eprintln!("{}", r.summary(label));
+    assert_eq!(
+        r.kills.len(),
+        n,
+        "{label}: not every kill was followed by a new instance"
+    );
+    assert!(!r.power_lapsed(), "{label}: power lapsed: {:?}", r.relay);
+    assert!(
+        r.done,
+        "{label}: the goal did not complete: {:?}",
+        r.final_status
+    );
+    assert_eq!(
+        r.went_back, 0,
+        "{label}: a new instance started the goal over"
+    );
+    assert!(
+        r.resumed_seen,
+        "{label}: no instance reported taking the goal over"
+    );
+    for (pid, _, gap, _) in &r.kills {
+        let gap = gap.expect("a new instance");
+        // The cold-start backoff is 1 s in this launch: a failover that waited for it, or for
+        // a heartbeat timeout (200 ms), would take that long.
+        assert!(
+            gap < 200_000_000,
+            "{label}: the failover after killing pid {pid} took {:.1} ms (waited for a timeout?)",
+            gap as f64 / 1e6
+        );
+    }
+}
+
+#[test]
+fn failovers_keep_the_goal_and_the_power() {
+    let sb = Sandbox::new("failover");
+    let launch = failover_launch(&sb, None, None);
+    let mut p = Pipeline::launch(sb, &launch, &STAGES);
+    let n = rounds(5);
+    let r = Failovers {
+        rounds: n,
+        client_stays: false,
+        seed: seed(),
+    }
+    .run(&mut p);
+    check("client gone, no real-time, no load", &r, n);
+    let inv = p.stop();
+    eprintln!("{}", inv.summary());
+}
+
+#[test]
+fn a_tight_dead_man_survives_repeated_failovers() {
+    let sb = Sandbox::new("failover-tight");
+    let launch = failover_launch(&sb, Some((25, 5)), None);
+    let mut p = Pipeline::launch(sb, &launch, &STAGES);
+    let n = rounds(5);
+    let r = Failovers {
+        rounds: n,
+        client_stays: true,
+        seed: seed() ^ 0x5eed,
+    }
+    .run(&mut p);
+    check("power.timeout_ms = 25, refresh_ms = 5, client stays", &r, n);
+    let inv = p.stop();
+    eprintln!("{}", inv.summary());
+    std::thread::sleep(Duration::from_millis(10));
+}

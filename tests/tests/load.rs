@@ -1,0 +1,85 @@
+//! Failover under load (issue "correct under load"): the default pipeline with every stage at
+//! SCHED_FIFO 80 on CPU 1 (as `tools/soak/run` sets them), `stress-ng --cpu 0` at normal
+//! priority on both cores beside it, and the planner killed with SIGKILL 1-3 s apart while it
+//! follows a goal. Power must never lapse, the goal must complete, every failover must be a
+//! promotion (no backoff, no timeout); the figures go to the output (`FAILOVER` line).
+//! Then the same without real-time priorities.
+//!
+//! Needs root (SCHED_FIFO) and stress-ng (`apt-get install stress-ng`; `.ci/run` installs it);
+//! without them the test prints a notice and checks the no-load case only.
+//! `TOUCHPLAN_FAULT_ROUNDS=N` sets the number of kills (default 5; tools/faults/run: 20).
+
+use touchplan_tests::failover::{Failovers, Load, can_use_fifo, failover_launch};
+use touchplan_tests::{Pipeline, STAGES, Sandbox};
+
+fn rounds() -> usize {
+    std::env::var("TOUCHPLAN_FAULT_ROUNDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(5)
+}
+
+fn run(label: &str, rt: Option<(u8, usize)>, load: bool) {
+    let n = rounds();
+    let _load = if load {
+        match Load::start(60 + 4 * n as u64) {
+            Some(l) => Some(l),
+            None => return,
+        }
+    } else {
+        None
+    };
+    let sb = Sandbox::new("load");
+    let launch = failover_launch(&sb, None, rt);
+    let mut p = Pipeline::launch(sb, &launch, &STAGES);
+    let r = Failovers {
+        rounds: n,
+        client_stays: false,
+        seed: std::process::id() as u64,
+    }
+    .run(&mut p);
+    eprintln!("{}", r.summary(label));
+    assert_eq!(
+        r.kills.len(),
+        n,
+        "{label}: a kill was not followed by a new instance"
+    );
+    assert!(!r.power_lapsed(), "{label}: power lapsed: {:?}", r.relay);
+    assert!(
+        r.done,
+        "{label}: the goal did not complete: {:?}",
+        r.final_status
+    );
+    assert_eq!(
+        r.went_back, 0,
+        "{label}: a new instance started the goal over"
+    );
+    for (pid, _, gap, _) in &r.kills {
+        let gap = gap.expect("a new instance");
+        assert!(
+            gap < 200_000_000,
+            "{label}: the failover after killing pid {pid} took {:.1} ms",
+            gap as f64 / 1e6
+        );
+    }
+    let inv = p.stop();
+    eprintln!("{}", inv.summary());
+}
+
+#[test]
+fn failover_under_load() {
+    if can_use_fifo() {
+        run(
+            "stages SCHED_FIFO 80 on CPU 1, stress-ng on both cores",
+            Some((80, 1)),
+            true,
+        );
+    } else {
+        eprintln!("NOTICE: not root: the SCHED_FIFO variant is skipped");
+    }
+    run(
+        "no real-time priorities, stress-ng on both cores",
+        None,
+        true,
+    );
+}
