@@ -28,8 +28,11 @@ fn set_config(args: &mut Vec<Value>, value: &str) {
 
 /// The launch file of one run, as TOML text.
 ///
-/// `template_path` is only used in error messages. Where the template has a `[logs]` table, its
-/// `dir` is set to `log_dir` (the run's own directory) so that file logs stay with the run.
+/// `template_path` names the template in errors, and its directory resolves the template's
+/// `root` (relative paths of a launch file are relative to it): the run's file gets that root
+/// as an absolute path, so it runs the same stages with the same files wherever it is written.
+/// Where the template has a `[logs]` table, its `dir` is set to `log_dir` (the run's own
+/// directory) so that file logs stay with the run.
 pub fn generate(
     template: &str,
     template_path: &Path,
@@ -49,6 +52,13 @@ pub fn generate(
         key: key.to_string(),
         reason: reason.to_string(),
     };
+    let base = template_path.parent().unwrap_or(Path::new("."));
+    let root = base.join(table.get("root").and_then(Value::as_str).unwrap_or("."));
+    let root = std::path::absolute(&root).unwrap_or(root);
+    table.insert(
+        "root".into(),
+        Value::String(root.to_string_lossy().into_owned()),
+    );
     if let (Some(dir), Some(logs)) = (log_dir, table.get_mut("logs").and_then(Value::as_table_mut))
     {
         logs.insert(
