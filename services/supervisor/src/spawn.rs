@@ -6,7 +6,7 @@ use anyhow::Context;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use touchplan_ipc::cli::{CommonArgs, LogFormat};
+use touchplan_ipc::cli::{self, CommonArgs, LogFormat};
 
 /// Finds a bare command name beside the running executable first (the touchplan binaries are
 /// installed together), then on `PATH`; a path is used as it is.
@@ -26,13 +26,42 @@ pub fn resolve(command: &str) -> PathBuf {
     p.to_path_buf()
 }
 
-/// Forwards a child's output line by line, prefixed with the stage name.
-fn forward(name: String, stream: impl std::io::Read + Send + 'static) {
+/// Forwards a child's output line by line into the supervisor's stderr: in human format
+/// prefixed with the stage name (ANSI escapes removed unless the supervisor's stderr may be
+/// coloured, [`cli::color_wanted`]); in JSON format as JSON lines with the stage's name as a
+/// top-level `stage` field (a JSON object line gets the field if it has none, any other line is
+/// wrapped: [`cli::json_with_stage`], [`cli::json_wrap`]). Bytes that are not UTF-8 are replaced,
+/// never a reason to stop reading (the child would block on a full pipe); a supervisor stderr
+/// that is gone (`touchplan up 2>&1 | head`) only drops lines.
+fn forward(
+    name: String,
+    format: LogFormat,
+    stream_name: &'static str,
+    stream: impl std::io::Read + Send + 'static,
+) {
+    let color = cli::color_wanted(&std::io::stderr());
     std::thread::spawn(move || {
-        use std::io::BufRead;
-        let reader = std::io::BufReader::new(stream);
-        for line in reader.lines().map_while(Result::ok) {
-            eprintln!("{name:>9} | {line}");
+        use std::io::{BufRead, Write};
+        let mut reader = std::io::BufReader::new(stream);
+        let mut buf = Vec::new();
+        loop {
+            buf.clear();
+            match reader.read_until(b'\n', &mut buf) {
+                Ok(0) | Err(_) => break,
+                Ok(_) => {}
+            }
+            let raw = String::from_utf8_lossy(&buf);
+            let line = raw.trim_end_matches(['\n', '\r']);
+            let out = match format {
+                LogFormat::Human if color => format!("{name:>9} | {line}\n"),
+                LogFormat::Human => format!("{name:>9} | {}\n", cli::strip_ansi(line)),
+                LogFormat::Json if line.trim().is_empty() => continue,
+                LogFormat::Json => match cli::json_with_stage(line, &name) {
+                    Some(json) => format!("{json}\n"),
+                    None => format!("{}\n", cli::json_wrap(&name, stream_name, line)),
+                },
+            };
+            let _ = std::io::stderr().lock().write_all(out.as_bytes());
         }
     });
 }
@@ -91,6 +120,12 @@ pub fn spawn_as(
         .stdin(Stdio::null());
     match output {
         Output::Prefix => {
+            // The stage's stderr is our pipe: its colours follow ours (a terminal, NO_COLOR),
+            // unless its own `env` says.
+            if !spec.env.contains_key(cli::COLOR_ENV) {
+                let color = cli::color_wanted(&std::io::stderr());
+                cmd.env(cli::COLOR_ENV, if color { "always" } else { "never" });
+            }
             cmd.stdout(Stdio::piped()).stderr(Stdio::piped());
         }
         Output::Inherit => {}
@@ -105,14 +140,21 @@ pub fn spawn_as(
                 .open(path)
                 .with_context(|| format!("opening log file {}", path.display()))?;
             use std::io::Write;
-            let _ = writeln!(
-                file,
+            let marker = format!(
                 "---- touchplan: starting stage {}{} ({}) at {:?} since boot",
                 spec.name,
                 if standby { " (standby)" } else { "" },
                 spec.command,
                 std::time::Duration::from_nanos(touchplan_ipc::monotonic_ns())
             );
+            let _ = match common.log_format {
+                LogFormat::Human => writeln!(file, "{marker}"),
+                LogFormat::Json => writeln!(
+                    file,
+                    "{}",
+                    cli::json_wrap(&spec.name, "supervisor", &marker)
+                ),
+            };
             let err = file.try_clone().context("duplicating the log file")?;
             cmd.stdout(Stdio::from(file)).stderr(Stdio::from(err));
         }
@@ -159,10 +201,10 @@ pub fn spawn_as(
         .spawn()
         .with_context(|| format!("starting stage {} ({})", spec.name, spec.command))?;
     if let Some(out) = child.stdout.take() {
-        forward(spec.name.clone(), out);
+        forward(spec.name.clone(), common.log_format, "stdout", out);
     }
     if let Some(err) = child.stderr.take() {
-        forward(spec.name.clone(), err);
+        forward(spec.name.clone(), common.log_format, "stderr", err);
     }
     Ok(child)
 }
