@@ -151,6 +151,12 @@ impl ControlClient {
         })
     }
 
+    /// How many servers the service has now: 1 while a supervisor serves the namespace, 0 when
+    /// none does (a call would only time out).
+    pub fn servers(&self) -> usize {
+        self._factory.dynamic_config().number_of_servers()
+    }
+
     /// Sends `request` and waits up to `timeout` for the answer (polling every millisecond).
     pub fn call(
         &self,

@@ -7,8 +7,10 @@
 //! ([`power`]: sim or GPIO). It watches exits (SIGCHLD), heartbeats and reported states
 //! ([`watch`]), restarts stages by their policy ([`policy`]), cuts power when a critical stage
 //! fails or a stage is given up, answers `touchplan status | stop | restart` over iceoryx2
-//! request-response ([`touchplan_ipc::control`]) and tells systemd how it is ([`notify`]).
+//! request-response ([`touchplan_ipc::control`]; the client side of those commands is
+//! [`client`]) and tells systemd how it is ([`notify`]).
 
+pub mod client;
 pub mod launch;
 pub mod notify;
 pub mod policy;

@@ -11,18 +11,24 @@
 use anyhow::{Context, bail};
 use clap::{Parser, Subcommand};
 use std::os::fd::AsRawFd;
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
-use touchplan_ipc::control::{ControlClient, ControlServer};
-use touchplan_ipc::{ControlRequest, ControlResponse, Stage, StageState, Wake, cli::CommonArgs};
+use touchplan_ipc::control::ControlServer;
+use touchplan_ipc::{ControlRequest, Stage, StageState, Wake, cli::CommonArgs};
 use touchplan_ipc::{monotonic_ns, topics};
+use touchplan_supervisor::client;
 use touchplan_supervisor::launch::Launch;
 use touchplan_supervisor::notify::Notifier;
 use touchplan_supervisor::power::{Refresh, Relay};
 use touchplan_supervisor::watch::Watch;
 
 #[derive(Parser)]
-#[command(version, about = "touchplan: tactile-feedback motion planning runtime")]
+#[command(
+    name = "touchplan",
+    version,
+    about = "touchplan: tactile-feedback motion planning runtime"
+)]
 struct Args {
     #[command(flatten)]
     common: CommonArgs,
@@ -59,10 +65,13 @@ enum Cmd {
         #[arg(long, default_value_t = 30.0)]
         timeout: f64,
     },
-    /// Restart one stage of the running pipeline.
+    /// Restart one stage of the running pipeline; waits until the new instance runs.
     Restart {
         /// The stage's name in the launch file.
         stage: String,
+        /// Seconds to wait for the new instance to run.
+        #[arg(long, default_value_t = 30.0)]
+        timeout: f64,
     },
     /// Run one of the paper's experiments (`touchplan-experiment`, e.g. `elastic-band --out DIR`).
     #[command(disable_help_flag = true)]
@@ -76,33 +85,41 @@ enum Cmd {
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
     args.common.init_logging("touchplan");
-    match &args.command {
+    let out = &mut std::io::stdout();
+    let result = match &args.command {
         Cmd::Up { launch, duration } => up(&args.common, launch, *duration),
         Cmd::Status {
             watch,
             interval,
             json,
-        } => status(&args.common, *watch, *interval, *json),
-        Cmd::Stop { timeout } => stop(&args.common, *timeout),
-        Cmd::Restart { stage } => {
-            let r = call(
-                &args.common,
-                ControlRequest::new(ControlRequest::RESTART, stage),
-            )?;
-            if r.ok == 0 {
-                bail!("{}", r.message());
-            }
-            println!("{}", r.message());
-            Ok(())
+        } => {
+            use std::io::IsTerminal;
+            let clear = std::io::stdout().is_terminal();
+            client::status(&args.common, *watch, *interval, *json, clear, out).map_err(Into::into)
+        }
+        Cmd::Stop { timeout } => client::stop(&args.common, *timeout, out).map_err(Into::into),
+        Cmd::Restart { stage, timeout } => {
+            client::restart(&args.common, stage, *timeout, out).map_err(Into::into)
         }
         Cmd::Experiment { args: rest } => {
             let exe = touchplan_supervisor::spawn::resolve("touchplan-experiment");
+            // argv[0] names the command in its usage lines: `touchplan experiment`.
             let st = std::process::Command::new(&exe)
+                .arg0("touchplan experiment")
                 .args(rest)
                 .status()
                 .with_context(|| format!("running {}", exe.display()))?;
             std::process::exit(st.code().unwrap_or(1));
         }
+    };
+    match result {
+        // The reader of our output went away (`touchplan status | head -1`): nothing failed.
+        Err(e) if client::is_broken_pipe(&e) => Ok(()),
+        // In JSON format the last line is JSON too.
+        Err(e) if touchplan_ipc::cli::log_final_error(args.common.log_format, &e) => {
+            std::process::exit(1)
+        }
+        r => r,
     }
 }
 
@@ -271,150 +288,5 @@ fn up(common: &CommonArgs, path: &Path, duration: f64) -> anyhow::Result<()> {
     match watch.gave_up() {
         Some(msg) => bail!("{msg}"),
         None => Ok(()),
-    }
-}
-
-/// How long a command waits for the supervisor's answer (it answers within its 10 ms watch).
-const CALL_TIMEOUT: Duration = Duration::from_secs(5);
-
-fn client(common: &CommonArgs) -> anyhow::Result<(touchplan_ipc::IoxNode, ControlClient)> {
-    let ns = common.namespace()?;
-    let node =
-        touchplan_ipc::create_node("touchplan-cli", &touchplan_ipc::IoxSettings::from_env())?;
-    let client = ControlClient::open(&node, &ns)?;
-    Ok((node, client))
-}
-
-fn call(common: &CommonArgs, req: ControlRequest) -> anyhow::Result<ControlResponse> {
-    let (_node, client) = client(common)?;
-    Ok(client.call(req, CALL_TIMEOUT)?)
-}
-
-fn stop(common: &CommonArgs, timeout: f64) -> anyhow::Result<()> {
-    let (_node, client) = client(common)?;
-    let r = client.call(ControlRequest::new(ControlRequest::STOP, ""), CALL_TIMEOUT)?;
-    let pid = r.supervisor_pid;
-    println!("stopping (supervisor pid {pid})");
-    let t0 = Instant::now();
-    while process_alive(pid) {
-        if t0.elapsed().as_secs_f64() > timeout {
-            bail!("the supervisor (pid {pid}) did not end within {timeout} s");
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    println!("stopped after {:.2} s", t0.elapsed().as_secs_f64());
-    Ok(())
-}
-
-/// Whether a process exists and is not a zombie (an exited process its parent has not reaped
-/// yet counts as gone).
-fn process_alive(pid: u32) -> bool {
-    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
-        // "pid (comm) S ...": the state follows the last ')'.
-        Ok(stat) => stat
-            .rsplit_once(')')
-            .and_then(|(_, rest)| rest.split_whitespace().next())
-            .is_some_and(|state| state != "Z" && state != "X"),
-        Err(_) => false,
-    }
-}
-
-fn print_table(r: &ControlResponse, json: bool) {
-    if json {
-        let stages: Vec<String> = r
-            .stages()
-            .iter()
-            .map(|s| {
-                format!(
-                    "{{\"stage\":{:?},\"state\":{:?},\"pid\":{},\"restarts\":{},\"cycles\":{},\"deadline_misses\":{},\"worst_compute_us\":{:.1},\"uptime_s\":{:.3},\"error_code\":{},\"last_error\":{:?}}}",
-                    s.stage_name(),
-                    state_name(s.pid, s.state),
-                    s.pid,
-                    s.restarts,
-                    s.cycles,
-                    s.deadline_misses,
-                    s.worst_compute_ns as f64 / 1e3,
-                    s.uptime_ns as f64 / 1e9,
-                    s.error_code,
-                    s.last_error()
-                )
-            })
-            .collect();
-        println!(
-            "{{\"supervisor_pid\":{},\"state\":{:?},\"energized\":{},\"uptime_s\":{:.3},\"message\":{:?},\"stages\":[{}]}}",
-            r.supervisor_pid,
-            state_name(r.supervisor_pid, r.state),
-            r.energized != 0,
-            r.uptime_ns as f64 / 1e9,
-            r.message(),
-            stages.join(",")
-        );
-        return;
-    }
-    println!(
-        "supervisor pid {}  {}  power {}{}",
-        r.supervisor_pid,
-        state_name(r.supervisor_pid, r.state),
-        if r.energized != 0 { "ON" } else { "off" },
-        if r.message().is_empty() {
-            String::new()
-        } else {
-            format!("  ({})", r.message())
-        }
-    );
-    println!(
-        "{:<12} {:<9} {:>8} {:>8} {:>10} {:>8} {:>10} {:>6}  last note",
-        "stage", "state", "pid", "restarts", "cycles", "misses", "worst us", "error"
-    );
-    for s in r.stages() {
-        println!(
-            "{:<12} {:<9} {:>8} {:>8} {:>10} {:>8} {:>10.1} {:>6}  {}",
-            s.stage_name(),
-            state_name(s.pid, s.state),
-            s.pid,
-            s.restarts,
-            s.cycles,
-            s.deadline_misses,
-            s.worst_compute_ns as f64 / 1e3,
-            s.error_code,
-            s.last_error()
-        );
-    }
-}
-
-fn state_name(pid: u32, code: u32) -> &'static str {
-    if pid == 0 {
-        return "stopped";
-    }
-    StageState::from_code(code).map_or("?", StageState::as_str)
-}
-
-fn status(common: &CommonArgs, watch: bool, interval: f64, json: bool) -> anyhow::Result<()> {
-    let (_node, client) = client(common)?;
-    let ask = || {
-        client.call(
-            ControlRequest::new(ControlRequest::STATUS, ""),
-            Duration::from_secs(2),
-        )
-    };
-    if !watch {
-        print_table(&ask()?, json);
-        return Ok(());
-    }
-    touchplan_ipc::signals::block_termination_signals()?;
-    let sig = touchplan_ipc::signals::termination_signalfd()?;
-    loop {
-        let r = ask()?;
-        if !json {
-            print!("\x1b[2J\x1b[H"); // clear the terminal
-        }
-        print_table(&r, json);
-        let t0 = Instant::now();
-        while t0.elapsed().as_secs_f64() < interval {
-            if touchplan_ipc::signals::read_signal(&sig).is_some() {
-                return Ok(());
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
     }
 }
