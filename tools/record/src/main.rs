@@ -4,14 +4,19 @@
 //! ```text
 //! touchplan-record --namespace touchplan --out run.mcap --duration 10
 //! ```
+//!
+//! An empty recording is an error (exit 1, the file is still finalized): when no channel has
+//! received a sample within `--wait` seconds (default 10) it stops at once; at the end, when no
+//! channel holds a message, or (with `--channels`) when a channel asked for holds none. The
+//! message names each empty channel, its service and why (never appeared / no sample).
 
-use anyhow::Context;
+use anyhow::{Context, bail};
 use clap::Parser;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use touchplan_ipc::cli::CommonArgs;
 use touchplan_ipc::signals;
-use touchplan_record::{Channel, Recorder};
+use touchplan_record::{Channel, ChannelStats, Recorder, Summary};
 
 #[global_allocator]
 static ALLOC: touchplan_ipc::alloc::CyclicAlloc = touchplan_ipc::alloc::CyclicAlloc;
@@ -31,8 +36,12 @@ struct Args {
     #[arg(long)]
     duration: Option<f64>,
     /// Record only these channels (comma separated: joint_state,tactile,...; default all).
+    /// Each of them must then receive data.
     #[arg(long, value_delimiter = ',')]
     channels: Vec<Channel>,
+    /// Give up (exit 1) when no channel has received a sample within this many seconds.
+    #[arg(long, default_value_t = 10.0)]
+    wait: f64,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -54,6 +63,12 @@ fn main() -> anyhow::Result<()> {
         .duration
         .filter(|d| *d > 0.0)
         .map(|d| Instant::now() + Duration::from_secs_f64(d));
+    if !(args.wait.is_finite() && args.wait > 0.0) {
+        bail!("--wait {}: must be a finite time > 0 s", args.wait);
+    }
+    let started = Instant::now();
+    let give_up = started + Duration::from_secs_f64(args.wait);
+    let mut gave_up = false;
     loop {
         if let Some(sig) = signals::read_signal(&sigfd) {
             eprintln!("signal {sig}: stopping");
@@ -62,11 +77,55 @@ fn main() -> anyhow::Result<()> {
         if end.is_some_and(|e| Instant::now() >= e) {
             break;
         }
+        if Instant::now() >= give_up && Channel::ALL.iter().all(|&c| rec.received(c) == 0) {
+            gave_up = true;
+            break;
+        }
         std::thread::sleep(Duration::from_millis(20));
     }
     let summary = rec
         .stop()
         .with_context(|| format!("finishing {}", args.out.display()))?;
     println!("{summary}");
+    if let Some(why) = empty(&summary, &ns, !args.channels.is_empty()) {
+        let when = if gave_up {
+            format!("no sample within --wait {} s", args.wait)
+        } else {
+            format!("after {:.1} s", summary.elapsed.as_secs_f64())
+        };
+        bail!(
+            "{}: nothing recorded from namespace {ns} ({when}): {why} (is the pipeline running? \
+             check --namespace / TOUCHPLAN_NAMESPACE, TOUCHPLAN_IOX2_ROOT and \
+             TOUCHPLAN_IOX2_PREFIX)",
+            args.out.display()
+        );
+    }
     Ok(())
+}
+
+/// What is missing from a recording, if that makes it a failure: every channel when none holds
+/// a message, else (`strict`: the channels were asked for by name) the empty ones among them.
+fn empty(summary: &Summary, ns: &touchplan_ipc::Namespace, strict: bool) -> Option<String> {
+    let missing: Vec<&ChannelStats> = summary.channels.iter().filter(|s| s.written == 0).collect();
+    if missing.is_empty() || (!strict && missing.len() < summary.channels.len()) {
+        return None;
+    }
+    let list: Vec<String> = missing
+        .iter()
+        .map(|s| {
+            let why = if !s.opened {
+                "service never appeared"
+            } else if s.received == 0 {
+                "no publisher sent a sample"
+            } else {
+                "samples received, none written"
+            };
+            format!(
+                "{} ({}: {why})",
+                s.channel.key(),
+                ns.join(s.channel.topic())
+            )
+        })
+        .collect();
+    Some(format!("no data on {}", list.join(", ")))
 }

@@ -26,6 +26,9 @@ pub enum ReportError {
     /// Nothing to report.
     #[error("no runs to report")]
     NoRuns,
+    /// Recordings without the samples the figures and the table are made of.
+    #[error("nothing to report from {}", .0.join("; "))]
+    Empty(Vec<String>),
 }
 
 /// What [`write_report`] produced.
@@ -78,6 +81,8 @@ pub fn markdown_table(metrics: &[Metrics]) -> String {
 }
 
 /// Writes fig6.png/.svg, fig7.png/.svg and report.md into `dir` with the paper's threshold.
+/// Fails with [`ReportError::Empty`] (before writing anything) when a run has no force or no
+/// joint velocity samples ([`Run::missing`]).
 pub fn write_report(runs: &[Run], dir: &Path) -> Result<Report, ReportError> {
     write_report_with(runs, dir, DEFAULT_THRESHOLD_N)
 }
@@ -86,6 +91,17 @@ pub fn write_report(runs: &[Run], dir: &Path) -> Result<Report, ReportError> {
 pub fn write_report_with(runs: &[Run], dir: &Path, threshold: f64) -> Result<Report, ReportError> {
     if runs.is_empty() {
         return Err(ReportError::NoRuns);
+    }
+    // An empty recording would give zeros and blank figures that look like a result.
+    let empty: Vec<String> = runs
+        .iter()
+        .filter_map(|r| {
+            let m = r.missing();
+            (!m.is_empty()).then(|| format!("{} ({}): {}", r.label, r.path.display(), m.join(", ")))
+        })
+        .collect();
+    if !empty.is_empty() {
+        return Err(ReportError::Empty(empty));
     }
     std::fs::create_dir_all(dir).map_err(|source| ReportError::Write {
         path: dir.to_path_buf(),

@@ -131,6 +131,28 @@ pub struct Run {
     pub goal: Option<Goal>,
 }
 
+impl Run {
+    /// What the figures and the table need but this recording lacks: the topic and why, for
+    /// the force (Fig. 6, `tactile/sample` samples with a reading) and the joint velocities
+    /// (Fig. 7, `ethercat/joint_state`). Empty when both are there.
+    pub fn missing(&self) -> Vec<String> {
+        let mut m = Vec::new();
+        if self.force.is_empty() {
+            m.push(format!(
+                "no {} sample with a reading (Fig. 6 and the force columns)",
+                Channel::Tactile.topic()
+            ));
+        }
+        if self.q_dot_sq.is_empty() {
+            m.push(format!(
+                "no {} sample (Fig. 7 and the joint speed columns)",
+                Channel::JointState.topic()
+            ));
+        }
+        m
+    }
+}
+
 #[derive(Deserialize)]
 struct Hdr {
     t_produced_ns: u64,

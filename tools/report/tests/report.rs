@@ -1,5 +1,6 @@
-//! load_run on a synthetic recording in touchplan-record's format with known answers, and the
-//! report's files (PNG, SVG, report.md) produced and non-trivial.
+//! load_run on a synthetic recording in touchplan-record's format with known answers, the
+//! report's files (PNG, SVG, report.md) produced and non-trivial, and no report of an empty
+//! recording.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -139,6 +140,12 @@ fn the_report_writes_non_trivial_figures_and_a_table() {
     ];
     let out = dir.join("report");
     let rep = write_report(&runs, &out).expect("report");
+    // Fig. 7: one panel per run, each naming its run and its peak (0.29 both).
+    let fig7 = std::fs::read_to_string(out.join("fig7.svg")).expect("fig7.svg");
+    assert!(
+        fig7.contains("baseline (peak 0.290)") && fig7.contains("feedback (peak 0.290)"),
+        "fig7 panels"
+    );
     for f in ["fig6.png", "fig7.png"] {
         let bytes = std::fs::read(out.join(f)).expect(f);
         assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{f} is a PNG");
@@ -179,5 +186,105 @@ fn unreadable_files_are_errors_naming_the_file() {
         .expect_err("an error")
         .to_string();
     assert!(e.contains("missing.mcap"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A recording as touchplan-record leaves it for a namespace without data: every channel, no
+/// message; with `joint_states`, 100 joint states (and still no tactile sample).
+fn empty_recording(path: &Path, joint_states: bool) {
+    let file = std::fs::File::create(path).expect("create");
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(file)).expect("writer");
+    let mut js_id = 0;
+    for c in Channel::ALL {
+        let s = serde_json::to_vec(&schema(c)).expect("schema");
+        let sid = w
+            .add_schema(c.type_name(), "jsonschema", &s)
+            .expect("schema");
+        let cid = w
+            .add_channel(sid, c.topic(), "json", &BTreeMap::new())
+            .expect("channel");
+        if c == Channel::JointState {
+            js_id = cid;
+        }
+    }
+    if joint_states {
+        for i in 0..100u32 {
+            let mut js = JointState {
+                count: 9,
+                ..Default::default()
+            };
+            js.header.t_produced_ns = T0 + u64::from(i) * 1_000_000;
+            let data = serde_json::to_vec(&Payload::JointState(js).to_json()).expect("json");
+            let t = js.header.t_produced_ns;
+            w.write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: js_id,
+                    sequence: i,
+                    log_time: t,
+                    publish_time: t,
+                },
+                &data,
+            )
+            .expect("write");
+        }
+    }
+    w.finish().expect("finish");
+}
+
+#[test]
+fn an_empty_recording_is_an_error_naming_the_run_and_what_it_lacks() {
+    let dir = tmp("empty");
+    let (good, empty, no_force) = (
+        dir.join("baseline.mcap"),
+        dir.join("feedback.mcap"),
+        dir.join("gradient.mcap"),
+    );
+    synthetic(&good, 25.0, 20.0);
+    empty_recording(&empty, false);
+    empty_recording(&no_force, true);
+    let runs = vec![
+        load_run(&good, "baseline").expect("a"),
+        load_run(&empty, "feedback").expect("an empty file loads"),
+        load_run(&no_force, "gradient").expect("c"),
+    ];
+    assert!(runs[0].missing().is_empty());
+    assert_eq!(runs[1].missing().len(), 2, "{:?}", runs[1].missing());
+    assert_eq!(runs[2].missing().len(), 1, "{:?}", runs[2].missing());
+    let out = dir.join("report");
+    let e = write_report(&runs, &out).expect_err("no report of nothing");
+    let msg = e.to_string();
+    assert!(
+        msg.contains("feedback") && msg.contains("feedback.mcap") && msg.contains("gradient"),
+        "{msg}"
+    );
+    assert!(
+        !msg.contains("baseline"),
+        "the good run is not blamed: {msg}"
+    );
+    assert!(
+        msg.contains("tactile/sample") && msg.contains("ethercat/joint_state"),
+        "{msg}"
+    );
+    assert_eq!(msg.matches("ethercat/joint_state").count(), 1, "{msg}");
+    // Nothing was drawn: no figure of zeros that looks like a result.
+    assert!(!out.join("fig6.png").exists() && !out.join("report.md").exists());
+
+    // The command: exit 1, the same message, no panic.
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_touchplan-report"))
+        .arg("--out")
+        .arg(&out)
+        .arg(format!("feedback={}", empty.display()))
+        .output()
+        .expect("run touchplan-report");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("feedback")
+            && err.contains("tactile/sample")
+            && err.contains("ethercat/joint_state")
+            && !err.contains("panicked"),
+        "{err}"
+    );
+    eprintln!("touchplan-report on an empty recording: {err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
