@@ -9,7 +9,6 @@
 
 use anyhow::Context;
 use clap::Parser;
-use std::path::PathBuf;
 use touchplan_filter::ContactFilterConfig;
 use touchplan_filter::stage::ContactStage;
 use touchplan_ipc::{Stage, StageState, Wake, cli::CommonArgs, monotonic_ns, topics};
@@ -41,7 +40,7 @@ fn main() -> anyhow::Result<()> {
         .common
         .config
         .clone()
-        .unwrap_or_else(|| PathBuf::from("config/filter/default.toml"));
+        .unwrap_or_else(|| touchplan_ipc::cli::default_config("config/filter/default.toml"));
     let config = ContactFilterConfig::from_toml_file(&path)
         .with_context(|| format!("loading the filter configuration {}", path.display()))?;
     let stale_ns = (args.stale_ms * 1e6) as u64;

@@ -33,7 +33,7 @@ struct Args {
     #[command(flatten)]
     common: CommonArgs,
     /// Robot model.
-    #[arg(long, default_value = "config/robot/crops9.urdf")]
+    #[arg(long, default_value_os_t = touchplan_ipc::cli::default_config("config/robot/crops9.urdf"))]
     urdf: PathBuf,
     /// Base link of the chain.
     #[arg(long, default_value = "base_link")]
@@ -178,7 +178,7 @@ fn main() -> anyhow::Result<()> {
         .common
         .config
         .clone()
-        .unwrap_or_else(|| PathBuf::from("config/planner/default.toml"));
+        .unwrap_or_else(|| touchplan_ipc::cli::default_config("config/planner/default.toml"));
     let config = PlannerConfig::load(&path)?;
     let chain = Chain::from_urdf_file(&args.urdf, &args.base, &args.tip)
         .with_context(|| format!("loading {}", args.urdf.display()))?;

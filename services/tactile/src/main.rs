@@ -48,7 +48,7 @@ struct Args {
     #[arg(long)]
     replay: Option<PathBuf>,
     /// Robot model (for link 4's orientation in gravity compensation).
-    #[arg(long, default_value = "config/robot/crops9.urdf")]
+    #[arg(long, default_value_os_t = touchplan_ipc::cli::default_config("config/robot/crops9.urdf"))]
     urdf: PathBuf,
     /// Module id published in the samples (index of the contact module).
     #[arg(long, default_value_t = 0)]
@@ -168,7 +168,7 @@ fn main() -> anyhow::Result<()> {
         .common
         .config
         .clone()
-        .unwrap_or_else(|| PathBuf::from("config/tactile/link4.toml"));
+        .unwrap_or_else(|| touchplan_ipc::cli::default_config("config/tactile/link4.toml"));
     let module = Module::load(&config).with_context(|| format!("loading {}", config.display()))?;
     let chain = Chain::from_urdf_file(&args.urdf, "base_link", "tool0")
         .with_context(|| format!("loading {}", args.urdf.display()))?;

@@ -4,6 +4,10 @@
 //! touchplan-experiment elastic-band --out DIR [--controllers baseline,gradient,feedback]
 //!     [--experiment config/experiments/elastic_band.toml] [--duration S]
 //! ```
+//!
+//! Without `--experiment` it runs the configuration directory's experiment
+//! ([`touchplan_ipc::cli::config_dir`]: `TOUCHPLAN_CONFIG_DIR`, `./config`, or beside the
+//! executable), so it works from any directory.
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
@@ -12,7 +16,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use touchplan_experiment::{Options, run};
-use touchplan_ipc::cli::CommonArgs;
+use touchplan_ipc::cli::{self, CommonArgs};
 use touchplan_ipc::signals;
 
 #[derive(Parser)]
@@ -34,9 +38,11 @@ enum Cmd {
         /// Controllers to run, comma separated (default: all of the experiment file).
         #[arg(long, value_delimiter = ',')]
         controllers: Vec<String>,
-        /// The experiment file.
-        #[arg(long, default_value = "config/experiments/elastic_band.toml")]
-        experiment: PathBuf,
+        /// The experiment file [default: config/experiments/elastic_band.toml under the
+        /// configuration directory, see TOUCHPLAN_CONFIG_DIR; the pipeline then runs there]. The
+        /// paths inside a given file are relative to the current directory.
+        #[arg(long)]
+        experiment: Option<PathBuf>,
         /// Recording time after the goal (s), instead of the file's duration_s.
         #[arg(long)]
         duration: Option<f64>,
@@ -76,7 +82,17 @@ fn main() -> anyhow::Result<()> {
             }
         });
     }
+    // The default experiment is the configuration directory's; its paths (and the pipeline's)
+    // are relative to the directory above it. A given one's are relative to this directory.
+    let (experiment, workdir) = match experiment {
+        Some(p) => (p, PathBuf::from(".")),
+        None => (
+            cli::default_config("config/experiments/elastic_band.toml"),
+            cli::config_base(),
+        ),
+    };
     let mut opts = Options::new(&experiment, &out);
+    opts.workdir = workdir;
     opts.controllers = controllers;
     opts.duration_s = duration;
     opts.progress = !quiet;
@@ -85,7 +101,16 @@ fn main() -> anyhow::Result<()> {
     let t0 = Instant::now();
     let outcome = run(&opts)
         .with_context(|| format!("elastic-band experiment ({})", experiment.display()))?;
-    print!("{}", outcome.report.table);
+    // A reader that went away (`| head`) is no failure of the experiment.
+    {
+        use std::io::Write;
+        let mut stdout = std::io::stdout().lock();
+        if let Err(e) = write!(stdout, "{}", outcome.report.table).and_then(|()| stdout.flush())
+            && e.kind() != std::io::ErrorKind::BrokenPipe
+        {
+            return Err(e).context("writing the table");
+        }
+    }
     for r in &outcome.runs {
         eprintln!(
             "{}: {:.1} s, {} messages, {} lost, {}",
