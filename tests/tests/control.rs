@@ -237,5 +237,5 @@ fn status_without_a_supervisor_says_so() {
     let out = touchplan(&sb, &["status"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
-    assert!(err.contains("no answer from a supervisor"), "{err}");
+    assert!(err.contains("no supervisor serves namespace"), "{err}");
 }

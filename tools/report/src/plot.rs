@@ -226,7 +226,7 @@ impl Draw for Panels<'_> {
             let color = COLORS[i % COLORS.len()];
             let mut chart = ChartBuilder::on(&panel)
                 .margin_left(15)
-                .margin_right(15)
+                .margin_right(25)
                 .margin_top(8)
                 .x_label_area_size(if last { 30 + desc } else { 30 })
                 .y_label_area_size(70)

@@ -134,8 +134,10 @@ pub fn write_report_with(runs: &[Run], dir: &Path, threshold: f64) -> Result<Rep
     );
     let _ = writeln!(
         md,
-        "![Fig. 7](fig7.png)\n\n*Fig. 7: squared joint velocities q_dot^T q_dot over time per \
-         controller, from the measured joint velocities (`ethercat/joint_state`).*\n"
+        "![Fig. 7](fig7.png)\n\n*Fig. 7: squared joint velocities q_dot^T q_dot over time, one \
+         panel per controller on a shared time axis, each panel scaled to its own curve (mind the \
+         y axes: the peaks are in the table), from the measured joint velocities \
+         (`ethercat/joint_state`).*\n"
     );
     let _ = writeln!(md, "Recordings:\n");
     for r in runs {
