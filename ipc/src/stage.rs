@@ -314,22 +314,20 @@ impl Stage {
     }
 
     /// Waits for an attached source, a termination signal, or the absolute deadline
-    /// (CLOCK_MONOTONIC ns). Heartbeats are sent from inside the wait as they fall due.
-    /// Allocates nothing.
+    /// (CLOCK_MONOTONIC ns). Heartbeats are sent from inside the wait as they fall due, and the
+    /// wait also returns at every heartbeat tick (every [`HEARTBEAT_PERIOD`]) with `Wake::Ready`
+    /// of the ready sources, possibly none: a stage drains its listeners and looks at its inputs
+    /// at every wake, so that an event wake-up iceoryx2 0.10 lost (`ipc/tests/lost_wakeup.rs`)
+    /// costs at most one heartbeat period instead of stalling the stage. Allocates nothing.
     pub fn wait(&mut self, deadline_ns: Option<u64>) -> Result<Wake, StageError> {
-        loop {
-            match self.waiter.wait(deadline_ns)? {
-                Wake::Ready(r) if r.contains(self.hb_token) => {
-                    if self.hb_timer.try_tick()?.is_some() {
-                        self.send_heartbeat()?;
-                    }
-                    let others = Ready::without(r, self.hb_token);
-                    if !others.is_empty() {
-                        return Ok(Wake::Ready(others));
-                    }
+        match self.waiter.wait(deadline_ns)? {
+            Wake::Ready(r) if r.contains(self.hb_token) => {
+                if self.hb_timer.try_tick()?.is_some() {
+                    self.send_heartbeat()?;
                 }
-                w => return Ok(w),
+                Ok(Wake::Ready(Ready::without(r, self.hb_token)))
             }
+            w => Ok(w),
         }
     }
 

@@ -325,3 +325,90 @@ fn a_second_publisher_on_single_writer_services_is_refused() {
             .is_ok()
     );
 }
+
+/// 100 starts while a process of another user watches `/dev/shm` and the directory that holds
+/// the iceoryx2 root, and tries to open every new touchplan file the moment it appears: it opens
+/// none. Every binary sets umask 077 before iceoryx2 creates anything, so even iceoryx2's
+/// per-domain `global_mgmt` segment (created 0666 and tightened afterwards) is never accessible
+/// (before that, `nobody` opened it read-write in 2 of 5 starts). Each start is
+/// `touchplan-ipc-echo` (a stage that opens every topic of the contract) in a domain of its own
+/// (its own prefix), so every start creates a fresh `global_mgmt`, node and service files.
+/// `TOUCHPLAN_SNOOP_STARTS=N` changes the number of starts.
+#[test]
+fn another_user_opens_no_file_while_touchplan_starts() {
+    let Some(_) = impostor() else {
+        return;
+    };
+    let starts: usize = std::env::var("TOUCHPLAN_SNOOP_STARTS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(100);
+    let sb = Sandbox::new("snoop");
+    // The sandbox directory is listable by others (the root inside it stays 0700).
+    std::fs::set_permissions(&sb.dir, std::fs::Permissions::from_mode(0o755)).expect("chmod");
+    let prefix = format!("sn{}x", std::process::id());
+    // Every start's domain leaves its `global_mgmt` segment: removed at the end, however it ends.
+    struct Sweep(String);
+    impl Drop for Sweep {
+        fn drop(&mut self) {
+            if let Ok(rd) = std::fs::read_dir("/dev/shm") {
+                for e in rd.flatten() {
+                    if e.file_name().to_string_lossy().starts_with(&self.0) {
+                        let _ = std::fs::remove_file(e.path());
+                    }
+                }
+            }
+        }
+    }
+    let _sweep = Sweep(prefix.clone());
+    let mut snoop = as_impostor(&touchplan_tests::bin("touchplan-test-snoop").to_string_lossy());
+    snoop
+        .args(["--dir", "/dev/shm", "--dir"])
+        .arg(&sb.dir)
+        .args(["--dir"])
+        .arg(&sb.settings.root)
+        .args(["--prefix", &prefix, "--prefix", "iox2"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    let snoop = snoop.spawn().expect("start the snoop");
+    let guard = touchplan_ipc::testing::Guard(Some(snoop));
+    std::thread::sleep(Duration::from_millis(300)); // its watches are set
+    for i in 0..starts {
+        let p = format!("{prefix}{i:03}_");
+        let mut echo = sb.command("touchplan-ipc-echo");
+        echo.env("TOUCHPLAN_IOX2_PREFIX", &p)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null());
+        let mut child = echo.spawn().expect("start echo");
+        // Running once its segments exist (a few dozen), then a clean stop.
+        let settings = touchplan_ipc::IoxSettings {
+            prefix: p.clone(),
+            ..sb.settings.clone()
+        };
+        until(Duration::from_secs(20), || {
+            (settings.shm_files().len() >= 10).then_some(())
+        })
+        .unwrap_or_else(|| panic!("start {i}: echo created no segments"));
+        std::thread::sleep(Duration::from_millis(20));
+        // SAFETY: signalling our own child.
+        unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+        let _ = child.wait();
+    }
+    let mut guard = guard;
+    let snoop = guard.0.take().expect("snoop");
+    // SAFETY: signalling our own child (setpriv execs the snoop in its place).
+    unsafe { libc::kill(snoop.id() as i32, libc::SIGTERM) };
+    let out = snoop.wait_with_output().expect("snoop output");
+    let text = String::from_utf8_lossy(&out.stdout);
+    eprintln!("snoop after {starts} starts: {}", text.lines().next().unwrap_or(""));
+    let field = |name: &str| -> usize {
+        text.split_whitespace()
+            .find_map(|w| w.strip_prefix(&format!("{name}=")))
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("snoop printed no {name}: {text} {}", String::from_utf8_lossy(&out.stderr)))
+    };
+    // Not vacuous: it watched /dev/shm and saw the files appear (at least one per start).
+    assert!(field("watched") >= 1, "the snoop watched nothing");
+    assert!(field("seen") >= starts, "the snoop saw only {} files", field("seen"));
+    assert_eq!(field("opened"), 0, "another user opened touchplan files:\n{text}");
+}

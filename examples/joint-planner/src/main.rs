@@ -69,7 +69,7 @@ fn run() -> anyhow::Result<()> {
     let joint_state = topics::JOINT_STATE.subscriber(stage.node(), &ns, 1)?;
     let cycle = topics::CYCLE.listener(stage.node(), &ns)?;
     let mut commands = topics::JOINT_COMMAND.publisher(stage.node(), &ns)?;
-    let cycle_token = stage.attach(&cycle)?;
+    stage.attach(&cycle)?;
     stage.ready()?;
     tracing::info!(
         joint = args.joint,
@@ -81,7 +81,9 @@ fn run() -> anyhow::Result<()> {
     loop {
         match stage.wait(None)? {
             Wake::Terminate(_) => break,
-            Wake::Ready(r) if r.contains(cycle_token) => {
+            // Every wake (the cycle event or the heartbeat tick) drains the listener and looks
+            // at the newest joint state: iceoryx2 0.10 can lose an event wake-up.
+            Wake::Ready(_) => {
                 cycle.try_wait(|_| {})?;
             }
             _ => continue,

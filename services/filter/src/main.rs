@@ -9,7 +9,6 @@
 
 use anyhow::Context;
 use clap::Parser;
-use std::path::PathBuf;
 use touchplan_filter::ContactFilterConfig;
 use touchplan_filter::stage::ContactStage;
 use touchplan_ipc::exit::ConfigContext;
@@ -46,7 +45,7 @@ fn run() -> anyhow::Result<()> {
         .common
         .config
         .clone()
-        .unwrap_or_else(|| PathBuf::from("config/filter/default.toml"));
+        .unwrap_or_else(|| touchplan_ipc::cli::default_config("config/filter/default.toml"));
     let config = ContactFilterConfig::from_toml_file(&path)
         .with_context(|| format!("loading the filter configuration {}", path.display()))
         .config_error()?;
@@ -68,7 +67,10 @@ fn run() -> anyhow::Result<()> {
     let node = stage.node();
     let mut out = topics::CONTACT_FORCE.publisher(node, &ns)?;
     let ready = topics::CONTACT_FORCE_EVENT.notifier(node, &ns)?;
-    let token = stage.attach(&cycle)?;
+    // Woken by the cycle event; at every wake (the event, or the heartbeat tick) the listener
+    // is drained and the newest joint state looked at: a lost event wake-up (iceoryx2 0.10,
+    // ipc/tests/lost_wakeup.rs) delays a cycle by one heartbeat period, never stalls the stage.
+    stage.attach(&cycle)?;
     stage.ready()?;
     tracing::info!(config = %path.display(), modules = args.modules, "filter stage ready");
 
@@ -79,7 +81,7 @@ fn run() -> anyhow::Result<()> {
                 tracing::info!(sig, "terminating");
                 break;
             }
-            Wake::Ready(r) if r.contains(token) => {
+            Wake::Ready(_) => {
                 cycle.try_wait(|_| {})?;
                 let started = stage.begin_cycle();
                 trust.refresh()?;
@@ -104,7 +106,7 @@ fn run() -> anyhow::Result<()> {
                 };
                 stage.set_state(want);
             }
-            _ => {}
+            Wake::Deadline => {}
         }
     }
     stage.shutdown();

@@ -35,7 +35,7 @@ struct Args {
     #[command(flatten)]
     common: CommonArgs,
     /// Robot model.
-    #[arg(long, default_value = "config/robot/crops9.urdf")]
+    #[arg(long, default_value_os_t = touchplan_ipc::cli::default_config("config/robot/crops9.urdf"))]
     urdf: PathBuf,
     /// Base link of the chain.
     #[arg(long, default_value = "base_link")]
@@ -239,7 +239,7 @@ fn run() -> anyhow::Result<()> {
         .common
         .config
         .clone()
-        .unwrap_or_else(|| PathBuf::from("config/planner/default.toml"));
+        .unwrap_or_else(|| touchplan_ipc::cli::default_config("config/planner/default.toml"));
     let config = PlannerConfig::load(&path).config_error()?;
     let chain = Chain::from_urdf_file(&args.urdf, &args.base, &args.tip)
         .with_context(|| format!("loading {}", args.urdf.display()))
@@ -276,8 +276,8 @@ fn run() -> anyhow::Result<()> {
         last_cycle: None,
         stale_runs: 0,
     };
-    let cycle_token = stage.attach(&cycle)?;
-    let contact_token = stage.attach(&contact_event)?;
+    stage.attach(&cycle)?;
+    stage.attach(&contact_event)?;
     stage.ready()?;
     tracing::info!(
         config = %path.display(),
@@ -301,9 +301,13 @@ fn run() -> anyhow::Result<()> {
                 tracing::info!(sig, "terminating");
                 break;
             }
-            Wake::Ready(r) => {
-                if r.contains(cycle_token) {
-                    cycle.try_wait(|_| {})?;
+            Wake::Ready(_) => {
+                // Every wake (an event or the heartbeat tick) drains both listeners and looks at
+                // the inputs: a lost event wake-up (iceoryx2 0.10, ipc/tests/lost_wakeup.rs)
+                // costs one heartbeat period at most.
+                cycle.try_wait(|_| {})?;
+                contact_event.try_wait(|_| {})?;
+                {
                     if let Some(js) = joint_state.latest_trusted(&runner.trust)? {
                         if let Some(old) = pending.take() {
                             // A new cycle before the old one's contact: step the old one stale.
@@ -311,9 +315,6 @@ fn run() -> anyhow::Result<()> {
                         }
                         pending = Some(js);
                     }
-                }
-                if r.contains(contact_token) {
-                    contact_event.try_wait(|_| {})?;
                 }
                 if let Some(cf) = contact.latest_trusted(&runner.trust)? {
                     let js = match pending {

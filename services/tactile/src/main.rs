@@ -49,7 +49,7 @@ struct Args {
     #[arg(long)]
     replay: Option<PathBuf>,
     /// Robot model (for link 4's orientation in gravity compensation).
-    #[arg(long, default_value = "config/robot/crops9.urdf")]
+    #[arg(long, default_value_os_t = touchplan_ipc::cli::default_config("config/robot/crops9.urdf"))]
     urdf: PathBuf,
     /// Module id published in the samples (index of the contact module).
     #[arg(long, default_value_t = 0)]
@@ -173,7 +173,7 @@ fn run() -> anyhow::Result<()> {
         .common
         .config
         .clone()
-        .unwrap_or_else(|| PathBuf::from("config/tactile/link4.toml"));
+        .unwrap_or_else(|| touchplan_ipc::cli::default_config("config/tactile/link4.toml"));
     let module = Module::load(&config)
         .with_context(|| format!("loading {}", config.display()))
         .config_error()?;
@@ -227,7 +227,7 @@ fn run() -> anyhow::Result<()> {
         return Ok(());
     }
     let samples = topics::TACTILE.publisher(stage.node(), &ns)?;
-    let can_token = stage.attach(&can_event)?;
+    stage.attach(&can_event)?;
     let poll_timer = touchplan_ipc::PeriodicTimer::new(Duration::from_millis(1))?;
     let poll_token = if other.is_some() {
         Some(stage.attach(&poll_timer)?)
@@ -269,9 +269,9 @@ fn run() -> anyhow::Result<()> {
                 if let Some(js) = joints.latest_trusted(&trust)? {
                     path.last_js = Some(js);
                 }
-                if r.contains(can_token) {
-                    can_event.try_wait(|_| {})?;
-                }
+                // At every wake, not only on the CAN event: a lost event wake-up (iceoryx2
+                // 0.10, ipc/tests/lost_wakeup.rs) costs one heartbeat period at most.
+                can_event.try_wait(|_| {})?;
                 if let Some(bus) = &sim_bus {
                     while let Some(f) = bus.frames.next()? {
                         path.on_frame(&to_raw(&f), &mut stage)?;

@@ -80,7 +80,7 @@ fn run() -> anyhow::Result<()> {
     let control = topics::SIM_CONTROL.subscriber(node, &ns, 32)?;
     let mut guard = topics::DRIVE_GUARD.publisher(node, &ns)?;
     let timer = PeriodicTimer::new(Duration::from_millis(1))?;
-    let pd_token = stage.attach(&pd_out_event)?;
+    stage.attach(&pd_out_event)?;
     let timer_token = stage.attach(&timer)?;
 
     let publish_period_ns = (config.file.power.publish_period_ms * 1e6) as u64;
@@ -111,7 +111,9 @@ fn run() -> anyhow::Result<()> {
             }
         })?;
 
-        if r.contains(pd_token) {
+        // At every wake (its 1 ms timer included), not only on the event: a lost event wake-up
+        // (iceoryx2 0.10, ipc/tests/lost_wakeup.rs) would leave the ethercat stage unanswered.
+        {
             pd_out_event
                 .try_wait(|_| {})
                 .map_err(|e| anyhow::anyhow!("draining the process data event: {e:?}"))?;
