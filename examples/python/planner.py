@@ -61,7 +61,7 @@ class Heartbeat:
     def __init__(self, publisher):
         self.pub = ti.StampingPublisher(publisher)
         self.beat = tt.Heartbeat()
-        self.beat.set_stage_name(STAGE)
+        self.beat.set_text("stage", STAGE)
         self.beat.pid = os.getpid()
         self.beat.state = tt.StageState.STARTING
         self.next_ns = ti.monotonic_ns()

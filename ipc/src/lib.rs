@@ -5,7 +5,10 @@
 //! - [`types`]: every sample type (`#[repr(C)]`, fixed size, iceoryx2 `ZeroCopySend`, explicit
 //!   versioned type names, fixed-capacity joint arrays with a count); their layout is written
 //!   down in `ipc/LAYOUT.md` ([`layout`]) for C, C++ and Python clients;
-//! - [`services`]: service names under a namespace and each service's QoS;
+//! - [`registry`]: every service (name, sample type, QoS, producer), typed ([`topics`]) and
+//!   type-erased for tools ([`registry::TOPICS`]); [`json`]: the JSON form of the sample types
+//!   (tools only), with [`names`] for flags and codes;
+//! - [`services`]: service names under a namespace, opening services with their QoS, ports;
 //! - [`iox`]: touchplan's private iceoryx2 configuration (own root, owner-only, own prefix);
 //! - [`Stage`]: the helper every process uses (node, heartbeat, zero-allocation wait, clean end
 //!   on SIGTERM/SIGINT);
@@ -23,7 +26,11 @@ mod contract;
 pub mod control;
 pub mod exit;
 pub mod iox;
+pub mod json;
 pub mod layout;
+pub mod names;
+pub mod python;
+pub mod registry;
 pub mod rt;
 pub mod services;
 pub mod shm;
@@ -36,11 +43,12 @@ pub mod types;
 pub mod waiter;
 
 pub use clock::{ClockError, PeriodicTimer, Tick};
-pub use contract::{Contract, FieldLayout};
+pub use contract::{Contract, FieldLayout, JsonKind};
 pub use iox::IoxSettings;
+pub use registry::{DynPublisher, DynSubscriber, RawSample, TopicInfo, topics};
 pub use services::{
     EventTopic, HasHeader, IoxNode, Namespace, Origin, PortError, Producer, PubSubQos, Publisher,
-    Service, ServiceError, Subscriber, Topic, topics,
+    Service, ServiceError, Subscriber, Topic,
 };
 pub use stage::{
     CycleStart, STANDBY_ENV, STANDBY_SUFFIX, Stage, StageBuilder, StageError, StageState,

@@ -1,30 +1,12 @@
 //! Service names and each service's QoS, chosen on purpose.
 //!
 //! Every name is `<namespace>/<area>/<name>`; the namespace (default `touchplan`) lets two
-//! robots or two experiments share one host. Each topic states its QoS here, once, and every
-//! side opens it through [`Topic::open`], which also checks that an existing service has exactly
+//! robots or two experiments share one host. Each topic states its QoS once, in the registry,
+//! and every side opens it through [`Topic::open`], which also checks that an existing service has exactly
 //! this QoS (so an impostor that pre-created a service with more publisher slots is refused).
 //!
-//! | topic | writer | max pub | history | buffer | why |
-//! |---|---|---:|---:|---:|---|
-//! | `ethercat/joint_state` | ethercat | 1 | 1 | 16 | the clock's output; one writer; late joiners get the newest |
-//! | `ethercat/cycle` (event) | ethercat | 1 | | | wakes the filter stage at each tick |
-//! | `bus/process_data_out` | ethercat | 1 | 0 | 2 | sim backend: one exchange per cycle |
-//! | `bus/process_data_in` | sim | 1 | 0 | 2 | sim backend: the answer |
-//! | `bus/can` | sim (+ tools) | 4 | 0 | 64 | a CAN bus has many senders; a reader must not lose frames |
-//! | `tactile/sample` | tactile | 1 | 1 | 16 | sensor rate; the filter holds the newest |
-//! | `filter/contact_force` | filter | 1 | 1 | 16 | wakes the planner (event of the same area) |
-//! | `planner/joint_command` | planner | 1 | 1 | 16 | a second planner must be refused |
-//! | `planner/status` | planner | 1 | 1 | 16 | |
-//! | `planner/goal` | any client | 4 | 1 | 8 | goals from users and tools |
-//! | `planner/active_goal` | planner | 1 | 1 | 8 | the followed goal and its progress, on change |
-//! | `supervisor/active_goal` | supervisor | 1 | 1 | 4 | the kept goal, for the next planner instance |
-//! | `supervisor/roster` | supervisor | 1 | 1 | 4 | which pid speaks for which stage |
-//! | `health/heartbeat` | every stage | 16 | 0 | 256 | the supervisor drains it |
-//! | `power/command` | supervisor | 1 | 1 | 16 | the dead-man refresh |
-//! | `power/relay` | relay owner | 1 | 1 | 16 | |
-//! | `sim/control` | tools, tests | 8 | 0 | 32 | loads and fault injection |
-//! | `sim/drive_guard` | sim | 1 | 1 | 16 | the drive-side invariants the tests check |
+//! The topics themselves, their QoS and why, are declared once in [`crate::registry`]
+//! (`ipc/LAYOUT.md` lists them).
 //!
 //! Safe overflow is on everywhere: a slow reader loses its oldest samples, never blocks a
 //! writer (the 1 kHz loop must not wait on anybody). Readers that must see every sample (the CAN
@@ -178,7 +160,7 @@ impl<T> Clone for Topic<T> {
 }
 impl<T> Copy for Topic<T> {}
 
-const fn topic<T>(
+pub(crate) const fn topic<T>(
     suffix: &'static str,
     producer: Producer,
     max_publishers: usize,
@@ -208,102 +190,6 @@ pub struct EventTopic {
     pub max_notifiers: usize,
     /// Listeners at most.
     pub max_listeners: usize,
-}
-
-/// Every service of touchplan.
-pub mod topics {
-    use super::*;
-    /// Joint state of cycle k (ethercat stage).
-    pub const JOINT_STATE: Topic<JointState> = topic(
-        "ethercat/joint_state",
-        Producer::Stage("ethercat"),
-        1,
-        1,
-        16,
-    );
-    /// The cycle event: notified right after the joint state of a cycle is published.
-    pub const CYCLE: EventTopic = EventTopic {
-        suffix: "ethercat/cycle",
-        max_notifiers: 1,
-        max_listeners: 16,
-    };
-    /// Process data to the drives (sim backend).
-    pub const PROCESS_DATA_OUT: Topic<ProcessDataOut> =
-        topic("bus/process_data_out", Producer::Stage("ethercat"), 1, 0, 2);
-    /// Event: new output process data.
-    pub const PROCESS_DATA_OUT_EVENT: EventTopic = EventTopic {
-        suffix: "bus/process_data_out/event",
-        max_notifiers: 1,
-        max_listeners: 4,
-    };
-    /// Process data from the drives (sim backend).
-    pub const PROCESS_DATA_IN: Topic<ProcessDataIn> =
-        topic("bus/process_data_in", Producer::Stage("sim"), 1, 0, 2);
-    /// Event: new input process data.
-    pub const PROCESS_DATA_IN_EVENT: EventTopic = EventTopic {
-        suffix: "bus/process_data_in/event",
-        max_notifiers: 1,
-        max_listeners: 4,
-    };
-    /// The sim CAN bus.
-    pub const CAN_BUS: Topic<CanFrame> = topic("bus/can", Producer::Any, 4, 0, 64);
-    /// Event: frames on the sim CAN bus.
-    pub const CAN_BUS_EVENT: EventTopic = EventTopic {
-        suffix: "bus/can/event",
-        max_notifiers: 4,
-        max_listeners: 8,
-    };
-    /// Tactile samples (tactile stage).
-    pub const TACTILE: Topic<TactileSample> =
-        topic("tactile/sample", Producer::Stage("tactile"), 1, 1, 16);
-    /// Filtered contact forces of cycle k (filter stage).
-    pub const CONTACT_FORCE: Topic<ContactForce> =
-        topic("filter/contact_force", Producer::Stage("filter"), 1, 1, 16);
-    /// Event: the contact force of a cycle is published (wakes the planner).
-    pub const CONTACT_FORCE_EVENT: EventTopic = EventTopic {
-        suffix: "filter/contact_force/event",
-        max_notifiers: 1,
-        max_listeners: 8,
-    };
-    /// Joint commands (planner): single writer.
-    pub const JOINT_COMMAND: Topic<JointCommand> = topic(
-        "planner/joint_command",
-        Producer::Stage("planner"),
-        1,
-        1,
-        16,
-    );
-    /// Planner status.
-    pub const PLANNER_STATUS: Topic<PlannerStatus> =
-        topic("planner/status", Producer::Stage("planner"), 1, 1, 16);
-    /// Task-space goals.
-    pub const TASK_GOAL: Topic<TaskGoal> = topic("planner/goal", Producer::Any, 4, 1, 8);
-    /// The goal the planner follows and its progress (planner), on every change.
-    pub const ACTIVE_GOAL: Topic<ActiveGoal> =
-        topic("planner/active_goal", Producer::Stage("planner"), 1, 1, 8);
-    /// The goal the supervisor keeps for the next planner instance (latched).
-    pub const KEPT_GOAL: Topic<ActiveGoal> = topic(
-        "supervisor/active_goal",
-        Producer::Stage("supervisor"),
-        1,
-        1,
-        4,
-    );
-    /// Which process speaks for which stage (supervisor, latched).
-    pub const ROSTER: Topic<Roster> =
-        topic("supervisor/roster", Producer::Stage("supervisor"), 1, 1, 4);
-    /// Heartbeats of every stage.
-    pub const HEARTBEAT: Topic<Heartbeat> = topic("health/heartbeat", Producer::Any, 16, 0, 256);
-    /// The supervisor's power refresh.
-    pub const POWER_COMMAND: Topic<PowerCommand> =
-        topic("power/command", Producer::Stage("supervisor"), 1, 1, 16);
-    /// The relay's state.
-    pub const RELAY_STATE: Topic<RelayState> = topic("power/relay", Producer::Any, 1, 1, 16);
-    /// Commands to the simulator.
-    pub const SIM_CONTROL: Topic<SimControl> = topic("sim/control", Producer::Any, 8, 0, 32);
-    /// The simulator's drive-side check of every exchange.
-    pub const DRIVE_GUARD: Topic<DriveGuard> =
-        topic("sim/drive_guard", Producer::Stage("sim"), 1, 1, 16);
 }
 
 pub(crate) fn service_name(full: &str) -> Result<ServiceName, ServiceError> {
@@ -341,6 +227,41 @@ impl<T: Contract + ZeroCopySend + Debug> Topic<T> {
             .enable_safe_overflow(true)
             .open_or_create()
             .map_err(ServiceError::iceoryx("cannot open", full.clone()))?;
+        self.check_qos(&full, &factory)?;
+        Ok(factory)
+    }
+
+    /// Opens the service only if it exists (an observer's way: it never creates a stage's
+    /// service) and checks it has this topic's QoS; `Ok(None)` if it does not exist.
+    pub fn open_existing(
+        &self,
+        node: &IoxNode,
+        ns: &Namespace,
+    ) -> Result<
+        Option<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Service, T, ()>>,
+        ServiceError,
+    > {
+        use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
+        let full = self.name(ns);
+        let factory = match node
+            .service_builder(&service_name(&full)?)
+            .publish_subscribe::<T>()
+            .open()
+        {
+            Ok(f) => f,
+            Err(PublishSubscribeOpenError::DoesNotExist) => return Ok(None),
+            Err(e) => return Err(ServiceError::iceoryx("cannot open", full)(e)),
+        };
+        self.check_qos(&full, &factory)?;
+        Ok(Some(factory))
+    }
+
+    fn check_qos(
+        &self,
+        full: &str,
+        factory: &iceoryx2::service::port_factory::publish_subscribe::PortFactory<Service, T, ()>,
+    ) -> Result<(), ServiceError> {
+        let q = self.qos;
         let sc = factory.static_config();
         let found = PubSubQos {
             max_publishers: sc.max_publishers(),
@@ -351,12 +272,12 @@ impl<T: Contract + ZeroCopySend + Debug> Topic<T> {
         };
         if found != q || !sc.has_safe_overflow() {
             return Err(ServiceError::QosMismatch {
-                service: full,
+                service: full.to_string(),
                 found: format!("{found:?} safe_overflow={}", sc.has_safe_overflow()),
                 expected: format!("{q:?} safe_overflow=true"),
             });
         }
-        Ok(factory)
+        Ok(())
     }
 
     /// Opens the service and creates a publisher that stamps headers.
@@ -476,31 +397,6 @@ pub trait HasHeader {
     /// The header, mutable.
     fn header_mut(&mut self) -> &mut Header;
 }
-
-macro_rules! has_header {
-    ($($t:ty),*) => { $( impl HasHeader for $t {
-        fn header(&self) -> &Header { &self.header }
-        fn header_mut(&mut self) -> &mut Header { &mut self.header }
-    } )* };
-}
-has_header!(
-    CanFrame,
-    TactileSample,
-    ContactForce,
-    JointState,
-    JointCommand,
-    PlannerStatus,
-    TaskGoal,
-    ActiveGoal,
-    Roster,
-    Heartbeat,
-    PowerCommand,
-    RelayState,
-    ProcessDataOut,
-    ProcessDataIn,
-    SimControl,
-    DriveGuard
-);
 
 /// Errors of sending and receiving.
 #[derive(Debug, thiserror::Error)]

@@ -25,7 +25,8 @@
 
 use crate::PeriodicTimer;
 use crate::iox::{IoxConfigError, IoxSettings};
-use crate::services::{IoxNode, Namespace, Publisher, ServiceError, topics};
+use crate::registry::topics;
+use crate::services::{IoxNode, Namespace, Publisher, ServiceError};
 use crate::time::monotonic_ns;
 use crate::types::{Heartbeat, write_name};
 use crate::waiter::{Token, WaitError, Waiter, Wake};

@@ -27,7 +27,8 @@
 //! # Ok(()) }
 //! ```
 
-use crate::services::{IoxNode, Namespace, PortError, Producer, ServiceError, Subscriber, topics};
+use crate::registry::topics;
+use crate::services::{IoxNode, Namespace, PortError, Producer, ServiceError, Subscriber};
 use crate::time::monotonic_ns;
 use crate::types::Roster;
 use std::cell::Cell;

@@ -48,12 +48,15 @@ contract! {
         /// Identifier (11 or 29 bit, see `flags`).
         pub id: u32,
         /// [`CanFrame::EXTENDED`], [`CanFrame::RTR`], [`CanFrame::ERROR`], [`CanFrame::FD`].
+        #[json(flags = crate::names::CAN_FRAME_FLAGS)]
         pub flags: u8,
         /// Number of valid bytes in `data` (0..=8, or up to 64 with `FD`).
         pub len: u8,
         /// Explicit padding, zero.
+        #[json(skip)]
         pub pad: [u8; 2],
         /// Payload; bytes past `len` are zero.
+        #[json(count = len)]
         pub data: [u8; CAN_MAX_DATA],
     }
 }
@@ -82,6 +85,7 @@ contract! {
         /// Contact module id (index in the tactile configuration).
         pub module: u32,
         /// [`TactileSample::VALID`] and the other flags.
+        #[json(flags = crate::names::TACTILE_FLAGS)]
         pub flags: u32,
         /// The module's rolling counter of this reading.
         pub reading_counter: u32,
@@ -125,6 +129,7 @@ contract! {
         /// Contact module id (as in [`TactileSample::module`]).
         pub module: u32,
         /// [`Contact::VALID`] and the other flags.
+        #[json(flags = crate::names::CONTACT_FLAGS)]
         pub flags: u32,
         /// `header.seq` of the newest tactile sample used.
         pub source_seq: u64,
@@ -160,8 +165,10 @@ contract! {
         /// Number of valid entries in `contacts`.
         pub count: u32,
         /// Explicit padding, zero.
+        #[json(skip)]
         pub pad: u32,
         /// One entry per contact module.
+        #[json(count = count)]
         pub contacts: [Contact; MAX_CONTACTS],
     }
 }
@@ -174,12 +181,16 @@ contract! {
         /// Number of joints.
         pub count: u32,
         /// [`JointState::POWERED`] and the other flags.
+        #[json(flags = crate::names::JOINT_STATE_FLAGS)]
         pub flags: u32,
         /// Joint positions (m or rad).
+        #[json(count = count)]
         pub position: [f64; MAX_JOINTS],
         /// Joint velocities (m/s or rad/s).
+        #[json(count = count)]
         pub velocity: [f64; MAX_JOINTS],
         /// CiA 402 statusword of each joint's drive.
+        #[json(count = count)]
         pub statusword: [u16; MAX_JOINTS],
         /// Cycle of the command applied in this exchange (0: none).
         pub cmd_cycle: u64,
@@ -190,6 +201,7 @@ contract! {
         /// Misses in a row right now.
         pub consecutive_misses: u32,
         /// Explicit padding, zero.
+        #[json(skip)]
         pub pad: u32,
     }
 }
@@ -218,10 +230,13 @@ contract! {
         /// Number of joints.
         pub count: u32,
         /// [`JointCommand::VELOCITY`] or [`JointCommand::POSITION`].
+        #[json(code = crate::names::COMMAND_MODE)]
         pub mode: u32,
         /// Joint velocities (m/s or rad/s); used in velocity mode, feed-forward in position mode.
+        #[json(count = count)]
         pub velocity: [f64; MAX_JOINTS],
         /// Joint positions (m or rad); used in position mode.
+        #[json(count = count)]
         pub position: [f64; MAX_JOINTS],
     }
 }
@@ -241,12 +256,15 @@ contract! {
         /// `cycle` = k.
         pub header: Header,
         /// The active controller (see the planner's `ControllerKind` codes).
+        #[json(code = crate::names::CONTROLLER_KIND)]
         pub controller: u32,
         /// [`PlannerStatus::CONTACT_STALE`] and the other flags.
+        #[json(flags = crate::names::PLANNER_FLAGS)]
         pub flags: u32,
         /// Number of contacts with a force past the threshold.
         pub active_contacts: u32,
         /// [`GoalState`] code of the active goal.
+        #[json(code = crate::names::GOAL_STATE)]
         pub goal_state: u32,
         /// |w_d - w| (m).
         pub task_error: f64,
@@ -271,6 +289,7 @@ contract! {
         /// Way-points of the active goal reached so far.
         pub goal_reached: u32,
         /// [`GoalRefusal`] code of the last refused goal (0: none refused yet).
+        #[json(code = crate::names::GOAL_REFUSAL)]
         pub refusal: u32,
         /// Fraction of the active goal's path length done (0..=1).
         pub goal_progress: f64,
@@ -284,6 +303,7 @@ contract! {
         /// Bit i: `stiffness[i]` is valid (enough excitation).
         pub stiffness_valid: u32,
         /// Explicit padding, zero.
+        #[json(skip)]
         pub pad: u32,
         /// The cycle of the contact force this step used (0: none).
         pub contact_cycle: u64,
@@ -419,8 +439,10 @@ contract! {
         /// Maximum end-effector speed along the path (m/s); 0 = planner default.
         pub max_speed: f64,
         /// Way-points of the end effector, world frame (m).
+        #[json(count = count)]
         pub waypoints: [[f64; 3]; MAX_WAYPOINTS],
         /// Duration of each segment (s); 0 = from `max_speed`.
+        #[json(count = count)]
         pub durations: [f64; MAX_WAYPOINTS],
     }
 }
@@ -435,6 +457,7 @@ contract! {
         /// Sample header (`cycle`: the planner cycle of the change).
         pub header: Header,
         /// [`GoalState`] code.
+        #[json(code = crate::names::GOAL_STATE)]
         pub state: u32,
         /// Way-points of `goal` reached so far (the next one is `goal.waypoints[reached]`).
         pub reached: u32,
@@ -450,6 +473,7 @@ contract! {
     /// One stage instance the supervisor started (inside [`Roster`]).
     pub struct RosterEntry as "touchplan.RosterEntry.v1" {
         /// The stage's name from the launch file, UTF-8, zero padded.
+        #[json(text)]
         pub name: [u8; STAGE_NAME_LEN],
         /// Process id of the current instance (0 = none).
         pub pid: u32,
@@ -471,8 +495,10 @@ contract! {
         /// Entries used in `entries`.
         pub count: u32,
         /// Explicit padding, zero.
+        #[json(skip)]
         pub pad: u32,
         /// The stages in start order.
+        #[json(count = count)]
         pub entries: [RosterEntry; MAX_STAGES],
     }
 }
@@ -507,14 +533,17 @@ contract! {
         /// `seq` counts heartbeats; `cycle` is the stage's newest cycle.
         pub header: Header,
         /// The stage's name, UTF-8, zero padded.
+        #[json(text)]
         pub stage: [u8; STAGE_NAME_LEN],
         /// Process id.
         pub pid: u32,
         /// [`crate::StageState`] code.
+        #[json(code = crate::names::STAGE_STATE)]
         pub state: u32,
         /// Stage-specific error code of the last error (0 = none).
         pub error_code: u32,
         /// Explicit padding, zero.
+        #[json(skip)]
         pub pad: u32,
         /// Cycles done.
         pub cycles: u64,
@@ -535,6 +564,7 @@ contract! {
         /// 1 = energize (and keep energized), 0 = cut now.
         pub energize: u32,
         /// Explicit padding, zero.
+        #[json(skip)]
         pub pad: u32,
         /// The relay drops when no refresh arrives within this time (ns).
         pub timeout_ns: u64,
@@ -549,6 +579,7 @@ contract! {
         /// 1 = energized.
         pub energized: u32,
         /// Why it is off: [`RelayState::CUT_COMMANDED`] and the others; 0 while energized.
+        #[json(code = crate::names::RELAY_REASON)]
         pub reason: u32,
         /// `t_produced_ns` of the last refresh seen.
         pub last_refresh_ns: u64,
@@ -559,10 +590,12 @@ contract! {
     /// One stage as the supervisor sees it (inside [`ControlResponse`]).
     pub struct StageStatus as "touchplan.StageStatus.v2" {
         /// The stage's name from the launch file, UTF-8, zero padded.
+        #[json(text)]
         pub name: [u8; STAGE_NAME_LEN],
         /// Process id of the current instance (0 = not running).
         pub pid: u32,
         /// [`crate::StageState`] code from its newest heartbeat (0 = none yet).
+        #[json(code = crate::names::STAGE_STATE)]
         pub state: u32,
         /// Restarts since the supervisor started.
         pub restarts: u32,
@@ -581,6 +614,7 @@ contract! {
         /// Time since the instance was started (ns; 0 = not running).
         pub uptime_ns: u64,
         /// The supervisor's last note about the stage (why it ended, ...), UTF-8, zero padded.
+        #[json(text)]
         pub last_error: [u8; CONTROL_TEXT_LEN],
     }
 }
@@ -589,10 +623,13 @@ contract! {
     /// A request to the running supervisor (`touchplan status | stop | restart STAGE`).
     pub struct ControlRequest as "touchplan.ControlRequest.v1" {
         /// [`ControlRequest::STATUS`], [`ControlRequest::STOP`] or [`ControlRequest::RESTART`].
+        #[json(code = crate::names::CONTROL_OP)]
         pub op: u32,
         /// Explicit padding, zero.
+        #[json(skip)]
         pub pad: u32,
         /// The stage an operation is about (RESTART), UTF-8, zero padded.
+        #[json(text)]
         pub stage: [u8; STAGE_NAME_LEN],
     }
 }
@@ -618,16 +655,20 @@ contract! {
         /// 1 = the supervisor commands the relay energized.
         pub energized: u32,
         /// [`crate::StageState`] code of the supervisor itself.
+        #[json(code = crate::names::STAGE_STATE)]
         pub state: u32,
         /// Explicit padding, zero.
+        #[json(skip)]
         pub pad: u32,
         /// Time since the supervisor started (ns).
         pub uptime_ns: u64,
         /// The largest gap between two energizing refreshes of the power relay so far (ns).
         pub max_refresh_gap_ns: u64,
         /// What happened, or why the request was refused, UTF-8, zero padded.
+        #[json(text)]
         pub message: [u8; CONTROL_TEXT_LEN],
         /// The stages in start order.
+        #[json(count = count)]
         pub stages: [StageStatus; MAX_STAGES],
     }
 }
@@ -647,8 +688,10 @@ contract! {
         /// 0x6040 controlword.
         pub controlword: u16,
         /// 0x6060 modes of operation (8 = CSP, 9 = CSV).
+        #[json(code = crate::names::CIA402_MODE)]
         pub mode: i8,
         /// Explicit padding, zero.
+        #[json(skip)]
         pub pad: u8,
         /// 0x607A target position (counts).
         pub target_position: i32,
@@ -663,8 +706,10 @@ contract! {
         /// 0x6041 statusword.
         pub statusword: u16,
         /// 0x6061 modes of operation display.
+        #[json(code = crate::names::CIA402_MODE)]
         pub mode_display: i8,
         /// Explicit padding, zero.
+        #[json(skip)]
         pub pad: u8,
         /// 0x6064 position actual value (counts).
         pub position_actual: i32,
@@ -673,6 +718,7 @@ contract! {
         /// 0x603F error code (0 = none).
         pub error_code: u16,
         /// Explicit padding, zero.
+        #[json(skip)]
         pub pad2: u16,
     }
 }
@@ -685,8 +731,10 @@ contract! {
         /// Number of drives.
         pub count: u32,
         /// Explicit padding, zero.
+        #[json(skip)]
         pub pad: u32,
         /// Per drive, in bus order.
+        #[json(count = count)]
         pub drives: [DriveOutputs; MAX_JOINTS],
     }
 }
@@ -701,8 +749,10 @@ contract! {
         /// Working counter (as EtherCAT would count it: 3 per drive for a read-write PDO).
         pub working_counter: u16,
         /// [`ProcessDataIn::POWERED`].
+        #[json(flags = crate::names::PROCESS_DATA_IN_FLAGS)]
         pub flags: u16,
         /// Per drive, in bus order.
+        #[json(count = count)]
         pub drives: [DriveInputs; MAX_JOINTS],
     }
 }
@@ -718,6 +768,7 @@ contract! {
         /// Sample header.
         pub header: Header,
         /// [`SimControl::COVER_FORCE`] and the other operations.
+        #[json(code = crate::names::SIM_CONTROL_OP)]
         pub op: u32,
         /// Operation target (module or drive index).
         pub target: u32,
@@ -777,10 +828,13 @@ contract! {
         /// Number of drives.
         pub count: u32,
         /// Explicit padding, zero.
+        #[json(skip)]
         pub pad: u32,
         /// Per drive, the largest |target velocity| seen while powered (joint units / s).
+        #[json(count = count)]
         pub peak_velocity: [f64; MAX_JOINTS],
         /// Per drive, its `max_velocity` (joint units / s).
+        #[json(count = count)]
         pub max_velocity: [f64; MAX_JOINTS],
     }
 }

@@ -1,7 +1,12 @@
-//! The layout of every contract type is written down in `ipc/LAYOUT.md`, has no implicit
-//! padding, and cannot change without its version changing.
+//! The layout of every contract type is written down in `ipc/LAYOUT.md` and in the Python
+//! module `examples/python/touchplan_types.py`, both generated from the registry and current;
+//! no type has implicit padding, and none can change its layout without its version changing.
+//! Every contract type of `ipc/src/types.rs` is reachable from the registry.
 
-use touchplan_ipc::layout;
+use std::collections::{BTreeMap, BTreeSet};
+use touchplan_ipc::{layout, python, registry};
+
+const BLESS: &str = "TOUCHPLAN_BLESS=1 cargo test -p touchplan-ipc --test layout";
 
 #[test]
 fn fields_cover_every_type_without_implicit_padding() {
@@ -38,41 +43,141 @@ fn type_names_are_unique_and_versioned() {
     }
 }
 
-/// Parses `LAYOUT.md` into (type name -> rendered section).
-fn sections(doc: &str) -> std::collections::HashMap<String, String> {
-    let mut out = std::collections::HashMap::new();
+/// The contract types declared in `ipc/src/types.rs` (`pub struct X as "..."` inside
+/// `contract!`), read from the source: a type added there is seen here.
+fn declared_types() -> BTreeSet<String> {
+    let src = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/src/types.rs"))
+        .expect("read ipc/src/types.rs");
+    src.lines()
+        .filter_map(|l| {
+            let rest = l.trim().strip_prefix("pub struct ")?;
+            let (name, after) = rest.split_once(' ')?;
+            after.starts_with("as \"").then(|| name.to_string())
+        })
+        .collect()
+}
+
+#[test]
+fn every_contract_type_is_in_the_registry() {
+    let declared = declared_types();
+    assert!(declared.len() >= 20, "parsed only {declared:?}");
+    let registered: BTreeSet<String> = registry::types()
+        .iter()
+        .map(|t| t.rust_name.to_string())
+        .collect();
+    let missing: Vec<_> = declared.difference(&registered).collect();
+    assert!(
+        missing.is_empty(),
+        "contract types without a registry entry (a topic or service in ipc/src/registry.rs, or \
+         a field of a registered type): {missing:?}"
+    );
+    let unknown: Vec<_> = registered.difference(&declared).collect();
+    assert!(
+        unknown.is_empty(),
+        "registered but not declared: {unknown:?}"
+    );
+}
+
+#[test]
+fn registry_entries_are_unique_and_consistent() {
+    let mut keys = BTreeSet::new();
+    let mut suffixes = BTreeSet::new();
+    for t in registry::TOPICS {
+        assert!(keys.insert(t.key), "key {} twice", t.key);
+        assert!(suffixes.insert(t.suffix), "service {} twice", t.suffix);
+        assert_eq!(t.layout().type_name, t.type_name);
+        assert_eq!(t.layout().size, t.size);
+        assert!(t.size <= registry::MAX_SAMPLE_SIZE);
+        // Every topic's sample starts with its header (the tools read it without the type).
+        let first = t.layout().fields[0];
+        assert_eq!(
+            (first.name, first.ty, first.offset),
+            ("header", "Header", 0)
+        );
+        assert!(std::ptr::eq(registry::find(t.key).expect("find"), t));
+        assert!(std::ptr::eq(registry::find(t.suffix).expect("find"), t));
+        assert_eq!(t.schema()["title"], t.type_name);
+    }
+    for e in registry::EVENTS {
+        assert!(suffixes.insert(e.topic.suffix), "{} twice", e.topic.suffix);
+    }
+    let js = registry::info(&touchplan_ipc::topics::JOINT_STATE).expect("joint state");
+    assert_eq!(js.key, "joint_state");
+    assert_eq!(
+        registry::info(&touchplan_ipc::topics::KEPT_GOAL).map(|t| t.key),
+        Some("kept_goal")
+    );
+}
+
+/// The rows of each type section of a LAYOUT.md: type name -> (field, offset, size, Rust type).
+fn rows(doc: &str) -> BTreeMap<String, Vec<[String; 4]>> {
+    let mut out = BTreeMap::new();
     for sec in doc.split("\n## ").skip(1) {
         let name = sec.split('`').nth(1).unwrap_or_default().to_string();
-        out.insert(name, sec.trim_end().to_string());
+        let mut fields = Vec::new();
+        for line in sec.lines().filter(|l| l.starts_with("| ")) {
+            let cols: Vec<&str> = line
+                .split(" | ")
+                .map(|c| c.trim_matches(['|', ' ']))
+                .collect();
+            if cols.len() >= 5 && cols[1].parse::<usize>().is_ok() {
+                fields.push([
+                    cols[0].to_string(),
+                    cols[1].to_string(),
+                    cols[2].to_string(),
+                    cols[3].to_string(),
+                ]);
+            }
+        }
+        out.insert(name, fields);
     }
     out
+}
+
+fn check_generated(path: &str, generated: &str, what: &str) -> String {
+    if std::env::var_os("TOUCHPLAN_BLESS").is_some() {
+        std::fs::write(path, generated).unwrap_or_else(|e| panic!("write {path}: {e}"));
+    }
+    let committed = std::fs::read_to_string(path).unwrap_or_default();
+    assert!(
+        committed == generated,
+        "{what} ({path}) is stale: regenerate it ({BLESS})"
+    );
+    committed
 }
 
 #[test]
 fn layout_is_documented_and_versioned() {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/LAYOUT.md");
     let generated = layout::render_markdown();
-    if std::env::var_os("TOUCHPLAN_BLESS").is_some() {
-        std::fs::write(path, &generated).expect("write LAYOUT.md");
-    }
     let committed = std::fs::read_to_string(path).unwrap_or_default();
-    let old = sections(&committed);
-    let new = sections(&generated);
-    for (name, sec) in &new {
+    let old = rows(&committed);
+    let new = rows(&generated);
+    assert_eq!(new.len(), layout::all().len());
+    for (name, fields) in &new {
         match old.get(name) {
-            Some(prev) if prev != sec => panic!(
+            Some(prev) if prev != fields => panic!(
                 "the layout of {name} changed but its version did not: bump the version in its \
-                 type name, then regenerate ipc/LAYOUT.md (TOUCHPLAN_BLESS=1 cargo test -p touchplan-ipc --test layout)"
+                 type name, then regenerate ipc/LAYOUT.md ({BLESS})"
             ),
-            Some(_) => {}
-            None => panic!(
-                "{name} is not in ipc/LAYOUT.md: regenerate it \
-                 (TOUCHPLAN_BLESS=1 cargo test -p touchplan-ipc --test layout)"
-            ),
+            _ => {}
         }
     }
-    assert_eq!(
-        committed, generated,
-        "ipc/LAYOUT.md is stale: regenerate it"
+    check_generated(path, &generated, "ipc/LAYOUT.md");
+}
+
+#[test]
+fn the_python_module_is_current() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../examples/python/touchplan_types.py"
     );
+    let generated = python::render();
+    for t in layout::all() {
+        assert!(generated.contains(&format!("\nclass {}(_Contract):", t.rust_name)));
+    }
+    for t in registry::TOPICS {
+        assert!(generated.contains(&format!("\"suffix\": \"{}\"", t.suffix)));
+    }
+    check_generated(path, &generated, "the Python module");
 }

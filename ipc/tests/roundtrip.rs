@@ -72,6 +72,15 @@ fn every_sample_type_survives_a_round_trip_through_another_process() {
     roundtrip(&node, ns, topics::PROCESS_DATA_IN, 11);
     roundtrip(&node, ns, topics::SIM_CONTROL, 12);
     roundtrip(&node, ns, topics::HEARTBEAT, 13);
+    roundtrip(&node, ns, topics::ACTIVE_GOAL, 14);
+    roundtrip(&node, ns, topics::KEPT_GOAL, 15);
+    roundtrip(&node, ns, topics::ROSTER, 16);
+    roundtrip(&node, ns, topics::DRIVE_GUARD, 17);
+    assert_eq!(
+        registry::TOPICS.len(),
+        17,
+        "a new topic: add its round trip here"
+    );
 }
 
 #[test]

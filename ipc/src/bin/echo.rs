@@ -1,4 +1,4 @@
-//! `touchplan-ipc-echo`: a conformance tool. Subscribes to every touchplan topic in
+//! `touchplan-ipc-echo`: a conformance tool. Subscribes to every topic of the registry in
 //! `<namespace>/ping` and republishes every sample, unchanged, on the same topic in
 //! `<namespace>/pong`. Tests use it to pass every sample type through a second process; users
 //! can use it to check that a client in another language mirrors the layouts.
@@ -6,7 +6,8 @@
 use anyhow::Context;
 use clap::Parser;
 use std::time::Duration;
-use touchplan_ipc::{Namespace, PeriodicTimer, Stage, StageState, Wake, cli::CommonArgs, topics};
+use touchplan_ipc::registry::{self, Open};
+use touchplan_ipc::{Namespace, PeriodicTimer, Stage, StageState, Wake, cli::CommonArgs};
 
 #[derive(Parser)]
 #[command(
@@ -29,51 +30,20 @@ fn main() -> anyhow::Result<()> {
         .create()
         .context("creating the echo stage")?;
 
-    macro_rules! relays {
-        ($($t:ident),*) => {{
-            let node = stage.node();
-            ( $( (
-                topics::$t.subscriber(node, &ping, 16).context(stringify!($t))?,
-                topics::$t.publisher(node, &pong).context(stringify!($t))?,
-            ), )* )
-        }};
+    let mut relays = Vec::new();
+    for t in registry::TOPICS {
+        let node = stage.node();
+        let sub = t
+            .subscribe(node, &ping, 16, Open::OrCreate)
+            .with_context(|| t.name(&ping))?
+            .context("a created service exists")?;
+        let publisher = t.publisher(node, &pong).with_context(|| t.name(&pong))?;
+        relays.push((sub, publisher));
     }
-    let (
-        mut r0,
-        mut r1,
-        mut r2,
-        mut r3,
-        mut r4,
-        mut r5,
-        mut r6,
-        mut r7,
-        mut r8,
-        mut r9,
-        mut r10,
-        mut r11,
-        mut r12,
-    ) = relays!(
-        CAN_BUS,
-        TACTILE,
-        CONTACT_FORCE,
-        JOINT_STATE,
-        JOINT_COMMAND,
-        PLANNER_STATUS,
-        TASK_GOAL,
-        POWER_COMMAND,
-        RELAY_STATE,
-        PROCESS_DATA_OUT,
-        PROCESS_DATA_IN,
-        SIM_CONTROL,
-        HEARTBEAT
-    );
     let timer = PeriodicTimer::new(Duration::from_millis(1))?;
     let token = stage.attach(&timer)?;
     stage.set_state(StageState::Running);
-    tracing::info!(%ns, "echo running");
-    macro_rules! pump {
-        ($($r:ident),*) => { $( while let Some(v) = $r.0.next()? { $r.1.send_unstamped(v)?; } )* };
-    }
+    tracing::info!(%ns, topics = relays.len(), "echo running");
     loop {
         match stage.wait(None)? {
             Wake::Terminate(sig) => {
@@ -82,11 +52,16 @@ fn main() -> anyhow::Result<()> {
             }
             Wake::Ready(r) if r.contains(token) => {
                 timer.try_tick()?;
-                pump!(r0, r1, r2, r3, r4, r5, r6, r7, r8, r9, r10, r11, r12);
+                for (sub, publisher) in &mut relays {
+                    while let Some(s) = sub.receive()? {
+                        publisher.send_unstamped(&s)?;
+                    }
+                }
             }
             _ => {}
         }
     }
+    drop(relays);
     stage.shutdown();
     Ok(())
 }
