@@ -57,8 +57,11 @@ macro_rules! registry {
             )*
         }
 
+        /// How many publish-subscribe topics there are.
+        pub const TOPIC_COUNT: usize = [$(stringify!($id)),*].len();
+
         /// Every publish-subscribe topic, in declaration order.
-        pub static TOPICS: &[TopicInfo] = &[ $( TopicInfo {
+        pub static TOPICS: &[TopicInfo; TOPIC_COUNT] = &[ $( TopicInfo {
             id: stringify!($id),
             key: $key,
             suffix: $suffix,

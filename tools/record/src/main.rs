@@ -2,7 +2,8 @@
 //! SIGTERM or `--duration`, then prints the per-channel counts.
 //!
 //! ```text
-//! touchplan-record --namespace touchplan --out run.mcap --duration 10
+//! touchplan-record --namespace touchplan --out run.mcap --duration 10 \
+//!     --launch config/launch/sim.toml --urdf config/robot/crops9.urdf
 //! ```
 
 use anyhow::Context;
@@ -10,8 +11,9 @@ use clap::Parser;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use touchplan_ipc::cli::CommonArgs;
+use touchplan_ipc::registry::{self, TopicInfo};
 use touchplan_ipc::signals;
-use touchplan_record::{Channel, Recorder};
+use touchplan_record::Recorder;
 
 #[global_allocator]
 static ALLOC: touchplan_ipc::alloc::CyclicAlloc = touchplan_ipc::alloc::CyclicAlloc;
@@ -30,9 +32,33 @@ struct Args {
     /// Stop after this many seconds (default: until SIGINT / SIGTERM).
     #[arg(long)]
     duration: Option<f64>,
-    /// Record only these channels (comma separated: joint_state,tactile,...; default all).
-    #[arg(long, value_delimiter = ',')]
-    channels: Vec<Channel>,
+    /// Record only these topics (comma separated keys or names: joint_state,tactile,...;
+    /// default every topic of the registry).
+    #[arg(long, value_delimiter = ',', value_parser = parse_topic)]
+    channels: Vec<&'static TopicInfo>,
+    /// The robot model: attached, joint names and frame transforms from it (default
+    /// config/robot/crops9.urdf if it exists).
+    #[arg(long, conflicts_with = "no_urdf")]
+    urdf: Option<PathBuf>,
+    /// No robot model.
+    #[arg(long)]
+    no_urdf: bool,
+    /// The launch file of the run: attached, with every configuration it names.
+    #[arg(long)]
+    launch: Option<PathBuf>,
+    /// More files to attach (repeatable).
+    #[arg(long)]
+    attach: Vec<PathBuf>,
+    /// Frame transforms for every this many joint states.
+    #[arg(long, default_value_t = 10)]
+    tf_every: u64,
+}
+
+fn parse_topic(s: &str) -> Result<&'static TopicInfo, String> {
+    registry::find(s).ok_or_else(|| {
+        let keys: Vec<&str> = registry::TOPICS.iter().map(|t| t.key).collect();
+        format!("unknown topic {s:?}; known: {}", keys.join(", "))
+    })
 }
 
 fn main() -> anyhow::Result<()> {
@@ -42,7 +68,21 @@ fn main() -> anyhow::Result<()> {
     args.common.init_logging("record");
     let ns = args.common.namespace()?;
     let sigfd = signals::termination_signalfd().context("signalfd")?;
-    let mut builder = Recorder::builder(ns.clone()).output(&args.out);
+    let mut builder = Recorder::builder(ns.clone())
+        .output(&args.out)
+        .transforms_every(args.tf_every);
+    if let Some(u) = &args.urdf {
+        builder = builder.urdf(u);
+    }
+    if args.no_urdf {
+        builder = builder.no_urdf();
+    }
+    if let Some(l) = &args.launch {
+        builder = builder.launch(l);
+    }
+    for a in &args.attach {
+        builder = builder.attach(a);
+    }
     if !args.channels.is_empty() {
         builder = builder.topics(&args.channels);
     }

@@ -1,5 +1,6 @@
 //! The recorder: a receiving thread that copies samples out of iceoryx2 into a bounded queue,
-//! and a writer thread that serializes them to JSON and writes the MCAP file.
+//! and a writer thread that serializes them to JSON (and joint states to frame transforms) and
+//! writes the MCAP file.
 //!
 //! The receiving thread only ever opens existing services (it never creates one, so it cannot
 //! pre-empt a stage's QoS) and retries the missing ones every [`RecorderBuilder::retry`]; it
@@ -9,27 +10,19 @@
 //! `seq` ("gaps"). When the writer falls behind and the queue is full, the receiving thread drops
 //! the sample and counts it ("dropped") instead of waiting: disk I/O never stalls the receiving.
 
-use crate::channel::Channel;
-use crate::json::{Payload, schema};
+use crate::context::{ContextBuilder, ContextError, wall_clock_offset_ns};
+use crate::file::{self, Envelope, WallClock, WriteJob, Written};
+use crate::receive::{RxConfig, RxStats, receive_loop};
 use crate::summary::{ChannelStats, Summary};
-use mcap::records::MessageHeader;
-use std::collections::{BTreeMap, HashMap};
-use std::fmt::Debug;
-use std::fs::File;
-use std::io::BufWriter;
+use crate::tf::Transforms;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
+use std::sync::mpsc::sync_channel;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
-use touchplan_ipc::iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
-use touchplan_ipc::iceoryx2::prelude::{PortFactory as _, ServiceName, ZeroCopySend};
-use touchplan_ipc::iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
-use touchplan_ipc::iceoryx2::service::port_factory::publish_subscribe::PortFactory;
-use touchplan_ipc::*;
-
-type McapWriter = mcap::Writer<BufWriter<File>>;
+use touchplan_ipc::registry::{TOPICS, TopicInfo};
+use touchplan_ipc::{IoxSettings, Namespace, monotonic_ns};
 
 /// Errors of the recorder.
 #[derive(Debug, thiserror::Error)]
@@ -59,6 +52,9 @@ pub enum RecordError {
     /// A recorder thread panicked or could not be started.
     #[error("recorder thread: {0}")]
     Thread(String),
+    /// The recording's context (URDF, launch file, configurations) could not be gathered.
+    #[error(transparent)]
+    Context(#[from] ContextError),
 }
 
 /// Builds and starts a recorder.
@@ -69,6 +65,7 @@ pub enum RecordError {
 /// # fn main() -> Result<(), Box<dyn std::error::Error>> {
 /// let rec = Recorder::builder(Namespace::default())
 ///     .output("/tmp/run.mcap")
+///     .launch("config/launch/sim.toml")
 ///     .start()?;
 /// std::thread::sleep(std::time::Duration::from_secs(5));
 /// let summary = rec.stop()?;
@@ -79,12 +76,14 @@ pub enum RecordError {
 pub struct RecorderBuilder {
     namespace: Namespace,
     output: Option<PathBuf>,
-    channels: Vec<Channel>,
+    topics: Vec<&'static TopicInfo>,
     settings: Option<IoxSettings>,
     queue: usize,
     poll: Duration,
     retry: Duration,
     compress: bool,
+    context: ContextBuilder,
+    tf_every: u64,
 }
 
 /// Entry point: [`Recorder::builder`].
@@ -92,17 +91,19 @@ pub struct RecorderBuilder {
 pub struct Recorder;
 
 impl Recorder {
-    /// A recorder of every channel of `namespace`.
+    /// A recorder of every topic of the registry in `namespace`.
     pub fn builder(namespace: Namespace) -> RecorderBuilder {
         RecorderBuilder {
             namespace,
             output: None,
-            channels: Channel::ALL.to_vec(),
+            topics: TOPICS.iter().collect(),
             settings: None,
             queue: 16_384,
             poll: Duration::from_micros(500),
             retry: Duration::from_millis(100),
             compress: true,
+            context: ContextBuilder::default(),
+            tf_every: 10,
         }
     }
 }
@@ -114,18 +115,57 @@ impl RecorderBuilder {
         self
     }
 
-    /// Record only these channels (default: all of [`Channel::ALL`]).
-    pub fn topics(mut self, channels: &[Channel]) -> Self {
-        let mut v = channels.to_vec();
-        v.sort_unstable();
-        v.dedup();
-        self.channels = v;
+    /// Record only these topics (default: every topic of the registry).
+    pub fn topics(mut self, topics: &[&'static TopicInfo]) -> Self {
+        let mut v = topics.to_vec();
+        v.sort_by_key(|t| t.index());
+        v.dedup_by_key(|t| t.index());
+        self.topics = v;
         self
     }
 
     /// iceoryx2 root and prefix (default: [`IoxSettings::from_env`]).
     pub fn iox_settings(mut self, settings: IoxSettings) -> Self {
         self.settings = Some(settings);
+        self
+    }
+
+    /// The robot model (attached; joint names and frame transforms from it). Default:
+    /// `config/robot/crops9.urdf` if it exists.
+    pub fn urdf(mut self, path: impl Into<PathBuf>) -> Self {
+        self.context.urdf = Some(path.into());
+        self.context.no_urdf = false;
+        self
+    }
+
+    /// No robot model (no joint names, no frame transforms).
+    pub fn no_urdf(mut self) -> Self {
+        self.context.no_urdf = true;
+        self
+    }
+
+    /// The launch file of the run: attached with every configuration it names (`--config`).
+    pub fn launch(mut self, path: impl Into<PathBuf>) -> Self {
+        self.context.launch = Some(path.into());
+        self
+    }
+
+    /// The directory the launch file's relative paths start from (where `touchplan up` runs;
+    /// default: the working directory).
+    pub fn run_dir(mut self, dir: impl Into<PathBuf>) -> Self {
+        self.context.run_dir = Some(dir.into());
+        self
+    }
+
+    /// One more file to attach.
+    pub fn attach(mut self, path: impl Into<PathBuf>) -> Self {
+        self.context.extra.push(path.into());
+        self
+    }
+
+    /// Frame transforms for every `n`-th joint state (default 10: 100 Hz at 1 kHz).
+    pub fn transforms_every(mut self, n: u64) -> Self {
+        self.tf_every = n.max(1);
         self
     }
 
@@ -155,27 +195,46 @@ impl RecorderBuilder {
         self
     }
 
-    /// Creates the file, writes the schemas and channels, and starts both threads.
+    /// Reads the context, creates the file, writes attachments, metadata, schemas and channels,
+    /// and starts both threads.
     pub fn start(self) -> Result<RecorderHandle, RecordError> {
         let path = self.output.clone().ok_or(RecordError::NoOutput)?;
-        let mut writer = open_writer(&path, self.compress)?;
-        let ids = add_channels(&mut writer, &path, &self.namespace, &self.channels)?;
+        let mut ctx = self.context.build(self.namespace.as_str())?;
+        let clock = WallClock {
+            offset_ns: wall_clock_offset_ns(),
+        };
+        let start_wall = clock.of(monotonic_ns());
+        ctx.metadata
+            .insert("clock_offset_ns".into(), clock.offset_ns.to_string());
+        ctx.metadata
+            .insert("start_time_ns".into(), start_wall.to_string());
+        let mut writer = file::open_writer(&path, self.compress)?;
+        file::write_context(&mut writer, &path, &ctx, start_wall)?;
+        let ids = file::add_channels(&mut writer, &path, &self.namespace, &self.topics, &ctx)?;
+        let job = WriteJob {
+            writer,
+            ids,
+            clock,
+            transforms: ctx.robot.clone().map(Transforms::new),
+            tf_every: self.tf_every,
+        };
 
         let (tx, rx) = sync_channel::<Envelope>(self.queue);
         let stop = Arc::new(AtomicBool::new(false));
-        let live: Arc<[AtomicU64; 13]> = Arc::new(std::array::from_fn(|_| AtomicU64::new(0)));
+        let live: Arc<Vec<AtomicU64>> =
+            Arc::new(TOPICS.iter().map(|_| AtomicU64::new(0)).collect());
 
         let wpath = path.clone();
         let writer_thread = std::thread::Builder::new()
             .name("record-writer".into())
-            .spawn(move || write_loop(writer, &wpath, ids, rx))
+            .spawn(move || file::write_loop(job, &wpath, rx))
             .map_err(|e| RecordError::Thread(e.to_string()))?;
 
         let (ready_tx, ready_rx) = sync_channel::<Result<(), String>>(1);
         let settings = self.settings.clone().unwrap_or_else(IoxSettings::from_env);
         let rx_cfg = RxConfig {
             namespace: self.namespace.clone(),
-            channels: self.channels.clone(),
+            topics: self.topics.clone(),
             settings,
             poll: self.poll,
             retry: self.retry,
@@ -204,6 +263,7 @@ impl RecorderBuilder {
             stop,
             live,
             started: Instant::now(),
+            start_wall_ns: start_wall,
             receiver: Some(receiver),
             writer: Some(writer_thread),
         })
@@ -215,10 +275,11 @@ impl RecorderBuilder {
 pub struct RecorderHandle {
     path: PathBuf,
     stop: Arc<AtomicBool>,
-    live: Arc<[AtomicU64; 13]>,
+    live: Arc<Vec<AtomicU64>>,
     started: Instant,
+    start_wall_ns: u64,
     receiver: Option<JoinHandle<Vec<RxStats>>>,
-    writer: Option<JoinHandle<Result<[u64; 13], RecordError>>>,
+    writer: Option<JoinHandle<Result<Written, RecordError>>>,
 }
 
 impl RecorderHandle {
@@ -227,13 +288,15 @@ impl RecorderHandle {
         &self.path
     }
 
-    /// Samples of `channel` received so far (live).
-    pub fn received(&self, channel: Channel) -> u64 {
-        self.live[channel.index()].load(Ordering::Relaxed)
+    /// Samples of `topic` received so far (live).
+    pub fn received(&self, topic: &'static TopicInfo) -> u64 {
+        self.live
+            .get(topic.index())
+            .map_or(0, |c| c.load(Ordering::Relaxed))
     }
 
     /// Stops receiving, writes what is queued, finalizes the MCAP file (summary section) and
-    /// returns the per-channel counts.
+    /// returns the per-topic counts.
     pub fn stop(mut self) -> Result<Summary, RecordError> {
         self.finish()
     }
@@ -253,14 +316,14 @@ impl RecorderHandle {
             .map(|h| h.join())
             .transpose()
             .map_err(|_| RecordError::Thread("the writer thread panicked".into()))?
-            .transpose()?
-            .unwrap_or([0; 13]);
+            .transpose()?;
+        let per_topic = |i: usize| written.as_ref().map_or(0, |w| w.per_topic[i]);
         let channels = rx
             .into_iter()
             .map(|s| ChannelStats {
-                channel: s.channel,
+                topic: s.topic,
                 received: s.received,
-                written: written[s.channel.index()],
+                written: per_topic(s.topic.index()),
                 gaps: s.gaps,
                 dropped: s.dropped,
                 publishers: s.publishers.len(),
@@ -271,7 +334,9 @@ impl RecorderHandle {
         Ok(Summary {
             path: self.path.clone(),
             elapsed: self.started.elapsed(),
+            start_wall_ns: self.start_wall_ns,
             channels,
+            transforms: written.as_ref().map_or(0, |w| w.transforms),
         })
     }
 }
@@ -282,347 +347,4 @@ impl Drop for RecorderHandle {
             let _ = self.finish();
         }
     }
-}
-
-/// One copied sample on its way to the writer.
-struct Envelope {
-    recv_ns: u64,
-    payload: Payload,
-}
-
-fn mcap_err(path: &Path) -> impl Fn(mcap::McapError) -> RecordError + '_ {
-    move |e| RecordError::Mcap {
-        path: path.to_path_buf(),
-        reason: e.to_string(),
-    }
-}
-
-fn open_writer(path: &Path, compress: bool) -> Result<McapWriter, RecordError> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|source| RecordError::Output {
-            path: path.to_path_buf(),
-            source,
-        })?;
-    }
-    let file = File::create(path).map_err(|source| RecordError::Output {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    mcap::WriteOptions::new()
-        .compression(compress.then_some(mcap::Compression::Zstd))
-        .profile("")
-        .library(concat!("touchplan-record ", env!("CARGO_PKG_VERSION")))
-        .create(BufWriter::with_capacity(1 << 20, file))
-        .map_err(mcap_err(path))
-}
-
-/// Adds schema and channel of every recorded topic; returns the MCAP channel id per channel index.
-fn add_channels(
-    w: &mut McapWriter,
-    path: &Path,
-    ns: &Namespace,
-    channels: &[Channel],
-) -> Result<[Option<u16>; 13], RecordError> {
-    let mut ids = [None; 13];
-    for &c in channels {
-        let schema = serde_json::to_vec(&schema(c)).map_err(|e| RecordError::Mcap {
-            path: path.to_path_buf(),
-            reason: format!("schema of {c}: {e}"),
-        })?;
-        let sid = w
-            .add_schema(c.type_name(), "jsonschema", &schema)
-            .map_err(mcap_err(path))?;
-        let meta = BTreeMap::from([
-            ("namespace".to_string(), ns.to_string()),
-            ("service".to_string(), ns.join(c.topic())),
-            ("type_name".to_string(), c.type_name().to_string()),
-        ]);
-        ids[c.index()] = Some(
-            w.add_channel(sid, c.topic(), "json", &meta)
-                .map_err(mcap_err(path))?,
-        );
-    }
-    Ok(ids)
-}
-
-fn write_loop(
-    mut w: McapWriter,
-    path: &Path,
-    ids: [Option<u16>; 13],
-    rx: Receiver<Envelope>,
-) -> Result<[u64; 13], RecordError> {
-    let mut written = [0u64; 13];
-    let mut buf = Vec::with_capacity(4096);
-    for env in rx {
-        let c = env.payload.channel();
-        let Some(channel_id) = ids[c.index()] else {
-            continue;
-        };
-        buf.clear();
-        serde_json::to_writer(&mut buf, &env.payload.to_json()).map_err(|e| RecordError::Mcap {
-            path: path.to_path_buf(),
-            reason: format!("{c}: {e}"),
-        })?;
-        let h = env.payload.header();
-        let log_time = if h.t_produced_ns != 0 {
-            h.t_produced_ns
-        } else {
-            env.recv_ns
-        };
-        w.write_to_known_channel(
-            &MessageHeader {
-                channel_id,
-                sequence: h.seq as u32,
-                log_time,
-                publish_time: env.recv_ns,
-            },
-            &buf,
-        )
-        .map_err(mcap_err(path))?;
-        written[c.index()] += 1;
-    }
-    w.finish().map_err(mcap_err(path))?;
-    drop(w);
-    Ok(written)
-}
-
-struct RxConfig {
-    namespace: Namespace,
-    channels: Vec<Channel>,
-    settings: IoxSettings,
-    poll: Duration,
-    retry: Duration,
-}
-
-/// What the receiving thread counted for one channel.
-#[derive(Debug)]
-struct RxStats {
-    channel: Channel,
-    received: u64,
-    gaps: u64,
-    dropped: u64,
-    /// Newest `seq` per publisher (iceoryx2 unique publisher id).
-    publishers: HashMap<u128, u64>,
-    opened: bool,
-    last_error: Option<String>,
-}
-
-impl RxStats {
-    fn new(channel: Channel) -> Self {
-        Self {
-            channel,
-            received: 0,
-            gaps: 0,
-            dropped: 0,
-            publishers: HashMap::new(),
-            opened: false,
-            last_error: None,
-        }
-    }
-}
-
-/// Whether the writer is gone (the receiving loop then ends).
-struct Disconnected;
-
-trait Tap {
-    fn is_open(&self) -> bool;
-    fn try_open(&mut self, node: &IoxNode, ns: &Namespace, stats: &mut RxStats);
-    fn drain(
-        &mut self,
-        tx: &SyncSender<Envelope>,
-        stats: &mut RxStats,
-        live: &AtomicU64,
-    ) -> Result<(), Disconnected>;
-}
-
-struct TopicTap<T: Debug + ZeroCopySend + 'static> {
-    channel: Channel,
-    wrap: fn(T) -> Payload,
-    factory: Option<PortFactory<Service, T, ()>>,
-    sub: Option<IoxSubscriber<Service, T, ()>>,
-}
-
-impl<T: Debug + ZeroCopySend + Copy + HasHeader + 'static> TopicTap<T> {
-    fn boxed(channel: Channel, wrap: fn(T) -> Payload) -> Box<dyn Tap> {
-        Box::new(Self {
-            channel,
-            wrap,
-            factory: None,
-            sub: None,
-        })
-    }
-}
-
-impl<T: Debug + ZeroCopySend + Copy + HasHeader + 'static> Tap for TopicTap<T> {
-    fn is_open(&self) -> bool {
-        self.sub.is_some()
-    }
-
-    fn try_open(&mut self, node: &IoxNode, ns: &Namespace, stats: &mut RxStats) {
-        let full = ns.join(self.channel.topic());
-        let name = match ServiceName::new(&full) {
-            Ok(n) => n,
-            Err(e) => {
-                stats.last_error = Some(format!("invalid service name {full}: {e:?}"));
-                return;
-            }
-        };
-        // Open only: never create a service a stage will create with its QoS.
-        let factory = match node.service_builder(&name).publish_subscribe::<T>().open() {
-            Ok(f) => f,
-            Err(PublishSubscribeOpenError::DoesNotExist) => return,
-            Err(e) => {
-                let msg = format!("cannot open {full}: {e:?}");
-                if stats.last_error.as_deref() != Some(msg.as_str()) {
-                    tracing::warn!("{msg} (retrying)");
-                    stats.last_error = Some(msg);
-                }
-                return;
-            }
-        };
-        let sc = factory.static_config();
-        let q = self.channel.qos();
-        let found = PubSubQos {
-            max_publishers: sc.max_publishers(),
-            max_subscribers: sc.max_subscribers(),
-            history: sc.history_size(),
-            subscriber_max_buffer: sc.subscriber_max_buffer_size(),
-            max_nodes: sc.max_nodes(),
-        };
-        if found != q || !sc.has_safe_overflow() {
-            let msg = format!(
-                "{full} exists with {found:?} safe_overflow={}, the contract says {q:?}: not recorded",
-                sc.has_safe_overflow()
-            );
-            if stats.last_error.as_deref() != Some(msg.as_str()) {
-                tracing::warn!("{msg}");
-                stats.last_error = Some(msg);
-            }
-            return;
-        }
-        match factory
-            .subscriber_builder()
-            .buffer_size(sc.subscriber_max_buffer_size())
-            .create()
-        {
-            Ok(s) => {
-                tracing::debug!(service = %full, "recording");
-                self.sub = Some(s);
-                self.factory = Some(factory);
-                stats.opened = true;
-            }
-            Err(e) => {
-                let msg = format!("cannot subscribe to {full}: {e:?}");
-                if stats.last_error.as_deref() != Some(msg.as_str()) {
-                    tracing::warn!("{msg} (retrying)");
-                    stats.last_error = Some(msg);
-                }
-            }
-        }
-    }
-
-    fn drain(
-        &mut self,
-        tx: &SyncSender<Envelope>,
-        stats: &mut RxStats,
-        live: &AtomicU64,
-    ) -> Result<(), Disconnected> {
-        let Some(sub) = &self.sub else {
-            return Ok(());
-        };
-        loop {
-            let (publisher, value) = match sub.receive() {
-                Ok(Some(s)) => (s.header().publisher_id().value(), *s.payload()),
-                Ok(None) => return Ok(()),
-                Err(e) => {
-                    stats.last_error = Some(format!("receive: {e:?}"));
-                    return Ok(());
-                }
-            };
-            let recv_ns = monotonic_ns();
-            stats.received += 1;
-            live.fetch_add(1, Ordering::Relaxed);
-            let seq = value.header().seq;
-            if let Some(last) = stats.publishers.insert(publisher, seq)
-                && seq > last + 1
-            {
-                stats.gaps += seq - last - 1;
-            }
-            match tx.try_send(Envelope {
-                recv_ns,
-                payload: (self.wrap)(value),
-            }) {
-                Ok(()) => {}
-                Err(TrySendError::Full(_)) => stats.dropped += 1,
-                Err(TrySendError::Disconnected(_)) => return Err(Disconnected),
-            }
-        }
-    }
-}
-
-fn tap_for(c: Channel) -> Box<dyn Tap> {
-    match c {
-        Channel::JointState => TopicTap::<JointState>::boxed(c, Payload::JointState),
-        Channel::Tactile => TopicTap::<TactileSample>::boxed(c, Payload::Tactile),
-        Channel::ContactForce => TopicTap::<ContactForce>::boxed(c, Payload::ContactForce),
-        Channel::JointCommand => TopicTap::<JointCommand>::boxed(c, Payload::JointCommand),
-        Channel::PlannerStatus => TopicTap::<PlannerStatus>::boxed(c, Payload::PlannerStatus),
-        Channel::TaskGoal => TopicTap::<TaskGoal>::boxed(c, Payload::TaskGoal),
-        Channel::Heartbeat => TopicTap::<Heartbeat>::boxed(c, Payload::Heartbeat),
-        Channel::PowerCommand => TopicTap::<PowerCommand>::boxed(c, Payload::PowerCommand),
-        Channel::RelayState => TopicTap::<RelayState>::boxed(c, Payload::RelayState),
-        Channel::ProcessDataOut => TopicTap::<ProcessDataOut>::boxed(c, Payload::ProcessDataOut),
-        Channel::ProcessDataIn => TopicTap::<ProcessDataIn>::boxed(c, Payload::ProcessDataIn),
-        Channel::CanBus => TopicTap::<CanFrame>::boxed(c, Payload::CanBus),
-        Channel::SimControl => TopicTap::<SimControl>::boxed(c, Payload::SimControl),
-    }
-}
-
-fn receive_loop(
-    cfg: RxConfig,
-    tx: SyncSender<Envelope>,
-    stop: Arc<AtomicBool>,
-    live: Arc<[AtomicU64; 13]>,
-    ready: SyncSender<Result<(), String>>,
-) -> Vec<RxStats> {
-    let node = match create_node("recorder", &cfg.settings) {
-        Ok(n) => {
-            let _ = ready.send(Ok(()));
-            n
-        }
-        Err(e) => {
-            let _ = ready.send(Err(e.to_string()));
-            return Vec::new();
-        }
-    };
-    drop(ready);
-    let mut taps: Vec<(Box<dyn Tap>, RxStats)> = cfg
-        .channels
-        .iter()
-        .map(|&c| (tap_for(c), RxStats::new(c)))
-        .collect();
-    let mut next_retry = Instant::now();
-    'outer: loop {
-        let stopping = stop.load(Ordering::Acquire);
-        let now = Instant::now();
-        if now >= next_retry {
-            for (tap, stats) in taps.iter_mut().filter(|(t, _)| !t.is_open()) {
-                tap.try_open(&node, &cfg.namespace, stats);
-            }
-            next_retry = now + cfg.retry;
-        }
-        for (tap, stats) in taps.iter_mut() {
-            let counter = &live[stats.channel.index()];
-            if tap.drain(&tx, stats, counter).is_err() {
-                tracing::error!("the recorder's writer ended: stopping");
-                break 'outer;
-            }
-        }
-        if stopping {
-            break;
-        }
-        std::thread::sleep(cfg.poll);
-    }
-    drop(tx);
-    taps.into_iter().map(|(_, s)| s).collect()
 }

@@ -1,14 +1,14 @@
 //! What a recording holds: per channel the samples received and written, and the losses.
 
-use crate::channel::Channel;
 use std::path::PathBuf;
 use std::time::Duration;
+use touchplan_ipc::registry::TopicInfo;
 
-/// Counts of one channel.
+/// Counts of one channel (a registry topic).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ChannelStats {
-    /// The channel.
-    pub channel: Channel,
+    /// The topic.
+    pub topic: &'static TopicInfo,
     /// Samples taken out of iceoryx2.
     pub received: u64,
     /// Messages written to the file.
@@ -33,14 +33,18 @@ pub struct Summary {
     pub path: PathBuf,
     /// From start to stop.
     pub elapsed: Duration,
-    /// Per channel, in [`Channel::ALL`] order.
+    /// Wall-clock time of the start (ns since 1970).
+    pub start_wall_ns: u64,
+    /// Per topic, in registry order.
     pub channels: Vec<ChannelStats>,
+    /// Frame-transform messages written (`/tf`).
+    pub transforms: u64,
 }
 
 impl Summary {
-    /// The counts of one channel (None if it was not recorded).
-    pub fn channel(&self, c: Channel) -> Option<&ChannelStats> {
-        self.channels.iter().find(|s| s.channel == c)
+    /// The counts of one topic (None if it was not recorded).
+    pub fn channel(&self, topic: &TopicInfo) -> Option<&ChannelStats> {
+        self.channels.iter().find(|s| std::ptr::eq(s.topic, topic))
     }
 
     /// Messages written, all channels.
@@ -77,7 +81,7 @@ impl std::fmt::Display for Summary {
             writeln!(
                 f,
                 "{:<18} {:>9} {:>9.1} {:>7} {:>8} {:>5}{note}",
-                s.channel.key(),
+                s.topic.key,
                 s.written,
                 s.written as f64 / secs,
                 s.gaps,
@@ -90,9 +94,10 @@ impl std::fmt::Display for Summary {
         }
         write!(
             f,
-            "total: {} messages, {} lost",
+            "total: {} messages, {} lost; {} frame transforms",
             self.total_written(),
-            self.total_lost()
+            self.total_lost(),
+            self.transforms
         )
     }
 }

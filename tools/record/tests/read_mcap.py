@@ -3,9 +3,11 @@
 
 Usage: read_mcap.py FILE.mcap
 
-Reads the summary section and every message (CRCs checked by the reader), parses every message
-as JSON, and prints one JSON object: per topic the message count, schema name and encodings,
-plus the summary's statistics. Exit 1 if anything cannot be read.
+Reads the summary section, every message (CRCs checked by the reader), every attachment and
+metadata record, parses every message as JSON, and prints one JSON object: per topic the message
+count, schema name and encodings, the first and last log time and the first message; the
+summary's statistics; the attachments (name, media type, size); the metadata records. Exit 1 if
+anything cannot be read.
 """
 import json
 import sys
@@ -14,9 +16,9 @@ from mcap.reader import make_reader
 
 
 def main(path):
-    out = {"topics": {}, "summary_message_count": None}
+    out = {"topics": {}, "summary_message_count": None, "attachments": [], "metadata": {}}
     with open(path, "rb") as f:
-        reader = make_reader(f)
+        reader = make_reader(f, validate_crcs=True)
         summary = reader.get_summary()
         if summary is None:
             print("no summary section", file=sys.stderr)
@@ -30,15 +32,30 @@ def main(path):
                 "schema": schema.name if schema else None,
                 "schema_encoding": schema.encoding if schema else None,
                 "message_encoding": ch.message_encoding,
+                "channel_metadata": dict(ch.metadata),
+                "first_log_time": None,
+                "last_log_time": None,
+                "first": None,
             }
             if schema is not None:
                 json.loads(schema.data)  # the schema itself must be JSON
         for _schema, channel, message in reader.iter_messages():
             obj = json.loads(message.data)
-            if not isinstance(obj, dict) or "header" not in obj:
-                print(f"{channel.topic}: not a sample object", file=sys.stderr)
+            t = out["topics"][channel.topic]
+            if not isinstance(obj, dict):
+                print(f"{channel.topic}: not an object", file=sys.stderr)
                 return 1
-            out["topics"][channel.topic]["count"] += 1
+            if t["first"] is None:
+                t["first"] = obj
+                t["first_log_time"] = message.log_time
+            t["last_log_time"] = message.log_time
+            t["count"] += 1
+        for a in reader.iter_attachments():
+            out["attachments"].append(
+                {"name": a.name, "media_type": a.media_type, "size": len(a.data)}
+            )
+        for m in reader.iter_metadata():
+            out["metadata"][m.name] = dict(m.metadata)
     print(json.dumps(out))
     return 0
 

@@ -2,7 +2,7 @@
 
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
-use touchplan_record::Channel;
+use touchplan_ipc::topics;
 
 /// Errors loading a recording.
 #[derive(Debug, thiserror::Error)]
@@ -139,7 +139,8 @@ struct Hdr {
 #[derive(Deserialize)]
 struct TactileMsg {
     header: Hdr,
-    flags: u32,
+    /// Flag names (`touchplan_ipc::json`).
+    flags: Vec<String>,
     force: [Option<f64>; 3],
 }
 
@@ -176,7 +177,22 @@ struct GoalMsg {
 }
 
 /// The tactile module's STALE flag (no reading: the wrench fields are zero).
-const TACTILE_STALE: u32 = 4;
+const TACTILE_STALE: &str = "stale";
+
+/// CLOCK_REALTIME - CLOCK_MONOTONIC of the recording (its `touchplan` metadata record; 0 for a
+/// file without one): converts a message's wall-clock log time back to the samples' clock.
+fn clock_offset_ns(bytes: &[u8]) -> i128 {
+    let Ok(Some(summary)) = mcap::read::Summary::read(bytes) else {
+        return 0;
+    };
+    summary
+        .metadata_indexes
+        .iter()
+        .filter(|i| i.name == "touchplan")
+        .find_map(|i| mcap::read::metadata(bytes, i).ok())
+        .and_then(|m| m.metadata.get("clock_offset_ns")?.parse().ok())
+        .unwrap_or(0)
+}
 
 fn num(v: Option<f64>) -> f64 {
     v.unwrap_or(f64::NAN)
@@ -209,14 +225,13 @@ pub fn load_run(path: impl AsRef<Path>, label: &str) -> Result<Run, LoadError> {
     let mut ee: Vec<(u64, [f64; 3], [f64; 3])> = Vec::new();
     let mut goals: Vec<(u64, GoalMsg)> = Vec::new();
     let mut first_js: Option<u64> = None;
+    let offset = clock_offset_ns(&bytes);
     for (index, msg) in mcap::MessageStream::new(&bytes)
         .map_err(mcap_err)?
         .enumerate()
     {
         let msg = msg.map_err(mcap_err)?;
-        let Some(channel) = Channel::from_topic(&msg.channel.topic) else {
-            continue;
-        };
+        let topic = msg.channel.topic.as_str();
         let bad = |e: serde_json::Error| LoadError::Message {
             path: path.to_path_buf(),
             index,
@@ -227,41 +242,34 @@ pub fn load_run(path: impl AsRef<Path>, label: &str) -> Result<Run, LoadError> {
             if h.t_produced_ns != 0 {
                 h.t_produced_ns
             } else {
-                msg.log_time
+                u64::try_from(i128::from(msg.log_time) - offset).unwrap_or(0)
             }
         };
-        match channel {
-            Channel::Tactile => {
-                let m: TactileMsg = serde_json::from_slice(&msg.data).map_err(bad)?;
-                if m.flags & TACTILE_STALE == 0 {
-                    force.push((time(&m.header), norm(m.force)));
-                }
+        if topic == topics::TACTILE.suffix {
+            let m: TactileMsg = serde_json::from_slice(&msg.data).map_err(bad)?;
+            if !m.flags.iter().any(|f| f == TACTILE_STALE) {
+                force.push((time(&m.header), norm(m.force)));
             }
-            Channel::ContactForce => {
-                let m: ContactForceMsg = serde_json::from_slice(&msg.data).map_err(bad)?;
-                if let Some(c) = m.contacts.first() {
-                    contact.push((time(&m.header), norm(c.force_sen)));
-                }
+        } else if topic == topics::CONTACT_FORCE.suffix {
+            let m: ContactForceMsg = serde_json::from_slice(&msg.data).map_err(bad)?;
+            if let Some(c) = m.contacts.first() {
+                contact.push((time(&m.header), norm(c.force_sen)));
             }
-            Channel::JointState => {
-                let m: JointStateMsg = serde_json::from_slice(&msg.data).map_err(bad)?;
-                let t = time(&m.header);
-                first_js = Some(first_js.map_or(t, |f| f.min(t)));
-                let v: Vec<f64> = m.velocity.iter().map(|x| num(*x)).collect();
-                qsq.push((t, v.iter().map(|x| x * x).sum::<f64>()));
-                speed.push((t, v.iter().map(|x| x.abs()).fold(0.0, f64::max)));
-            }
-            Channel::PlannerStatus => {
-                let m: StatusMsg = serde_json::from_slice(&msg.data).map_err(bad)?;
-                let t = time(&m.header);
-                cmd_qsq.push((t, num(m.q_dot_sq)));
-                ee.push((t, vec3(m.w), vec3(m.w_d)));
-            }
-            Channel::TaskGoal => {
-                let m: GoalMsg = serde_json::from_slice(&msg.data).map_err(bad)?;
-                goals.push((time(&m.header), m));
-            }
-            _ => {}
+        } else if topic == topics::JOINT_STATE.suffix {
+            let m: JointStateMsg = serde_json::from_slice(&msg.data).map_err(bad)?;
+            let t = time(&m.header);
+            first_js = Some(first_js.map_or(t, |f| f.min(t)));
+            let v: Vec<f64> = m.velocity.iter().map(|x| num(*x)).collect();
+            qsq.push((t, v.iter().map(|x| x * x).sum::<f64>()));
+            speed.push((t, v.iter().map(|x| x.abs()).fold(0.0, f64::max)));
+        } else if topic == topics::PLANNER_STATUS.suffix {
+            let m: StatusMsg = serde_json::from_slice(&msg.data).map_err(bad)?;
+            let t = time(&m.header);
+            cmd_qsq.push((t, num(m.q_dot_sq)));
+            ee.push((t, vec3(m.w), vec3(m.w_d)));
+        } else if topic == topics::TASK_GOAL.suffix {
+            let m: GoalMsg = serde_json::from_slice(&msg.data).map_err(bad)?;
+            goals.push((time(&m.header), m));
         }
     }
     goals.sort_by_key(|g| g.0);

@@ -3,9 +3,9 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use touchplan_ipc::registry::{self, RawSample, TopicInfo};
+use touchplan_ipc::topics;
 use touchplan_ipc::{JointState, PlannerStatus, TactileSample, TaskGoal};
-use touchplan_record::Channel;
-use touchplan_record::json::{Payload, schema};
 use touchplan_report::{Metrics, load_run, write_report};
 
 const T0: u64 = 1_000_000_000_000;
@@ -17,33 +17,34 @@ fn tmp(tag: &str) -> PathBuf {
     d
 }
 
+fn sample<T: touchplan_ipc::Contract>(t: &'static TopicInfo, v: &T) -> RawSample {
+    RawSample::new(t, v).expect("the topic's type")
+}
+
 /// A 5 s run: goal at T0; force 0 until 1 s, rising to `peak` at 2 s, then down to `end` at
 /// 3 s; joint 2 moving at 0.5 rad/s from 1 to 2 s; the end effector 2 mm off the line at 2 s.
 fn synthetic(path: &Path, peak: f64, end: f64) {
     let file = std::fs::File::create(path).expect("create");
     let mut w = mcap::Writer::new(std::io::BufWriter::new(file)).expect("writer");
     let mut ids = BTreeMap::new();
-    for c in [
-        Channel::Tactile,
-        Channel::JointState,
-        Channel::PlannerStatus,
-        Channel::TaskGoal,
-    ] {
-        let s = serde_json::to_vec(&schema(c)).expect("schema");
-        let sid = w
-            .add_schema(c.type_name(), "jsonschema", &s)
-            .expect("schema");
+    let tactile = registry::info(&topics::TACTILE).expect("tactile");
+    let joint_state = registry::info(&topics::JOINT_STATE).expect("joint state");
+    let status = registry::info(&topics::PLANNER_STATUS).expect("status");
+    let goal = registry::info(&topics::TASK_GOAL).expect("goal");
+    for c in [tactile, joint_state, status, goal] {
+        let s = serde_json::to_vec(&c.schema()).expect("schema");
+        let sid = w.add_schema(c.type_name, "jsonschema", &s).expect("schema");
         let cid = w
-            .add_channel(sid, c.topic(), "json", &BTreeMap::new())
+            .add_channel(sid, c.suffix, "json", &BTreeMap::new())
             .expect("channel");
-        ids.insert(c, cid);
+        ids.insert(c.key, cid);
     }
-    let mut put = |p: Payload, seq: u32| {
+    let mut put = |p: RawSample, seq: u32| {
         let t = p.header().t_produced_ns;
         let data = serde_json::to_vec(&p.to_json()).expect("json");
         w.write_to_known_channel(
             &mcap::records::MessageHeader {
-                channel_id: ids[&p.channel()],
+                channel_id: ids[p.topic().key],
                 sequence: seq,
                 log_time: t,
                 publish_time: t,
@@ -59,7 +60,7 @@ fn synthetic(path: &Path, peak: f64, end: f64) {
     g.waypoints[0] = [1.0, 0.0, 1.0];
     g.durations[0] = 4.0;
     g.header.t_produced_ns = T0;
-    put(Payload::TaskGoal(g), 0);
+    put(sample(goal, &g), 0);
     for i in 0..=5000u32 {
         let t = f64::from(i) * 1e-3;
         let ns = T0 + u64::from(i) * 1_000_000;
@@ -76,7 +77,7 @@ fn synthetic(path: &Path, peak: f64, end: f64) {
             let mut s = TactileSample::default();
             s.header.t_produced_ns = ns;
             s.force = [0.6 * f, 0.8 * f, 0.0]; // |F| = f
-            put(Payload::Tactile(s), i / 4);
+            put(sample(tactile, &s), i / 4);
         }
         let mut js = JointState {
             count: 9,
@@ -87,14 +88,14 @@ fn synthetic(path: &Path, peak: f64, end: f64) {
             js.velocity[1] = 0.5;
             js.velocity[2] = -0.2;
         }
-        put(Payload::JointState(js), i);
+        put(sample(joint_state, &js), i);
         let mut st = PlannerStatus::default();
         st.header.t_produced_ns = ns;
         let s = t / 4.0;
         let bulge = 0.002 * (-(t - 2.0).powi(2) * 20.0).exp();
         st.w = [s.min(1.0), bulge, 1.0];
         st.w_d = [s.min(1.0), 0.0, 1.0];
-        put(Payload::PlannerStatus(st), i);
+        put(sample(status, &st), i);
     }
     w.finish().expect("finish");
 }

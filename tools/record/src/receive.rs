@@ -1,0 +1,170 @@
+//! The receiving thread: one type-erased subscriber per recorded registry topic, opened only
+//! when the service exists (it never creates one, so it cannot pre-empt a stage's QoS) and
+//! retried until it does; every sample copied into the queue without waiting (a full queue
+//! drops and counts); losses counted per publisher from the headers' `seq`.
+
+use crate::file::Envelope;
+use std::collections::HashMap;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{SyncSender, TrySendError};
+use std::time::{Duration, Instant};
+use touchplan_ipc::registry::{DynSubscriber, Open, TopicInfo};
+use touchplan_ipc::{IoxNode, IoxSettings, Namespace, create_node, monotonic_ns};
+
+/// What the receiving thread counted for one topic.
+#[derive(Debug)]
+pub(crate) struct RxStats {
+    pub topic: &'static TopicInfo,
+    pub received: u64,
+    pub gaps: u64,
+    pub dropped: u64,
+    /// Newest `seq` per publisher (iceoryx2 unique publisher id).
+    pub publishers: HashMap<u128, u64>,
+    pub opened: bool,
+    pub last_error: Option<String>,
+}
+
+impl RxStats {
+    fn new(topic: &'static TopicInfo) -> Self {
+        Self {
+            topic,
+            received: 0,
+            gaps: 0,
+            dropped: 0,
+            publishers: HashMap::new(),
+            opened: false,
+            last_error: None,
+        }
+    }
+
+    fn note(&mut self, msg: String, retrying: bool) {
+        if self.last_error.as_deref() != Some(msg.as_str()) {
+            if retrying {
+                tracing::warn!("{msg} (retrying)");
+            } else {
+                tracing::warn!("{msg}");
+            }
+            self.last_error = Some(msg);
+        }
+    }
+}
+
+/// Whether the writer is gone (the receiving loop then ends).
+struct Disconnected;
+
+struct Tap {
+    sub: Option<DynSubscriber>,
+    stats: RxStats,
+}
+
+impl Tap {
+    fn try_open(&mut self, node: &IoxNode, ns: &Namespace) {
+        let t = self.stats.topic;
+        // The largest buffer the contract allows: a recorder must not lose samples.
+        match t.subscribe(node, ns, t.qos.subscriber_max_buffer, Open::Existing) {
+            Ok(Some(s)) => {
+                tracing::debug!(service = %t.name(ns), "recording");
+                self.sub = Some(s);
+                self.stats.opened = true;
+            }
+            Ok(None) => {}
+            Err(e @ touchplan_ipc::ServiceError::QosMismatch { .. }) => {
+                self.stats.note(format!("{e}: not recorded"), false);
+            }
+            Err(e) => self.stats.note(e.to_string(), true),
+        }
+    }
+
+    fn drain(&mut self, tx: &SyncSender<Envelope>, live: &AtomicU64) -> Result<(), Disconnected> {
+        let Some(sub) = &self.sub else {
+            return Ok(());
+        };
+        let stats = &mut self.stats;
+        loop {
+            let sample = match sub.receive() {
+                Ok(Some(s)) => s,
+                Ok(None) => return Ok(()),
+                Err(e) => {
+                    stats.last_error = Some(e.to_string());
+                    return Ok(());
+                }
+            };
+            let recv_ns = monotonic_ns();
+            stats.received += 1;
+            live.fetch_add(1, Ordering::Relaxed);
+            let seq = sample.header().seq;
+            if let Some(last) = stats.publishers.insert(sample.publisher_id(), seq)
+                && seq > last + 1
+            {
+                stats.gaps += seq - last - 1;
+            }
+            match tx.try_send(Envelope { recv_ns, sample }) {
+                Ok(()) => {}
+                Err(TrySendError::Full(_)) => stats.dropped += 1,
+                Err(TrySendError::Disconnected(_)) => return Err(Disconnected),
+            }
+        }
+    }
+}
+
+pub(crate) struct RxConfig {
+    pub namespace: Namespace,
+    pub topics: Vec<&'static TopicInfo>,
+    pub settings: IoxSettings,
+    pub poll: Duration,
+    pub retry: Duration,
+}
+
+/// The receiving thread's loop; returns the per-topic counts.
+pub(crate) fn receive_loop(
+    cfg: RxConfig,
+    tx: SyncSender<Envelope>,
+    stop: Arc<AtomicBool>,
+    live: Arc<Vec<AtomicU64>>,
+    ready: SyncSender<Result<(), String>>,
+) -> Vec<RxStats> {
+    let node = match create_node("recorder", &cfg.settings) {
+        Ok(n) => {
+            let _ = ready.send(Ok(()));
+            n
+        }
+        Err(e) => {
+            let _ = ready.send(Err(e.to_string()));
+            return Vec::new();
+        }
+    };
+    drop(ready);
+    let mut taps: Vec<Tap> = cfg
+        .topics
+        .iter()
+        .map(|&t| Tap {
+            sub: None,
+            stats: RxStats::new(t),
+        })
+        .collect();
+    let mut next_retry = Instant::now();
+    'outer: loop {
+        let stopping = stop.load(Ordering::Acquire);
+        let now = Instant::now();
+        if now >= next_retry {
+            for tap in taps.iter_mut().filter(|t| t.sub.is_none()) {
+                tap.try_open(&node, &cfg.namespace);
+            }
+            next_retry = now + cfg.retry;
+        }
+        for tap in taps.iter_mut() {
+            let counter = &live[tap.stats.topic.index()];
+            if tap.drain(&tx, counter).is_err() {
+                tracing::error!("the recorder's writer ended: stopping");
+                break 'outer;
+            }
+        }
+        if stopping {
+            break;
+        }
+        std::thread::sleep(cfg.poll);
+    }
+    drop(tx);
+    taps.into_iter().map(|t| t.stats).collect()
+}
