@@ -295,6 +295,16 @@ impl TopicInfo {
         self.ops.subscribe(self, node, ns, buffer, open)
     }
 
+    /// Whether the service exists, and if so its publishers and subscribers right now (opens
+    /// no port).
+    pub fn status(
+        &self,
+        node: &IoxNode,
+        ns: &Namespace,
+    ) -> Result<Option<ServiceStatus>, ServiceError> {
+        self.ops.status(self, node, ns)
+    }
+
     /// A type-erased publisher (stamps `seq` and `t_produced_ns` like [`Publisher::send`]).
     pub fn publisher(
         &'static self,
@@ -350,6 +360,15 @@ pub fn types() -> Vec<TypeLayout> {
         visit((s.response)(), &mut out);
     }
     out
+}
+
+/// The ports on an existing service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ServiceStatus {
+    /// Publishers connected.
+    pub publishers: usize,
+    /// Subscribers connected.
+    pub subscribers: usize,
 }
 
 /// Sample bytes, aligned for every contract type.
@@ -535,6 +554,12 @@ trait Ops {
         node: &IoxNode,
         ns: &Namespace,
     ) -> Result<DynPublisher, ServiceError>;
+    fn status(
+        &self,
+        info: &TopicInfo,
+        node: &IoxNode,
+        ns: &Namespace,
+    ) -> Result<Option<ServiceStatus>, ServiceError>;
 }
 
 trait ErasedSubscriber {
@@ -608,14 +633,7 @@ impl<T: Sample> Ops for Typed<T> {
                 None => return Ok(None),
             },
         };
-        let sub = factory
-            .subscriber_builder()
-            .buffer_size(buffer.clamp(1, t.qos.subscriber_max_buffer))
-            .create()
-            .map_err(ServiceError::iceoryx(
-                "cannot create a subscriber on",
-                t.name(ns),
-            ))?;
+        let sub = t.subscriber_on(&factory, ns, buffer)?;
         Ok(Some(DynSubscriber {
             topic: info,
             inner: Box::new(TypedSubscriber { sub, factory }),
@@ -634,6 +652,29 @@ impl<T: Sample> Ops for Typed<T> {
             topic: info,
             inner: Box::new(TypedPublisher { publisher, factory }),
         })
+    }
+    fn status(
+        &self,
+        info: &TopicInfo,
+        node: &IoxNode,
+        ns: &Namespace,
+    ) -> Result<Option<ServiceStatus>, ServiceError> {
+        Self::status_of(info, node, ns)
+    }
+}
+
+impl<T: Sample> Typed<T> {
+    fn status_of(
+        info: &TopicInfo,
+        node: &IoxNode,
+        ns: &Namespace,
+    ) -> Result<Option<ServiceStatus>, ServiceError> {
+        use iceoryx2::prelude::PortFactory as _;
+        let t: Topic<T> = typed(info);
+        Ok(t.open_existing(node, ns)?.map(|f| ServiceStatus {
+            publishers: f.dynamic_config().number_of_publishers(),
+            subscribers: f.dynamic_config().number_of_subscribers(),
+        }))
     }
 }
 

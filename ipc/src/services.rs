@@ -296,6 +296,24 @@ impl<T: Contract + ZeroCopySend + Debug> Topic<T> {
         Ok(Publisher { inner, seq: 0 })
     }
 
+    /// A plain iceoryx2 subscriber on an opened service, with the given buffer (clamped to the
+    /// QoS).
+    pub(crate) fn subscriber_on(
+        &self,
+        factory: &iceoryx2::service::port_factory::publish_subscribe::PortFactory<Service, T, ()>,
+        ns: &Namespace,
+        buffer: usize,
+    ) -> Result<IoxSubscriber<Service, T, ()>, ServiceError> {
+        factory
+            .subscriber_builder()
+            .buffer_size(buffer.clamp(1, self.qos.subscriber_max_buffer))
+            .create()
+            .map_err(ServiceError::iceoryx(
+                "cannot create a subscriber on",
+                self.name(ns),
+            ))
+    }
+
     /// Opens the service and creates a subscriber with the given buffer (clamped to the QoS).
     pub fn subscriber(
         &self,
@@ -304,14 +322,7 @@ impl<T: Contract + ZeroCopySend + Debug> Topic<T> {
         buffer: usize,
     ) -> Result<Subscriber<T>, ServiceError> {
         let factory = self.open(node, ns)?;
-        let inner = factory
-            .subscriber_builder()
-            .buffer_size(buffer.clamp(1, self.qos.subscriber_max_buffer))
-            .create()
-            .map_err(ServiceError::iceoryx(
-                "cannot create a subscriber on",
-                self.name(ns),
-            ))?;
+        let inner = self.subscriber_on(&factory, ns, buffer)?;
         Ok(Subscriber {
             inner,
             producer: self.producer,

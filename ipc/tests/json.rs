@@ -7,6 +7,18 @@ use touchplan_ipc::json::JsonForm;
 use touchplan_ipc::registry::{self, RawSample};
 use touchplan_ipc::*;
 
+mod erased {
+    /// A contract value as JSON, behind a trait object (one assertion for several types).
+    pub trait Json {
+        fn json(&self) -> serde_json::Value;
+    }
+    impl<T: serde::Serialize> Json for T {
+        fn json(&self) -> serde_json::Value {
+            serde_json::to_value(self).expect("json")
+        }
+    }
+}
+
 fn keys(v: &Value) -> Vec<String> {
     let mut k: Vec<String> = v.as_object().expect("object").keys().cloned().collect();
     k.sort();
@@ -76,27 +88,23 @@ fn flags_and_codes_are_names() {
     assert_eq!(v["goal_state"], json!("done"));
     assert_eq!(v["refusal"], json!("out_of_reach"));
     assert_eq!(v["flags"], json!(["contact_stale"]));
+    let name = |v: Value, field: &str| v[field].clone();
     let sc = SimControl {
         op: SimControl::EXCHANGE_STALL,
         ..Default::default()
     };
-    assert_eq!(
-        serde_json::to_value(sc).expect("json")["op"],
-        json!("exchange_stall")
-    );
     let d = DriveOutputs {
         mode: 9,
         ..Default::default()
     };
-    assert_eq!(serde_json::to_value(d).expect("json")["mode"], json!("csv"));
     let r = RelayState {
         reason: RelayState::CUT_TIMEOUT,
         ..Default::default()
     };
-    assert_eq!(
-        serde_json::to_value(r).expect("json")["reason"],
-        json!("cut_timeout")
-    );
+    let to = |v: &dyn erased::Json| v.json();
+    assert_eq!(name(to(&sc), "op"), json!("exchange_stall"));
+    assert_eq!(name(to(&d), "mode"), json!("csv"));
+    assert_eq!(name(to(&r), "reason"), json!("cut_timeout"));
     // A code without a name stays visible as its integer, an unknown bit as bitN.
     let ps = PlannerStatus {
         controller: 77,

@@ -21,6 +21,8 @@ use touchplan_supervisor::notify::Notifier;
 use touchplan_supervisor::power::{Refresh, Relay};
 use touchplan_supervisor::watch::Watch;
 
+mod topic;
+
 #[derive(Parser)]
 #[command(version, about = "touchplan: tactile-feedback motion planning runtime")]
 struct Args {
@@ -64,6 +66,11 @@ enum Cmd {
         /// The stage's name in the launch file.
         stage: String,
     },
+    /// The topics of the running pipeline: `list`, `echo NAME [-n N]`, `hz NAME`, `pub NAME JSON`.
+    Topic {
+        #[command(subcommand)]
+        cmd: topic::TopicCmd,
+    },
     /// Run one of the paper's experiments (`touchplan-experiment`, e.g. `elastic-band --out DIR`).
     #[command(disable_help_flag = true)]
     Experiment {
@@ -95,6 +102,7 @@ fn main() -> anyhow::Result<()> {
             println!("{}", r.message());
             Ok(())
         }
+        Cmd::Topic { cmd } => topic::run(&args.common, cmd),
         Cmd::Experiment { args: rest } => {
             let exe = touchplan_supervisor::spawn::resolve("touchplan-experiment");
             let st = std::process::Command::new(&exe)

@@ -382,37 +382,32 @@ impl Matcher {
     /// A sample of the registry topic at `index`: matched if the matching reads its topic,
     /// counted otherwise.
     pub fn sample(&mut self, index: usize, s: &registry::RawSample) {
+        fn typed<T: touchplan_ipc::Contract>(
+            m: &mut Matcher,
+            s: &registry::RawSample,
+            f: fn(&mut Matcher, &T),
+        ) {
+            if let Some(v) = s.get::<T>() {
+                f(m, &v);
+            }
+        }
         let i = self.idx;
-        if index == i.joint_state {
-            if let Some(v) = s.get() {
-                self.joint_state(&v);
-            }
-        } else if index == i.process_data_out {
-            if let Some(v) = s.get() {
-                self.process_data_out(&v);
-            }
-        } else if index == i.process_data_in {
-            if let Some(v) = s.get() {
-                self.process_data_in(&v);
-            }
-        } else if index == i.tactile {
-            if let Some(v) = s.get() {
-                self.tactile(&v);
-            }
-        } else if index == i.contact_force {
-            if let Some(v) = s.get() {
-                self.contact_force(&v);
-            }
-        } else if index == i.joint_command {
-            if let Some(v) = s.get() {
-                self.joint_command(&v);
-            }
-        } else if index == i.heartbeat {
-            if let Some(v) = s.get() {
-                self.heartbeat(&v);
-            }
-        } else {
-            self.other(index, &s.header());
+        let matched: [(usize, fn(&mut Matcher, &registry::RawSample)); 7] = [
+            (i.joint_state, |m, s| typed(m, s, Matcher::joint_state)),
+            (i.process_data_out, |m, s| {
+                typed(m, s, Matcher::process_data_out)
+            }),
+            (i.process_data_in, |m, s| {
+                typed(m, s, Matcher::process_data_in)
+            }),
+            (i.tactile, |m, s| typed(m, s, Matcher::tactile)),
+            (i.contact_force, |m, s| typed(m, s, Matcher::contact_force)),
+            (i.joint_command, |m, s| typed(m, s, Matcher::joint_command)),
+            (i.heartbeat, |m, s| typed(m, s, Matcher::heartbeat)),
+        ];
+        match matched.iter().find(|(k, _)| *k == index) {
+            Some((_, f)) => f(self, s),
+            None => self.other(index, &s.header()),
         }
     }
 
