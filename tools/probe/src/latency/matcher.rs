@@ -392,7 +392,8 @@ impl Matcher {
             }
         }
         let i = self.idx;
-        let matched: [(usize, fn(&mut Matcher, &registry::RawSample)); 7] = [
+        type Handler = fn(&mut Matcher, &registry::RawSample);
+        let matched: [(usize, Handler); 7] = [
             (i.joint_state, |m, s| typed(m, s, Matcher::joint_state)),
             (i.process_data_out, |m, s| {
                 typed(m, s, Matcher::process_data_out)
