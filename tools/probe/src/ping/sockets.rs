@@ -15,15 +15,8 @@ pub(super) fn read_full(
         match s.read(&mut buf[got..]) {
             Ok(0) => bail!("the peer closed the stream socket"),
             Ok(n) => got += n,
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock
-                        | std::io::ErrorKind::TimedOut
-                        | std::io::ErrorKind::Interrupted
-                ) =>
-            {
-                if stop_requested() || t0.elapsed() >= patience {
+            Err(e) if not_yet(&e) => {
+                if give_up(t0, patience) {
                     return Ok(false);
                 }
             }
@@ -31,6 +24,21 @@ pub(super) fn read_full(
         }
     }
     Ok(true)
+}
+
+/// Whether an I/O error only says "not yet" (a read timeout, a signal).
+fn not_yet(e: &std::io::Error) -> bool {
+    matches!(
+        e.kind(),
+        std::io::ErrorKind::WouldBlock
+            | std::io::ErrorKind::TimedOut
+            | std::io::ErrorKind::Interrupted
+    )
+}
+
+/// Whether to stop waiting for the peer (a stop request, or `patience` is over).
+fn give_up(t0: Instant, patience: Duration) -> bool {
+    stop_requested() || t0.elapsed() >= patience
 }
 
 pub(super) fn recv_dgram(
@@ -42,15 +50,8 @@ pub(super) fn recv_dgram(
     loop {
         match s.recv(buf) {
             Ok(n) => return Ok(Some(n)),
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock
-                        | std::io::ErrorKind::TimedOut
-                        | std::io::ErrorKind::Interrupted
-                ) =>
-            {
-                if stop_requested() || t0.elapsed() >= patience {
+            Err(e) if not_yet(&e) => {
+                if give_up(t0, patience) {
                     return Ok(None);
                 }
             }
