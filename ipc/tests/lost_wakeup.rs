@@ -35,8 +35,12 @@ fn the_wait_returns_at_every_heartbeat_tick_so_listeners_are_drained() {
         .heartbeat_period(Duration::from_millis(5))
         .create()
         .expect("stage");
-    let listener = EVENT.listener(stage.node(), &sb.namespace).expect("listener");
-    let notifier = EVENT.notifier(stage.node(), &sb.namespace).expect("notifier");
+    let listener = EVENT
+        .listener(stage.node(), &sb.namespace)
+        .expect("listener");
+    let notifier = EVENT
+        .notifier(stage.node(), &sb.namespace)
+        .expect("notifier");
     let token = stage.attach(&listener).expect("attach");
     // No event: the wait returns anyway, at the heartbeat ticks (about 40 in 200 ms).
     let t0 = Instant::now();
@@ -51,7 +55,10 @@ fn the_wait_returns_at_every_heartbeat_tick_so_listeners_are_drained() {
         }
     }
     eprintln!("{wakes} returns in 200 ms without any event (heartbeat period 5 ms)");
-    assert!(wakes >= 10, "the wait returned only {wakes} times in 200 ms");
+    assert!(
+        wakes >= 10,
+        "the wait returned only {wakes} times in 200 ms"
+    );
     // A pending event is drained at the next wake, whichever source woke the stage.
     notifier.notify().expect("notify");
     let mut found = 0;

@@ -25,18 +25,25 @@ fn refused_goals_are_answered_with_a_reason_and_move_nothing() {
         .subscriber(&p.node, &ns, 16)
         .expect("status");
     let mut goals = topics::TASK_GOAL.publisher(&p.node, &ns).expect("goals");
-    let start = until(Duration::from_secs(10), || status.latest().expect("rx"))
-        .expect("no planner status");
+    let start =
+        until(Duration::from_secs(10), || status.latest().expect("rx")).expect("no planner status");
     let w0 = start.w_d;
     for (id, points, want) in [
         (11, vec![[0.0, 0.0, 0.0]], GoalRefusal::InCollision),
         (12, vec![[0.8, 0.0, -0.2]], GoalRefusal::OutsideWorkspace),
         (13, vec![[9.0, 0.0, 1.0]], GoalRefusal::OutOfReach),
-        (14, vec![[w0[0], w0[1], w0[2] + 0.05], [f64::NAN, 0.0, 1.0]], GoalRefusal::NotFinite),
+        (
+            14,
+            vec![[w0[0], w0[1], w0[2] + 0.05], [f64::NAN, 0.0, 1.0]],
+            GoalRefusal::NotFinite,
+        ),
     ] {
         goals.send(goal(id, &points)).expect("send");
         let s = until(Duration::from_secs(5), || {
-            status.latest().expect("rx").filter(|s| s.refused_goal_id == id)
+            status
+                .latest()
+                .expect("rx")
+                .filter(|s| s.refused_goal_id == id)
         })
         .unwrap_or_else(|| panic!("goal {id} was not answered"));
         assert_eq!(
@@ -49,8 +56,13 @@ fn refused_goals_are_answered_with_a_reason_and_move_nothing() {
         // Nothing moved toward it: the desired position stays where it was.
         std::thread::sleep(Duration::from_millis(300));
         let now = status.latest().expect("rx").expect("status");
-        let moved = (0..3).map(|i| (now.w_d[i] - w0[i]).abs()).fold(0.0, f64::max);
-        assert!(moved < 1e-9, "goal {id}: w_d moved {moved} m toward a refused goal");
+        let moved = (0..3)
+            .map(|i| (now.w_d[i] - w0[i]).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            moved < 1e-9,
+            "goal {id}: w_d moved {moved} m toward a refused goal"
+        );
         eprintln!(
             "goal {id} refused: {} (refused so far: {})",
             GoalRefusal::from_code(s.refusal).map_or("?", GoalRefusal::as_str),
@@ -75,7 +87,10 @@ fn refused_goals_are_answered_with_a_reason_and_move_nothing() {
         })
     })
     .expect("the good goal did not complete");
-    let err = (0..3).map(|i| (done.w[i] - end[i]).powi(2)).sum::<f64>().sqrt();
+    let err = (0..3)
+        .map(|i| (done.w[i] - end[i]).powi(2))
+        .sum::<f64>()
+        .sqrt();
     assert!(err < 2e-3, "the tip is {err} m from the goal's end");
     assert_eq!(done.goal_reached, 1);
     assert_eq!(done.goal_progress, 1.0);

@@ -400,15 +400,31 @@ fn another_user_opens_no_file_while_touchplan_starts() {
     unsafe { libc::kill(snoop.id() as i32, libc::SIGTERM) };
     let out = snoop.wait_with_output().expect("snoop output");
     let text = String::from_utf8_lossy(&out.stdout);
-    eprintln!("snoop after {starts} starts: {}", text.lines().next().unwrap_or(""));
+    eprintln!(
+        "snoop after {starts} starts: {}",
+        text.lines().next().unwrap_or("")
+    );
     let field = |name: &str| -> usize {
         text.split_whitespace()
             .find_map(|w| w.strip_prefix(&format!("{name}=")))
             .and_then(|v| v.parse().ok())
-            .unwrap_or_else(|| panic!("snoop printed no {name}: {text} {}", String::from_utf8_lossy(&out.stderr)))
+            .unwrap_or_else(|| {
+                panic!(
+                    "snoop printed no {name}: {text} {}",
+                    String::from_utf8_lossy(&out.stderr)
+                )
+            })
     };
     // Not vacuous: it watched /dev/shm and saw the files appear (at least one per start).
     assert!(field("watched") >= 1, "the snoop watched nothing");
-    assert!(field("seen") >= starts, "the snoop saw only {} files", field("seen"));
-    assert_eq!(field("opened"), 0, "another user opened touchplan files:\n{text}");
+    assert!(
+        field("seen") >= starts,
+        "the snoop saw only {} files",
+        field("seen")
+    );
+    assert_eq!(
+        field("opened"),
+        0,
+        "another user opened touchplan files:\n{text}"
+    );
 }

@@ -15,6 +15,8 @@ use std::path::PathBuf;
 use touchplan_ipc::cli::CommonArgs;
 use touchplan_supervisor::client;
 
+mod topic;
+
 #[derive(Parser)]
 #[command(
     name = "touchplan",
@@ -64,6 +66,11 @@ enum Cmd {
         #[arg(long, default_value_t = 30.0)]
         timeout: f64,
     },
+    /// The topics of the running pipeline: `list`, `echo NAME [-n N]`, `hz NAME`, `pub NAME JSON`.
+    Topic {
+        #[command(subcommand)]
+        cmd: topic::TopicCmd,
+    },
     /// Run one of the paper's experiments (`touchplan-experiment`, e.g. `elastic-band --out DIR`).
     #[command(disable_help_flag = true)]
     Experiment {
@@ -102,6 +109,7 @@ fn run() -> anyhow::Result<()> {
         Cmd::Restart { stage, timeout } => {
             client::restart(&args.common, stage, *timeout, out).map_err(Into::into)
         }
+        Cmd::Topic { cmd } => topic::run(&args.common, cmd),
         Cmd::Experiment { args: rest } => {
             let exe = touchplan_supervisor::spawn::resolve("touchplan-experiment");
             // argv[0] names the command in its usage lines: `touchplan experiment`.

@@ -2,7 +2,8 @@
 //! SIGTERM or `--duration`, then prints the per-channel counts.
 //!
 //! ```text
-//! touchplan-record --namespace touchplan --out run.mcap --duration 10
+//! touchplan-record --namespace touchplan --out run.mcap --duration 10 \
+//!     --launch config/launch/sim.toml --urdf config/robot/crops9.urdf
 //! ```
 //!
 //! An empty recording is an error (exit 1, the file is still finalized): when no channel has
@@ -15,8 +16,9 @@ use clap::Parser;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use touchplan_ipc::cli::CommonArgs;
+use touchplan_ipc::registry::{self, TopicInfo};
 use touchplan_ipc::signals;
-use touchplan_record::{Channel, ChannelStats, Recorder, Summary};
+use touchplan_record::{ChannelStats, Recorder, Summary};
 
 #[global_allocator]
 static ALLOC: touchplan_ipc::alloc::CyclicAlloc = touchplan_ipc::alloc::CyclicAlloc;
@@ -35,13 +37,36 @@ struct Args {
     /// Stop after this many seconds (default: until SIGINT / SIGTERM).
     #[arg(long)]
     duration: Option<f64>,
-    /// Record only these channels (comma separated: joint_state,tactile,...; default all).
-    /// Each of them must then receive data.
-    #[arg(long, value_delimiter = ',')]
-    channels: Vec<Channel>,
+    /// Record only these topics (comma separated keys or names: joint_state,tactile,...;
+    /// default every topic of the registry).
+    #[arg(long, value_delimiter = ',', value_parser = parse_topic)]
+    channels: Vec<&'static TopicInfo>,
+    /// The robot model: attached, joint names and frame transforms from it (default
+    /// config/robot/crops9.urdf if it exists).
+    #[arg(long, conflicts_with = "no_urdf")]
+    urdf: Option<PathBuf>,
+    /// No robot model.
+    #[arg(long)]
+    no_urdf: bool,
+    /// The launch file of the run: attached, with every configuration it names.
+    #[arg(long)]
+    launch: Option<PathBuf>,
+    /// More files to attach (repeatable).
+    #[arg(long)]
+    attach: Vec<PathBuf>,
+    /// Frame transforms for every this many joint states.
+    #[arg(long, default_value_t = 10)]
+    tf_every: u64,
     /// Give up (exit 1) when no channel has received a sample within this many seconds.
     #[arg(long, default_value_t = 10.0)]
     wait: f64,
+}
+
+fn parse_topic(s: &str) -> Result<&'static TopicInfo, String> {
+    registry::find(s).ok_or_else(|| {
+        let keys: Vec<&str> = registry::TOPICS.iter().map(|t| t.key).collect();
+        format!("unknown topic {s:?}; known: {}", keys.join(", "))
+    })
 }
 
 fn main() -> anyhow::Result<()> {
@@ -51,7 +76,21 @@ fn main() -> anyhow::Result<()> {
     args.common.init_logging("record");
     let ns = args.common.namespace()?;
     let sigfd = signals::termination_signalfd().context("signalfd")?;
-    let mut builder = Recorder::builder(ns.clone()).output(&args.out);
+    let mut builder = Recorder::builder(ns.clone())
+        .output(&args.out)
+        .transforms_every(args.tf_every);
+    if let Some(u) = &args.urdf {
+        builder = builder.urdf(u);
+    }
+    if args.no_urdf {
+        builder = builder.no_urdf();
+    }
+    if let Some(l) = &args.launch {
+        builder = builder.launch(l);
+    }
+    for a in &args.attach {
+        builder = builder.attach(a);
+    }
     if !args.channels.is_empty() {
         builder = builder.topics(&args.channels);
     }
@@ -66,8 +105,7 @@ fn main() -> anyhow::Result<()> {
     if !(args.wait.is_finite() && args.wait > 0.0) {
         bail!("--wait {}: must be a finite time > 0 s", args.wait);
     }
-    let started = Instant::now();
-    let give_up = started + Duration::from_secs_f64(args.wait);
+    let give_up = Instant::now() + Duration::from_secs_f64(args.wait);
     let mut gave_up = false;
     loop {
         if let Some(sig) = signals::read_signal(&sigfd) {
@@ -77,7 +115,7 @@ fn main() -> anyhow::Result<()> {
         if end.is_some_and(|e| Instant::now() >= e) {
             break;
         }
-        if Instant::now() >= give_up && Channel::ALL.iter().all(|&c| rec.received(c) == 0) {
+        if Instant::now() >= give_up && registry::TOPICS.iter().all(|t| rec.received(t) == 0) {
             gave_up = true;
             break;
         }
@@ -120,11 +158,7 @@ fn empty(summary: &Summary, ns: &touchplan_ipc::Namespace, strict: bool) -> Opti
             } else {
                 "samples received, none written"
             };
-            format!(
-                "{} ({}: {why})",
-                s.channel.key(),
-                ns.join(s.channel.topic())
-            )
+            format!("{} ({}: {why})", s.topic.key, ns.join(s.topic.suffix))
         })
         .collect();
     Some(format!("no data on {}", list.join(", ")))
