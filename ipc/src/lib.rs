@@ -24,6 +24,7 @@ pub mod cli;
 pub mod clock;
 mod contract;
 pub mod control;
+pub mod episodes;
 pub mod exit;
 pub mod iox;
 pub mod json;

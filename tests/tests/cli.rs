@@ -21,8 +21,7 @@ fn text(o: &Output) -> (String, String) {
 /// `config/launch/sim.toml` with the planner's output in `<dir>/log/planner.log`.
 fn launch_with_planner_file(sb: &Sandbox) -> std::path::PathBuf {
     let log_dir = sb.dir.join("log");
-    let text = std::fs::read_to_string(repo_root().join("config/launch/sim.toml"))
-        .expect("sim.toml")
+    let text = touchplan_tests::shipped_launch("config/launch/sim.toml")
         .replace(
             "dir = \"log\"",
             &format!("dir = {:?}", log_dir.display().to_string()),
@@ -251,7 +250,8 @@ fn one_stage(sb: &mut Sandbox) -> touchplan_ipc::IoxNode {
     let launch = sb.dir.join("one.toml");
     std::fs::write(
         &launch,
-        r#"
+        format!("root = {:?}\n", repo_root().display().to_string())
+            + r#"
 [[stage]]
 name = "sim"
 command = "touchplan-sim"

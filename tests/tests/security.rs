@@ -155,8 +155,18 @@ fn files_are_owner_only() {
     let files_below_root = all.iter().filter(|p| p.is_file()).count();
     assert!(files_below_root > 0, "no files below the root");
     let mut loose = Vec::new();
+    let mut vanished = 0usize;
     for p in all.iter().chain(&shm) {
-        let m = std::fs::symlink_metadata(p).expect("stat");
+        // A running pipeline creates and removes files (a sample's segment, a stage's lock)
+        // between the listing and the stat: a file that is gone cannot be loose.
+        let m = match std::fs::symlink_metadata(p) {
+            Ok(m) => m,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                vanished += 1;
+                continue;
+            }
+            Err(e) => panic!("stat {}: {e}", p.display()),
+        };
         let mode = m.permissions().mode();
         // Directories below the 0700 root are unreachable for others whatever their bits; files
         // (and /dev/shm segments, which sit in a world-writable directory) must be owner-only.
@@ -171,7 +181,7 @@ fn files_are_owner_only() {
         }
     }
     eprintln!(
-        "{} entries below {} and {} /dev/shm segments checked",
+        "{} entries below {} and {} /dev/shm segments checked ({vanished} gone before the stat)",
         all.len(),
         sb.settings.root.display(),
         shm.len()

@@ -160,7 +160,14 @@ fn run() -> anyhow::Result<()> {
         if relay_changed || now.saturating_sub(last_relay_publish) >= publish_period_ns {
             if relay_changed {
                 let s = sim.relay_state();
-                tracing::info!(energized = s.energized, reason = s.reason, "relay");
+                let reason = touchplan_ipc::names::RELAY_REASON
+                    .name_of(i64::from(s.reason))
+                    .unwrap_or("unknown");
+                if s.energized != 0 {
+                    tracing::info!("relay energized");
+                } else {
+                    tracing::info!(reason, "relay off");
+                }
             }
             relay.send(sim.relay_state())?;
             last_relay_publish = now;
