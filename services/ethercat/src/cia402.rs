@@ -1,4 +1,5 @@
-//! The main-device side of the CiA 402 drive state machine (IEC 61800-7-201).
+//! The main-device side of the CiA 402 drive state machine (IEC 61800-7-201); the vocabulary
+//! (bits, commands, states) is the drive contract's [`touchplan_drive::cia402`].
 //!
 //! Per drive, [`Cia402::update`] reads the statusword (0x6041) of the last exchange, decodes
 //! the drive's [`DriveState`] and returns the controlword (0x6040) that moves it one step
@@ -22,7 +23,8 @@
 //! re-arms the attempts. Every change of state is reported in [`Step::transition`].
 //!
 //! ```
-//! use touchplan_ethercat::cia402::{Cia402, Target, DriveState, controlword};
+//! use touchplan_ethercat::cia402::{Cia402, Target};
+//! use touchplan_drive::cia402::{DriveState, controlword};
 //! let mut sm = Cia402::new(3);
 //! sm.set_target(Target::Enabled);
 //! assert_eq!(sm.update(0x0040).controlword, controlword::SHUTDOWN);      // switch on disabled
@@ -33,115 +35,12 @@
 //! assert_eq!(step.transition, Some((DriveState::SwitchedOn, DriveState::OperationEnabled)));
 //! ```
 
-/// Controlword commands (0x6040); bit 7 is the fault reset.
-pub mod controlword {
-    /// Shutdown: -> Ready to switch on (transitions 2, 6, 8).
-    pub const SHUTDOWN: u16 = 0x0006;
-    /// Switch on: -> Switched on (3).
-    pub const SWITCH_ON: u16 = 0x0007;
-    /// Disable operation: -> Switched on (5).
-    pub const DISABLE_OPERATION: u16 = 0x0007;
-    /// Enable operation: -> Operation enabled (4).
-    pub const ENABLE_OPERATION: u16 = 0x000F;
-    /// Disable voltage: -> Switch on disabled (7, 9, 10, 12).
-    pub const DISABLE_VOLTAGE: u16 = 0x0000;
-    /// Quick stop: -> Quick stop active (11).
-    pub const QUICK_STOP: u16 = 0x0002;
-    /// Fault reset (rising edge of bit 7): Fault -> Switch on disabled (15).
-    pub const FAULT_RESET: u16 = 0x0080;
-}
-
-/// Statusword bits (0x6041).
-pub mod statusword {
-    /// Ready to switch on.
-    pub const READY_TO_SWITCH_ON: u16 = 1 << 0;
-    /// Switched on.
-    pub const SWITCHED_ON: u16 = 1 << 1;
-    /// Operation enabled.
-    pub const OPERATION_ENABLED: u16 = 1 << 2;
-    /// Fault.
-    pub const FAULT: u16 = 1 << 3;
-    /// Voltage enabled.
-    pub const VOLTAGE_ENABLED: u16 = 1 << 4;
-    /// Quick stop (active low).
-    pub const QUICK_STOP: u16 = 1 << 5;
-    /// Switch on disabled.
-    pub const SWITCH_ON_DISABLED: u16 = 1 << 6;
-    /// Warning.
-    pub const WARNING: u16 = 1 << 7;
-    /// Remote (the drive follows the controlword).
-    pub const REMOTE: u16 = 1 << 9;
-    /// Target reached.
-    pub const TARGET_REACHED: u16 = 1 << 10;
-}
+use touchplan_drive::cia402::{DriveState, controlword};
 
 /// Cycles bit 7 is held low before a reset edge.
 pub const RESET_LOW_CYCLES: u32 = 5;
 /// Cycles bit 7 is held high after a reset edge (drives sample the controlword slowly).
 pub const RESET_HIGH_CYCLES: u32 = 10;
-
-/// The drive's state, decoded from the statusword.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum DriveState {
-    /// xxxx xxxx x0xx 0000.
-    NotReadyToSwitchOn,
-    /// xxxx xxxx x1xx 0000.
-    SwitchOnDisabled,
-    /// xxxx xxxx x01x 0001.
-    ReadyToSwitchOn,
-    /// xxxx xxxx x01x 0011.
-    SwitchedOn,
-    /// xxxx xxxx x01x 0111.
-    OperationEnabled,
-    /// xxxx xxxx x00x 0111.
-    QuickStopActive,
-    /// xxxx xxxx x0xx 1111.
-    FaultReactionActive,
-    /// xxxx xxxx x0xx 1000.
-    Fault,
-    /// A bit pattern the profile does not define.
-    Unknown,
-}
-
-impl DriveState {
-    /// Decodes a statusword.
-    pub fn from_statusword(sw: u16) -> Self {
-        match sw & 0x4F {
-            0x00 => return Self::NotReadyToSwitchOn,
-            0x40 => return Self::SwitchOnDisabled,
-            0x0F => return Self::FaultReactionActive,
-            0x08 => return Self::Fault,
-            _ => {}
-        }
-        match sw & 0x6F {
-            0x21 => Self::ReadyToSwitchOn,
-            0x23 => Self::SwitchedOn,
-            0x27 => Self::OperationEnabled,
-            0x07 => Self::QuickStopActive,
-            _ => Self::Unknown,
-        }
-    }
-
-    /// A fault or a fault reaction.
-    pub fn is_fault(self) -> bool {
-        matches!(self, Self::Fault | Self::FaultReactionActive)
-    }
-
-    /// Lower-case name.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Self::NotReadyToSwitchOn => "not ready to switch on",
-            Self::SwitchOnDisabled => "switch on disabled",
-            Self::ReadyToSwitchOn => "ready to switch on",
-            Self::SwitchedOn => "switched on",
-            Self::OperationEnabled => "operation enabled",
-            Self::QuickStopActive => "quick stop active",
-            Self::FaultReactionActive => "fault reaction active",
-            Self::Fault => "fault",
-            Self::Unknown => "unknown",
-        }
-    }
-}
 
 /// Where the main device wants the drive.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -275,9 +174,9 @@ impl Cia402 {
 
 #[cfg(test)]
 mod tests {
-    use super::controlword::*;
     use super::*;
     use DriveState::*;
+    use touchplan_drive::cia402::controlword::*;
 
     // Representative statuswords (with and without the don't-care bits set).
     const SW: [(u16, DriveState); 9] = [
@@ -297,22 +196,6 @@ mod tests {
             .find(|(_, d)| *d == s)
             .map(|(w, _)| *w)
             .unwrap_or(0)
-    }
-
-    #[test]
-    fn decodes_every_state() {
-        for (sw, state) in SW {
-            assert_eq!(DriveState::from_statusword(sw), state, "{sw:#06x}");
-        }
-        // the minimal patterns
-        assert_eq!(DriveState::from_statusword(0x40), SwitchOnDisabled);
-        assert_eq!(DriveState::from_statusword(0x21), ReadyToSwitchOn);
-        assert_eq!(DriveState::from_statusword(0x23), SwitchedOn);
-        assert_eq!(DriveState::from_statusword(0x27), OperationEnabled);
-        assert_eq!(DriveState::from_statusword(0x07), QuickStopActive);
-        assert_eq!(DriveState::from_statusword(0x0F), FaultReactionActive);
-        assert_eq!(DriveState::from_statusword(0x08), Fault);
-        assert!(Fault.is_fault() && FaultReactionActive.is_fault() && !OperationEnabled.is_fault());
     }
 
     fn cw(target: Target, state: DriveState) -> u16 {

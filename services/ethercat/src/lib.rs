@@ -5,9 +5,11 @@
 //! velocity or position), exchanges the process data with the bus, and publishes `JointState` k
 //! followed by the cycle event.
 //!
-//! - [`config`]: the stage's TOML configuration and the drive table shared with the simulator;
-//! - [`scaling`]: SI <-> drive counts;
-//! - [`pdo`]: the process-data image laid out from the PDO mapping;
+//! - [`config`]: the stage's TOML configuration (the drive table it names is the drive
+//!   contract's, `touchplan_drive`, which the simulator reads too);
+//! - [`limits`]: the drives matched to the robot model's joints and their limits;
+//! - [`pdo`]: the process-data image of all drives and its working counter;
+//! - [`startup`]: a drive's PRE-OP configuration (SDO and register writes);
 //! - [`cia402`]: the drive state machine, main-device side;
 //! - [`cycle`]: one cycle as a pure struct (deadline, hold, limits, mapping);
 //! - [`backend`]: the bus behind one trait: `sim` (iceoryx2, protocol in [`backend::sim`]) and
@@ -16,5 +18,6 @@ pub mod backend;
 pub mod cia402;
 pub mod config;
 pub mod cycle;
+pub mod limits;
 pub mod pdo;
-pub mod scaling;
+pub mod startup;

@@ -15,12 +15,11 @@
 
 use proptest::prelude::*;
 use std::path::Path;
-use touchplan_ethercat::config::{
-    DriveConfig, JointLimits, OperatingMode, PdoEntry, objects, parse_drives,
-};
+use touchplan_drive::objects::{self, known_bits};
+use touchplan_drive::{DriveConfig, DriveImage, OperatingMode, PdoEntry, Scaling, parse_drives};
 use touchplan_ethercat::cycle::{Cycle, CycleConfig, ExchangeStatus};
-use touchplan_ethercat::pdo::{DriveImage, ImageLayout, known_bits};
-use touchplan_ethercat::scaling::Scaling;
+use touchplan_ethercat::limits::JointLimits;
+use touchplan_ethercat::pdo::ImageLayout;
 use touchplan_ipc::{DriveInputs, DriveOutputs, JointCommand, JointState, MAX_JOINTS};
 
 const DRIVES: &str = include_str!("../../../config/ethercat/drives.toml");
@@ -369,7 +368,7 @@ proptest! {
                 prop_assert!(v.is_finite() && v.abs() <= l.max_velocity * (1.0 + 1e-12), "drive {i}: applied {v}, limit {l:?}");
                 let sent = scaling[i].velocity_from_counts(out[i].target_velocity);
                 prop_assert!(sent.abs() <= l.max_velocity + scaling[i].resolution(), "drive {i}: sent {sent} > {l:?}");
-                if csp && cycle.drive_state(i) == touchplan_ethercat::cia402::DriveState::OperationEnabled && l.lower.is_finite() {
+                if csp && cycle.drive_state(i) == touchplan_drive::DriveState::OperationEnabled && l.lower.is_finite() {
                     let p = scaling[i].position_from_counts(out[i].target_position);
                     let r = scaling[i].resolution();
                     // The CSP reference of an enabled drive never leaves the range.

@@ -10,9 +10,10 @@
 
 use std::path::Path;
 use std::time::{Duration, Instant};
-use touchplan_ethercat::config::{EthercatConfig, JointLimits};
+use touchplan_drive::Scaling;
+use touchplan_ethercat::config::EthercatConfig;
 use touchplan_ethercat::cycle::INPUTS_STALE;
-use touchplan_ethercat::scaling::Scaling;
+use touchplan_ethercat::limits::JointLimits;
 use touchplan_ipc::testing::{Guard, Sandbox};
 use touchplan_ipc::{
     DriveInputs, Heartbeat, JointCommand, JointState, ProcessDataIn, StageState, Waiter, Wake,

@@ -20,7 +20,7 @@ fn bench(c: &mut Criterion) {
         ..Default::default()
     };
     let mut cycle = 1u64;
-    for cwd in [0, cw::SHUTDOWN, cw::SWITCH_ON_CMD, cw::ENABLE_OPERATION_CMD] {
+    for cwd in [0, cw::SHUTDOWN, cw::SWITCH_ON, cw::ENABLE_OPERATION] {
         for d in &mut out.drives[..n] {
             d.controlword = cwd;
             d.mode = mode::CSV;

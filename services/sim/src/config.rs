@@ -19,6 +19,7 @@
 
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
+use touchplan_drive::DriveConfig;
 
 /// Errors of loading the configuration.
 #[derive(Debug, thiserror::Error)]
@@ -59,7 +60,7 @@ pub enum ConfigError {
     },
     /// The drive table did not load.
     #[error("drive table: {0}")]
-    Drives(Box<touchplan_ethercat::config::ConfigError>),
+    Drives(Box<touchplan_drive::ConfigError>),
     /// The tactile module did not load.
     #[error("tactile module: {0}")]
     Tactile(Box<touchplan_tactile::ConfigError>),
@@ -304,39 +305,10 @@ pub struct SceneConfig {
     pub cover: CoverShape,
 }
 
-/// One drive of the shared drive table (`config/ethercat/drives.toml`, read with
-/// `touchplan_ethercat::config::load_drives`, so both sides agree): the keys the simulator uses.
-#[derive(Debug, Clone, PartialEq)]
-pub struct DriveEntry {
-    /// URDF joint name.
-    pub joint: String,
-    /// Index in the process data arrays.
-    pub bus_position: u16,
-    /// Counts per m or rad.
-    pub counts_per_unit: f64,
-    /// +1 or -1.
-    pub sign: i8,
-    /// Joint position at zero counts.
-    pub offset: f64,
-    /// Process data watchdog (ms).
-    pub sm_watchdog_ms: f64,
-}
-
-/// Reads the drive table with the ethercat stage's loader (validated, in bus order).
-pub fn load_drive_table(path: &Path) -> Result<Vec<DriveEntry>, ConfigError> {
-    let drives = touchplan_ethercat::config::load_drives(path)
-        .map_err(|e| ConfigError::Drives(Box::new(e)))?;
-    Ok(drives
-        .into_iter()
-        .map(|d| DriveEntry {
-            joint: d.joint,
-            bus_position: d.bus_position,
-            counts_per_unit: d.counts_per_unit,
-            sign: d.sign,
-            offset: d.offset,
-            sm_watchdog_ms: d.sm_watchdog_ms,
-        })
-        .collect())
+/// Reads the drive table with the drive contract's loader (validated, in bus order): the
+/// ethercat stage reads the same file with the same function, so both sides agree.
+pub fn load_drive_table(path: &Path) -> Result<Vec<DriveConfig>, ConfigError> {
+    touchplan_drive::load_drives(path).map_err(|e| ConfigError::Drives(Box::new(e)))
 }
 
 /// The file `config/sim/*.toml` as written.
@@ -394,7 +366,7 @@ pub struct SimConfig {
     /// The robot model.
     pub chain: touchplan_kinematics::Chain,
     /// The drive table, in bus order.
-    pub drives: Vec<DriveEntry>,
+    pub drives: Vec<DriveConfig>,
     /// The tactile module.
     pub module: touchplan_tactile::Module,
     /// The scene.

@@ -2,6 +2,10 @@
 //! synchronous velocity (mode 9) and position (mode 8), limits, encoder quantization, an
 //! injectable fault and the process-data watchdog.
 //!
+//! The vocabulary (statusword and controlword bits, the states, the mode codes) is the drive
+//! contract's, `touchplan_drive::cia402`, which the ethercat stage speaks too; this module is
+//! the drive's behaviour.
+//!
 //! # State machine (CiA 402 / IEC 61800-7-201, device side)
 //!
 //! | state | statusword (bits 6, 5, 3..0) | left by |
@@ -46,121 +50,16 @@
 
 use touchplan_ipc::{DriveInputs, DriveOutputs};
 
-/// Statusword bits (0x6041).
-pub mod sw {
-    /// Ready to switch on.
-    pub const READY_TO_SWITCH_ON: u16 = 1 << 0;
-    /// Switched on.
-    pub const SWITCHED_ON: u16 = 1 << 1;
-    /// Operation enabled.
-    pub const OPERATION_ENABLED: u16 = 1 << 2;
-    /// Fault.
-    pub const FAULT: u16 = 1 << 3;
-    /// Voltage enabled (the power stage has power).
-    pub const VOLTAGE_ENABLED: u16 = 1 << 4;
-    /// Quick stop (active LOW: 1 = no quick stop).
-    pub const QUICK_STOP: u16 = 1 << 5;
-    /// Switch on disabled.
-    pub const SWITCH_ON_DISABLED: u16 = 1 << 6;
-    /// Warning.
-    pub const WARNING: u16 = 1 << 7;
-    /// Remote: the drive is controlled through the bus.
-    pub const REMOTE: u16 = 1 << 9;
-    /// Target reached.
-    pub const TARGET_REACHED: u16 = 1 << 10;
-    /// Internal limit active.
-    pub const INTERNAL_LIMIT: u16 = 1 << 11;
-    /// CSP/CSV: the drive follows the command value.
-    pub const FOLLOWS_COMMAND: u16 = 1 << 12;
-}
-
-/// Controlword bits (0x6040).
-pub mod cw {
-    /// Switch on.
-    pub const SWITCH_ON: u16 = 1 << 0;
-    /// Enable voltage.
-    pub const ENABLE_VOLTAGE: u16 = 1 << 1;
-    /// Quick stop (active LOW).
-    pub const QUICK_STOP: u16 = 1 << 2;
-    /// Enable operation.
-    pub const ENABLE_OPERATION: u16 = 1 << 3;
-    /// Fault reset (rising edge).
-    pub const FAULT_RESET: u16 = 1 << 7;
-    /// Shutdown command.
-    pub const SHUTDOWN: u16 = ENABLE_VOLTAGE | QUICK_STOP;
-    /// Switch on command.
-    pub const SWITCH_ON_CMD: u16 = SWITCH_ON | ENABLE_VOLTAGE | QUICK_STOP;
-    /// Enable operation command.
-    pub const ENABLE_OPERATION_CMD: u16 = SWITCH_ON_CMD | ENABLE_OPERATION;
-}
-
-/// Modes of operation (0x6060).
-pub mod mode {
-    /// Cyclic synchronous position.
-    pub const CSP: i8 = 8;
-    /// Cyclic synchronous velocity.
-    pub const CSV: i8 = 9;
-}
+/// The drive's power states: the contract's [`touchplan_drive::DriveState`] (the simulated
+/// drive never reports `Unknown`).
+pub use touchplan_drive::DriveState as State;
+pub use touchplan_drive::cia402::{controlword as cw, mode, statusword as sw};
 
 /// Error codes (0x603F) the simulated drive reports.
 pub mod error_code {
-    /// No error.
-    pub const NONE: u16 = 0;
-    /// Process data watchdog expired (CiA 301 "life guard error or heartbeat error").
-    pub const WATCHDOG: u16 = 0x8130;
+    pub use touchplan_drive::cia402::error_code::{NONE, WATCHDOG};
     /// A fault injected through `SimControl::DRIVE_FAULT` (manufacturer specific).
     pub const INJECTED: u16 = 0xFF01;
-}
-
-/// The CiA 402 power state machine states.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum State {
-    /// No power (relay off) or self test.
-    NotReadyToSwitchOn,
-    /// Switch on disabled.
-    SwitchOnDisabled,
-    /// Ready to switch on.
-    ReadyToSwitchOn,
-    /// Switched on (power stage on, no torque).
-    SwitchedOn,
-    /// Operation enabled (follows the command).
-    OperationEnabled,
-    /// Quick stop active (ramping down or halted).
-    QuickStopActive,
-    /// Fault reaction active (ramping down, then Fault).
-    FaultReactionActive,
-    /// Fault.
-    Fault,
-}
-
-impl State {
-    /// The state bits of the statusword (without bits 4, 9..12).
-    pub fn statusword_bits(self) -> u16 {
-        match self {
-            State::NotReadyToSwitchOn => 0x0000,
-            State::SwitchOnDisabled => sw::SWITCH_ON_DISABLED,
-            State::ReadyToSwitchOn => sw::QUICK_STOP | sw::READY_TO_SWITCH_ON,
-            State::SwitchedOn => sw::QUICK_STOP | sw::READY_TO_SWITCH_ON | sw::SWITCHED_ON,
-            State::OperationEnabled => {
-                sw::QUICK_STOP | sw::READY_TO_SWITCH_ON | sw::SWITCHED_ON | sw::OPERATION_ENABLED
-            }
-            State::QuickStopActive => {
-                sw::READY_TO_SWITCH_ON | sw::SWITCHED_ON | sw::OPERATION_ENABLED
-            }
-            State::FaultReactionActive => {
-                sw::READY_TO_SWITCH_ON | sw::SWITCHED_ON | sw::OPERATION_ENABLED | sw::FAULT
-            }
-            State::Fault => sw::FAULT,
-        }
-    }
-
-    /// States in which the motor has torque (the brake is released).
-    pub fn has_torque(self) -> bool {
-        matches!(
-            self,
-            State::OperationEnabled | State::QuickStopActive | State::FaultReactionActive
-        )
-    }
 }
 
 /// The static parameters of one simulated drive.
@@ -322,7 +221,7 @@ impl Drive {
     pub fn step(&mut self, out: &DriveOutputs, powered: bool) -> DriveInputs {
         let cw_now = out.controlword;
         let reset_edge =
-            cw_now & cw::FAULT_RESET != 0 && self.last_controlword & cw::FAULT_RESET == 0;
+            cw_now & cw::bit::FAULT_RESET != 0 && self.last_controlword & cw::bit::FAULT_RESET == 0;
         self.last_controlword = cw_now;
         self.limited = false;
         self.target_reached = false;
@@ -344,12 +243,12 @@ impl Drive {
 
     /// The state machine, one controlword.
     fn transition(&mut self, c: u16, reset_edge: bool) {
-        let disable_voltage = c & cw::ENABLE_VOLTAGE == 0;
-        let quick_stop = !disable_voltage && c & cw::QUICK_STOP == 0;
+        let disable_voltage = c & cw::bit::ENABLE_VOLTAGE == 0;
+        let quick_stop = !disable_voltage && c & cw::bit::QUICK_STOP == 0;
         let shutdown = c & 0b0111 == cw::SHUTDOWN;
-        let switch_on = c & 0b0111 == cw::SWITCH_ON_CMD;
-        let enable = c & 0b1111 == cw::ENABLE_OPERATION_CMD;
-        let disable_operation = c & 0b1111 == cw::SWITCH_ON_CMD;
+        let switch_on = c & 0b0111 == cw::SWITCH_ON;
+        let enable = c & 0b1111 == cw::ENABLE_OPERATION;
+        let disable_operation = c & 0b1111 == cw::SWITCH_ON;
         self.state = match self.state {
             // Transition 1: power is there (self test passes at once).
             State::NotReadyToSwitchOn => State::SwitchOnDisabled,
@@ -378,6 +277,8 @@ impl Drive {
                 State::SwitchOnDisabled
             }
             State::Fault => State::Fault,
+            // Never entered by this model; like a fresh power-on.
+            State::Unknown => State::SwitchOnDisabled,
         };
     }
 

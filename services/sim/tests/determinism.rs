@@ -21,7 +21,7 @@ fn run(seed: u64) -> (Vec<u64>, Vec<i32>, Vec<u8>) {
     let mut answers = Vec::new();
     let mut can = Vec::new();
     for k in 0..2000u64 {
-        let mut out: ProcessDataOut = request(cycle, n, cw::ENABLE_OPERATION_CMD, mode::CSV);
+        let mut out: ProcessDataOut = request(cycle, n, cw::ENABLE_OPERATION, mode::CSV);
         for i in 0..n {
             let cpu = sim.drive(i).expect("drive").params().counts_per_unit;
             let v = 0.3 * ((k as f64) * 0.003 + i as f64).sin();

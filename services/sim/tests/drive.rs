@@ -37,7 +37,7 @@ const STATE_MASK: u16 = 0x006F;
 
 fn enabled_drive(p: DriveParams) -> Drive {
     let mut d = Drive::new(p, 0.0, 1e-3);
-    for c in [0, cw::SHUTDOWN, cw::SWITCH_ON_CMD, cw::ENABLE_OPERATION_CMD] {
+    for c in [0, cw::SHUTDOWN, cw::SWITCH_ON, cw::ENABLE_OPERATION] {
         d.step(&out(c, mode::CSV, 0, 0), true);
     }
     assert_eq!(d.state(), State::OperationEnabled);
@@ -53,13 +53,13 @@ fn state_machine_transitions_and_statuswords() {
     let steps: [(u16, State, u16); 9] = [
         (0, State::SwitchOnDisabled, 0x0040),
         (cw::SHUTDOWN, State::ReadyToSwitchOn, 0x0021),
-        (cw::SWITCH_ON_CMD, State::SwitchedOn, 0x0023),
-        (cw::ENABLE_OPERATION_CMD, State::OperationEnabled, 0x0027),
-        (cw::SWITCH_ON_CMD, State::SwitchedOn, 0x0023), // disable operation (5)
-        (cw::ENABLE_OPERATION_CMD, State::OperationEnabled, 0x0027),
-        (cw::ENABLE_VOLTAGE, State::QuickStopActive, 0x0007), // quick stop (11)
-        (cw::ENABLE_OPERATION_CMD, State::OperationEnabled, 0x0027), // (16), halted
-        (cw::SHUTDOWN, State::ReadyToSwitchOn, 0x0021),       // (8)
+        (cw::SWITCH_ON, State::SwitchedOn, 0x0023),
+        (cw::ENABLE_OPERATION, State::OperationEnabled, 0x0027),
+        (cw::SWITCH_ON, State::SwitchedOn, 0x0023), // disable operation (5)
+        (cw::ENABLE_OPERATION, State::OperationEnabled, 0x0027),
+        (cw::bit::ENABLE_VOLTAGE, State::QuickStopActive, 0x0007), // quick stop (11)
+        (cw::ENABLE_OPERATION, State::OperationEnabled, 0x0027),   // (16), halted
+        (cw::SHUTDOWN, State::ReadyToSwitchOn, 0x0021),            // (8)
     ];
     for (c, state, bits) in steps {
         let s = d.step(&out(c, mode::CSV, 0, 0), true);
@@ -73,7 +73,7 @@ fn state_machine_transitions_and_statuswords() {
     assert_eq!(d.state(), State::SwitchOnDisabled);
     // Switch on + enable from Ready in one exchange (3 + 4).
     d.step(&out(cw::SHUTDOWN, mode::CSV, 0, 0), true);
-    let s = d.step(&out(cw::ENABLE_OPERATION_CMD, mode::CSV, 0, 0), true);
+    let s = d.step(&out(cw::ENABLE_OPERATION, mode::CSV, 0, 0), true);
     assert_eq!(d.state(), State::OperationEnabled);
     assert_eq!(s.mode_display, mode::CSV);
     assert_ne!(s.statusword & sw::FOLLOWS_COMMAND, 0);
@@ -84,7 +84,7 @@ fn fault_reaction_then_fault_reset_on_rising_edge_only() {
     let mut d = enabled_drive(params());
     // Get moving, then fault.
     for _ in 0..100 {
-        d.step(&out(cw::ENABLE_OPERATION_CMD, mode::CSV, 10_000, 0), true);
+        d.step(&out(cw::ENABLE_OPERATION, mode::CSV, 10_000, 0), true);
     }
     assert!(d.velocity() > 0.9);
     d.inject_fault();
@@ -92,7 +92,7 @@ fn fault_reaction_then_fault_reset_on_rising_edge_only() {
     let mut n = 0;
     while d.state() == State::FaultReactionActive {
         let v = d.velocity();
-        let s = d.step(&out(cw::ENABLE_OPERATION_CMD, mode::CSV, 10_000, 0), true);
+        let s = d.step(&out(cw::ENABLE_OPERATION, mode::CSV, 10_000, 0), true);
         assert!(d.velocity() <= v, "decelerates");
         if d.state() == State::FaultReactionActive {
             assert_eq!(s.statusword & STATE_MASK, 0x000F);
@@ -102,7 +102,7 @@ fn fault_reaction_then_fault_reset_on_rising_edge_only() {
     }
     // 1 rad/s at 10 rad/s^2: ~100 steps.
     assert!((90..=110).contains(&n), "{n} steps");
-    let s = d.step(&out(cw::ENABLE_OPERATION_CMD, mode::CSV, 0, 0), true);
+    let s = d.step(&out(cw::ENABLE_OPERATION, mode::CSV, 0, 0), true);
     assert_eq!(s.statusword & STATE_MASK, 0x0008);
     assert_eq!(s.error_code, error_code::INJECTED);
     // Reset refused while the cause is there.
@@ -126,7 +126,7 @@ fn velocity_step_response_is_first_order() {
     let counts = (v_c * p.counts_per_unit) as i32;
     let mut q = 0.0;
     for k in 1..=100 {
-        d.step(&out(cw::ENABLE_OPERATION_CMD, mode::CSV, counts, 0), true);
+        d.step(&out(cw::ENABLE_OPERATION, mode::CSV, counts, 0), true);
         let t = k as f64 * 1e-3;
         let model = v_c * (1.0 - (-t / p.tau_s).exp());
         assert!((d.velocity() - model).abs() < 1e-12, "k={k}");
@@ -140,16 +140,10 @@ fn velocity_step_response_is_first_order() {
 fn velocity_limit_and_hard_stop() {
     let p = params();
     let mut d = enabled_drive(p);
-    let mut s = d.step(
-        &out(cw::ENABLE_OPERATION_CMD, mode::CSV, 50 * 10_000, 0),
-        true,
-    );
+    let mut s = d.step(&out(cw::ENABLE_OPERATION, mode::CSV, 50 * 10_000, 0), true);
     assert_ne!(s.statusword & sw::INTERNAL_LIMIT, 0);
     for _ in 0..2000 {
-        s = d.step(
-            &out(cw::ENABLE_OPERATION_CMD, mode::CSV, 50 * 10_000, 0),
-            true,
-        );
+        s = d.step(&out(cw::ENABLE_OPERATION, mode::CSV, 50 * 10_000, 0), true);
         assert!(d.velocity() <= p.max_velocity + 1e-12);
         assert!(d.position() <= p.upper);
     }
@@ -165,16 +159,16 @@ fn csp_follows_the_target_with_lag_and_limit() {
     let p = params();
     let mut d = enabled_drive(p);
     // Small step: lagged; large step: velocity-limited.
-    let s = d.step(&out(cw::ENABLE_OPERATION_CMD, mode::CSP, 0, 10), true);
+    let s = d.step(&out(cw::ENABLE_OPERATION, mode::CSP, 0, 10), true);
     assert_eq!(s.mode_display, mode::CSP);
     let alpha = 1.0 - (-1e-3f64 / p.tau_s).exp();
     assert!((d.position() - 1e-3 * alpha).abs() < 1e-15);
     for _ in 0..2000 {
-        d.step(&out(cw::ENABLE_OPERATION_CMD, mode::CSP, 0, 5_000), true);
+        d.step(&out(cw::ENABLE_OPERATION, mode::CSP, 0, 5_000), true);
         assert!(d.velocity().abs() <= p.max_velocity + 1e-9);
     }
     assert!((d.position() - 0.5).abs() < 1e-6);
-    let s = d.step(&out(cw::ENABLE_OPERATION_CMD, mode::CSP, 0, 5_000), true);
+    let s = d.step(&out(cw::ENABLE_OPERATION, mode::CSP, 0, 5_000), true);
     assert_ne!(s.statusword & sw::TARGET_REACHED, 0);
 }
 
@@ -202,7 +196,7 @@ fn watchdog_faults_on_a_gap_between_exchanges() {
     let mut cycle = 1;
     enable(&mut sim, &mut cycle);
     let n = sim.drive_count();
-    let v = request(cycle, n, cw::ENABLE_OPERATION_CMD, mode::CSV);
+    let v = request(cycle, n, cw::ENABLE_OPERATION, mode::CSV);
     sim.step(&v, cycle * MS);
     assert!((0..n).all(|i| sim.drive(i).expect("drive").state() == State::OperationEnabled));
     // 99 ms gap: within the 100 ms watchdog.
@@ -226,7 +220,7 @@ fn power_loss_stops_the_drives_within_the_dead_man_timeout() {
     let mut cycle = 1;
     assert!(sim.power_command(&power_cmd(1, 0, timeout), 0));
     enable(&mut sim, &mut cycle);
-    let mut v = request(cycle, n, cw::ENABLE_OPERATION_CMD, mode::CSV);
+    let mut v = request(cycle, n, cw::ENABLE_OPERATION, mode::CSV);
     for i in 0..n {
         v.drives[i].target_velocity =
             (0.2 * sim.drive(i).expect("drive").params().counts_per_unit) as i32;
@@ -299,7 +293,7 @@ fn drive_fault_via_sim_control() {
     );
     let n = sim.drive_count();
     let (a, _) = sim.step(
-        &request(cycle, n, cw::ENABLE_OPERATION_CMD, mode::CSV),
+        &request(cycle, n, cw::ENABLE_OPERATION, mode::CSV),
         cycle * MS,
     );
     assert_ne!(a.drives[3].statusword & sw::FAULT, 0);
@@ -317,7 +311,7 @@ fn drive_fault_via_sim_control() {
 #[test]
 fn encoder_agrees_with_the_ethercat_scaling() {
     let sim = Sim::new(&always_on(), 0).expect("sim");
-    let drives = touchplan_ethercat::config::load_drives(
+    let drives = touchplan_drive::load_drives(
         std::path::Path::new(ROOT).join("config/ethercat/drives.toml"),
     )
     .expect("drive table");

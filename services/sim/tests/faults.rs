@@ -24,7 +24,7 @@ fn a_short_exchange_stall_loses_answers_but_the_drives_keep_moving() {
     let mut cycle = 1;
     enable(&mut sim, &mut cycle);
     let n = sim.drive_count();
-    let mut v = request(cycle, n, cw::ENABLE_OPERATION_CMD, mode::CSV);
+    let mut v = request(cycle, n, cw::ENABLE_OPERATION, mode::CSV);
     let cpu = sim.drive(1).expect("drive").params().counts_per_unit;
     v.drives[1].target_velocity = (0.1 * cpu) as i32;
     for _ in 0..50 {
@@ -63,7 +63,7 @@ fn a_stall_past_the_watchdog_faults_every_drive() {
     let mut cycle = 1;
     enable(&mut sim, &mut cycle);
     let n = sim.drive_count();
-    let v = request(cycle, n, cw::ENABLE_OPERATION_CMD, mode::CSV);
+    let v = request(cycle, n, cw::ENABLE_OPERATION, mode::CSV);
     control(&mut sim, SimControl::EXCHANGE_STALL, 0, 150.0).expect("stall");
     for _ in 0..150 {
         assert!(sim.exchange(&v, cycle * MS).0.is_none());
@@ -99,7 +99,7 @@ fn an_encoder_offset_moves_the_reported_position_only() {
     let mut cycle = 1;
     enable(&mut sim, &mut cycle);
     let n = sim.drive_count();
-    let v = request(cycle, n, cw::ENABLE_OPERATION_CMD, mode::CSV);
+    let v = request(cycle, n, cw::ENABLE_OPERATION, mode::CSV);
     let (before, _) = sim.step(&v, cycle * MS);
     let p = *sim.drive(2).expect("drive").params();
     let q = sim.drive(2).expect("drive").position();
@@ -140,7 +140,7 @@ fn the_guard_counts_what_a_drive_would_refuse() {
     assert_eq!(sim.guard().count as usize, n);
     assert_eq!(sim.guard().max_velocity[0], p.max_velocity);
     // At the limit: fine.
-    let mut v = request(cycle, n, cw::ENABLE_OPERATION_CMD, mode::CSV);
+    let mut v = request(cycle, n, cw::ENABLE_OPERATION, mode::CSV);
     v.drives[0].target_velocity = (p.max_velocity * p.counts_per_unit).round() as i32;
     sim.step(&v, cycle * MS);
     assert_eq!(sim.guard().violations(), 0);
@@ -152,7 +152,7 @@ fn the_guard_counts_what_a_drive_would_refuse() {
     sim.step(&v, cycle * MS);
     assert_eq!(sim.guard().over_velocity, 1);
     // CSP: a target outside the range and a jump.
-    let mut c = request(cycle, n, cw::ENABLE_OPERATION_CMD, mode::CSP);
+    let mut c = request(cycle, n, cw::ENABLE_OPERATION, mode::CSP);
     let here = sim.drive(0).expect("drive").position();
     c.drives[0].target_position = p.counts_of(here).round() as i32;
     for _ in 0..3 {

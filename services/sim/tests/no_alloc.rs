@@ -20,7 +20,7 @@ fn ten_thousand_steps_allocate_nothing() {
     let n = sim.drive_count();
     let mut cycle = 1;
     enable(&mut sim, &mut cycle);
-    let mut out = request(cycle, n, cw::ENABLE_OPERATION_CMD, mode::CSV);
+    let mut out = request(cycle, n, cw::ENABLE_OPERATION, mode::CSV);
     for i in 0..n {
         out.drives[i].target_velocity =
             (0.05 * sim.drive(i).expect("drive").params().counts_per_unit) as i32;

@@ -35,9 +35,9 @@ fn answers_every_exchange_and_exits_on_sigterm() {
     let mut frames = 0;
     for cycle in 1..=40u64 {
         let c = if cycle < 4 {
-            [0, cw::SHUTDOWN, cw::SWITCH_ON_CMD][cycle as usize - 1]
+            [0, cw::SHUTDOWN, cw::SWITCH_ON][cycle as usize - 1]
         } else {
-            cw::ENABLE_OPERATION_CMD
+            cw::ENABLE_OPERATION
         };
         let out = request(cycle, 9, c, mode::CSV);
         out_pub.send(out).expect("send");

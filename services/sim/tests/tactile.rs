@@ -26,7 +26,7 @@ fn readings(sim: &mut Sim, decoder: &mut Decoder, steps: u64) -> Vec<Reading> {
     let mut out = Vec::new();
     for k in 0..steps {
         let (_, frames) = sim.step(
-            &request(k + 10, n, cw::ENABLE_OPERATION_CMD, mode::CSV),
+            &request(k + 10, n, cw::ENABLE_OPERATION, mode::CSV),
             (k + 10) * MS,
         );
         for f in frames.frames() {

@@ -6,12 +6,12 @@
 //!    thread (a raw socket: needs CAP_NET_RAW);
 //! 2. `init_single_group`: discover the SubDevices (they end in PRE-OP); their number must
 //!    equal the drive table's;
-//! 3. in PRE-OP, per drive, the writes of [`crate::pdo::preop_writes`]: the PDO mapping from the
+//! 3. in PRE-OP, per drive, the writes of [`crate::startup::preop_writes`]: the PDO mapping from the
 //!    configuration (0x1C12/0x1C13 cleared, 0x1600/0x1A00 entries, assignments), the mode of
 //!    operation 0x6060, the abort connection option 0x6007 and the SyncManager watchdog (ESC
 //!    registers 0x0400/0x0420), explicitly, never trusting the drive's defaults;
 //! 4. PRE-OP -> SAFE-OP -> OP (`into_op`); each SubDevice's process-data sizes must match the
-//!    configured mapping ([`crate::pdo::DriveImage`]).
+//!    configured mapping ([`touchplan_drive::DriveImage`]).
 //!
 //! Per cycle ([`Backend::exchange`]): encode every drive's outputs into its slice of the group's
 //! process image, one `tx_rx` (LRW), check the working counter against
@@ -26,14 +26,16 @@
 //! SyncManager watchdogs and 0x6007 have meanwhile brought them to a safe stop).
 
 use super::{Backend, BackendError, ExchangeStatus};
-use crate::config::{DriveConfig, EthercrabConfig};
-use crate::pdo::{ImageLayout, SdoValue, StartupWrite, preop_writes};
+use crate::config::EthercrabConfig;
+use crate::pdo::ImageLayout;
+use crate::startup::{SdoValue, StartupWrite, preop_writes};
 use ethercrab::subdevice_group::Op;
 use ethercrab::{
     DefaultLock, MainDevice, MainDeviceConfig, PduStorage, SubDeviceGroup, SubDeviceState, Timeouts,
 };
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
+use touchplan_drive::DriveConfig;
 use touchplan_ipc::{DriveInputs, DriveOutputs, MAX_JOINTS};
 
 /// SubDevices at most (a power of two >= MAX_JOINTS).
@@ -244,7 +246,7 @@ impl Backend for EthercrabBackend {
             // The power stage's voltage, as the drives see it (statusword bit 4).
             self.powered = inputs[..n]
                 .iter()
-                .all(|d| d.statusword & crate::cia402::statusword::VOLTAGE_ENABLED != 0);
+                .all(|d| d.statusword & touchplan_drive::cia402::statusword::VOLTAGE_ENABLED != 0);
         } else {
             self.counters.bad_wkc += 1;
         }

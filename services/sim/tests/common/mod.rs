@@ -40,7 +40,7 @@ pub fn request(cycle: u64, n: usize, controlword: u16, m: i8) -> ProcessDataOut 
 /// one exchange per 1 ms from `*cycle`.
 pub fn enable(sim: &mut Sim, cycle: &mut u64) {
     let n = sim.drive_count();
-    for c in [0, cw::SHUTDOWN, cw::SWITCH_ON_CMD, cw::ENABLE_OPERATION_CMD] {
+    for c in [0, cw::SHUTDOWN, cw::SWITCH_ON, cw::ENABLE_OPERATION] {
         let out = request(*cycle, n, c, mode::CSV);
         sim.step(&out, *cycle * MS);
         *cycle += 1;

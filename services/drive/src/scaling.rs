@@ -8,10 +8,10 @@
 //! ```
 //!
 //! Rounding is to the nearest count (half away from zero); values past the i32 range saturate.
-//! A non-finite input maps to 0 counts (the cycle never passes one, see [`crate::cycle`]).
+//! A non-finite input maps to 0 counts (the ethercat stage never passes one).
 //!
 //! ```
-//! use touchplan_ethercat::scaling::Scaling;
+//! use touchplan_drive::scaling::Scaling;
 //! let s = Scaling::new(1000.0, -1, 0.5);
 //! assert_eq!(s.position_to_counts(0.75), -250);
 //! assert_eq!(s.position_from_counts(-250), 0.75);
