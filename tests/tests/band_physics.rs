@@ -35,8 +35,8 @@ use touchplan_ethercat::cycle::{Cycle, CycleConfig};
 use touchplan_filter::ContactFilterConfig;
 use touchplan_filter::stage::ContactStage;
 use touchplan_ipc::{
-    CanFrame, Contact, ContactForce, DriveInputs, DriveOutputs, JointCommand, JointState,
-    MAX_JOINTS, PowerCommand, ProcessDataOut, TactileSample,
+    CanFrame, Contact, ContactForce, DriveOutputs, JointCommand, JointState, MAX_JOINTS,
+    PowerCommand, ProcessDataOut, TactileSample,
 };
 use touchplan_kinematics::{Chain, LinkRef};
 use touchplan_planner::trajectory::Timing;
@@ -309,7 +309,7 @@ fn run(exp: &Experiment) -> Run {
         .forward(sim.joint_positions())
         .point(&tip, &Vector3::zeros());
 
-    let mut outputs = [DriveOutputs::default(); MAX_JOINTS];
+    let mut outputs = [touchplan_drive::AxisOutputs::default(); MAX_JOINTS];
     let mut command: Option<JointCommand> = None;
     let mut last_js: Option<JointState> = None;
     let mut newest_sample: Option<TactileSample> = None;
@@ -342,7 +342,9 @@ fn run(exp: &Experiment) -> Run {
         };
         out.header.cycle = k;
         out.header.t_cycle_ns = now;
-        out.drives[..n].copy_from_slice(&outputs[..n]);
+        for (d, o) in out.drives[..n].iter_mut().zip(&outputs[..n]) {
+            *d = DriveOutputs::from(*o);
+        }
         let (answer, burst) = sim.step(&out, now);
         // the tactile stage reads the frames with the newest joint state it has (cycle k-1)
         for f in burst.frames() {
@@ -350,8 +352,10 @@ fn run(exp: &Experiment) -> Run {
                 newest_sample = Some(s);
             }
         }
-        let mut inputs = [DriveInputs::default(); MAX_JOINTS];
-        inputs[..n].copy_from_slice(&answer.drives[..n]);
+        let mut inputs = [touchplan_drive::AxisInputs::default(); MAX_JOINTS];
+        for (i, d) in inputs[..n].iter_mut().zip(&answer.drives[..n]) {
+            *i = touchplan_drive::AxisInputs::from(*d);
+        }
         let status = ExchangeStatus {
             working_counter_ok: true,
             powered: answer.flags & touchplan_ipc::ProcessDataIn::POWERED != 0,

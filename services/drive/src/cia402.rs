@@ -91,6 +91,8 @@ pub mod mode {
     pub const CSP: i8 = 8;
     /// Cyclic synchronous velocity.
     pub const CSV: i8 = 9;
+    /// Cyclic synchronous torque.
+    pub const CST: i8 = 10;
 }
 
 /// Error codes (0x603F, CiA 301 emergency error codes) the project uses.
@@ -202,6 +204,9 @@ pub enum OperatingMode {
     /// Cyclic synchronous position (0x6060 = 8): the stage sends target positions (integrated
     /// from velocity commands, or the commanded positions).
     Csp,
+    /// Cyclic synchronous torque (0x6060 = 10): the stage closes the velocity loop and sends
+    /// target torques (0x6071).
+    Cst,
 }
 
 impl OperatingMode {
@@ -210,6 +215,16 @@ impl OperatingMode {
         match self {
             Self::Csv => mode::CSV,
             Self::Csp => mode::CSP,
+            Self::Cst => mode::CST,
+        }
+    }
+
+    /// Lower-case name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Csv => "csv",
+            Self::Csp => "csp",
+            Self::Cst => "cst",
         }
     }
 }
@@ -285,6 +300,7 @@ mod tests {
         assert!(!SwitchedOn.has_torque());
         assert_eq!(OperatingMode::Csv.code(), 9);
         assert_eq!(OperatingMode::Csp.code(), 8);
+        assert_eq!(OperatingMode::Cst.code(), 10);
         assert_eq!(
             controlword::ENABLE_OPERATION,
             controlword::bit::SWITCH_ON

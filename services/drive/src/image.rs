@@ -1,15 +1,16 @@
-//! One drive's process-data image, laid out from its PDO mapping.
+//! One drive axis's process-data image, laid out from its PDO mapping.
 //!
-//! A drive's outputs (RxPDO) and inputs (TxPDO) are its mapping's entries packed in order,
-//! little endian, no padding (what an ESC maps with one FMMU per direction). [`DriveImage`]
-//! computes the byte offset of every known CiA 402 object once at start-up;
-//! [`DriveImage::encode_outputs`] and [`DriveImage::decode_inputs`] move
-//! [`DriveOutputs`]/[`DriveInputs`] into and out of the bytes, allocation free.
+//! An axis's outputs (RxPDO) and inputs (TxPDO) are its mapping's entries packed in order,
+//! little endian, no padding (what an ESC maps with one FMMU per direction; the axes of a
+//! multi-axis drive follow each other in the order of the assignment). [`DriveImage`] computes
+//! the byte offset of every known CiA 402 object once at start-up (an axis's objects at
+//! `0x6000 + 0x800 * axis`); [`DriveImage::encode_outputs`] and [`DriveImage::decode_inputs`]
+//! move [`AxisOutputs`]/[`AxisInputs`] into and out of the bytes, allocation free.
 
+use crate::axis_io::{AxisInputs, AxisOutputs};
 use crate::objects;
 use crate::pdo::PdoEntry;
 use crate::table::DriveConfig;
-use touchplan_ipc::{DriveInputs, DriveOutputs};
 
 /// Where the known objects of one drive sit in its output and input images (byte offsets).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -36,13 +37,19 @@ pub struct DriveImage {
     pub velocity_actual: Option<usize>,
     /// 0x603F.
     pub error_code: Option<usize>,
+    /// 0x6071.
+    pub target_torque: Option<usize>,
+    /// 0x6077.
+    pub torque_actual: Option<usize>,
 }
 
-fn offsets(entries: &[PdoEntry], mut f: impl FnMut(u16, usize)) -> usize {
+fn offsets(entries: &[PdoEntry], axis: u8, mut f: impl FnMut(u16, usize)) -> usize {
     let mut at = 0;
     for e in entries {
-        if e.subindex == 0 {
-            f(e.index, at);
+        if e.subindex == 0
+            && let Some(rel) = objects::axis_relative(e.index, axis)
+        {
+            f(rel, at);
         }
         at += usize::from(e.bits) / 8;
     }
@@ -54,19 +61,21 @@ impl DriveImage {
     pub fn new(d: &DriveConfig) -> Self {
         use objects::*;
         let mut img = Self::default();
-        img.output_len = offsets(&d.pdo.outputs, |index, at| match index {
+        img.output_len = offsets(&d.pdo.outputs, d.axis, |index, at| match index {
             CONTROLWORD => img.controlword = Some(at),
             MODE => img.mode = Some(at),
             TARGET_POSITION => img.target_position = Some(at),
             TARGET_VELOCITY => img.target_velocity = Some(at),
+            TARGET_TORQUE => img.target_torque = Some(at),
             _ => {}
         });
-        img.input_len = offsets(&d.pdo.inputs, |index, at| match index {
+        img.input_len = offsets(&d.pdo.inputs, d.axis, |index, at| match index {
             STATUSWORD => img.statusword = Some(at),
             MODE_DISPLAY => img.mode_display = Some(at),
             POSITION_ACTUAL => img.position_actual = Some(at),
             VELOCITY_ACTUAL => img.velocity_actual = Some(at),
             ERROR_CODE => img.error_code = Some(at),
+            TORQUE_ACTUAL => img.torque_actual = Some(at),
             _ => {}
         });
         img
@@ -74,25 +83,25 @@ impl DriveImage {
 
     /// Writes `o` into this drive's output image `buf` (little endian); unmapped objects are
     /// skipped, bytes of unknown objects are zeroed. A short buffer writes nothing past its end.
-    pub fn encode_outputs(&self, o: &DriveOutputs, buf: &mut [u8]) {
+    pub fn encode_outputs(&self, o: &AxisOutputs, buf: &mut [u8]) {
         let len = self.output_len.min(buf.len());
         buf[..len].fill(0);
         put(buf, self.controlword, &o.controlword.to_le_bytes());
         put(buf, self.mode, &o.mode.to_le_bytes());
         put(buf, self.target_position, &o.target_position.to_le_bytes());
         put(buf, self.target_velocity, &o.target_velocity.to_le_bytes());
+        put(buf, self.target_torque, &o.target_torque.to_le_bytes());
     }
 
     /// Reads this drive's input image `buf` into `d`; unmapped objects read as 0.
-    pub fn decode_inputs(&self, buf: &[u8], d: &mut DriveInputs) {
-        *d = DriveInputs {
+    pub fn decode_inputs(&self, buf: &[u8], d: &mut AxisInputs) {
+        *d = AxisInputs {
             statusword: u16::from_le_bytes(get(buf, self.statusword)),
             mode_display: i8::from_le_bytes(get(buf, self.mode_display)),
-            pad: 0,
             position_actual: i32::from_le_bytes(get(buf, self.position_actual)),
             velocity_actual: i32::from_le_bytes(get(buf, self.velocity_actual)),
+            torque_actual: i16::from_le_bytes(get(buf, self.torque_actual)),
             error_code: u16::from_le_bytes(get(buf, self.error_code)),
-            pad2: 0,
         };
     }
 }
@@ -159,12 +168,12 @@ mod tests {
     #[test]
     fn encode_decode_known_bytes() {
         let img = DriveImage::new(&drive());
-        let o = DriveOutputs {
+        let o = AxisOutputs {
             controlword: 0x000F,
             mode: 9,
-            pad: 0,
             target_position: -2,
             target_velocity: 0x0102_0304,
+            target_torque: 0,
         };
         let mut buf = [0xAAu8; 12];
         img.encode_outputs(&o, &mut buf);
@@ -175,7 +184,7 @@ mod tests {
             ]
         );
         let inp = [0x37, 0x02, 0x10, 0, 0, 0, 0xF0, 0xFF, 0xFF, 0xFF, 9];
-        let mut d = DriveInputs::default();
+        let mut d = AxisInputs::default();
         img.decode_inputs(&inp, &mut d);
         assert_eq!(d.statusword, 0x0237);
         assert_eq!(d.position_actual, 16);
@@ -190,6 +199,9 @@ mod tests {
     fn custom_mapping() {
         let mut d = drive();
         d.pdo = PdoMapping {
+            assignment: crate::pdo::Assignment::Configurable,
+            rx_pdo: 0x1600,
+            tx_pdo: 0x1A00,
             outputs: vec![
                 PdoEntry::new(0x6040, 0, 16),
                 PdoEntry::new(0x2000, 1, 32), // vendor object: zeroed
@@ -201,5 +213,46 @@ mod tests {
         assert_eq!((img.output_len, img.input_len), (7, 4));
         assert_eq!((img.mode, img.target_velocity), (Some(6), None));
         assert_eq!(img.error_code, Some(2));
+    }
+
+    #[test]
+    fn a_second_axis_finds_its_objects_at_the_offset() {
+        let text = r#"
+[[drive]]
+joint = "a"
+bus_position = 0
+counts_per_unit = 1.0
+subdevice = { position = 0 }
+[[drive]]
+joint = "b"
+bus_position = 1
+axis = 1
+counts_per_unit = 1.0
+subdevice = { position = 0 }
+[drive.pdo]
+outputs = [ { index = 0x6840, bits = 16 }, { index = 0x6871, bits = 16 }, { index = 0x6860, bits = 8 } ]
+inputs = [ { index = 0x6841, bits = 16 }, { index = 0x6864, bits = 32 }, { index = 0x6877, bits = 16 } ]
+"#;
+        let d = parse_drives(Path::new("d.toml"), text).expect("two axes");
+        let img = DriveImage::new(&d[1]);
+        assert_eq!(
+            (img.controlword, img.target_torque, img.mode),
+            (Some(0), Some(2), Some(4))
+        );
+        assert_eq!(img.torque_actual, Some(6));
+        let mut buf = [0u8; 5];
+        img.encode_outputs(
+            &AxisOutputs {
+                controlword: 0x0F,
+                mode: 10,
+                target_torque: -100,
+                ..Default::default()
+            },
+            &mut buf,
+        );
+        assert_eq!(buf, [0x0F, 0, 0x9C, 0xFF, 10]);
+        // the default mapping of axis 1 is offset too
+        assert_eq!(d[0].pdo.outputs[0].index, 0x6040);
+        assert_eq!(DriveImage::new(&d[0]).output_len, 11);
     }
 }

@@ -33,17 +33,73 @@ impl PdoEntry {
     }
 }
 
-/// The PDO mapping of one drive: the objects of its RxPDO (outputs, 0x1600) and TxPDO
-/// (inputs, 0x1A00), in image order.
-#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
-#[serde(deny_unknown_fields)]
+/// Whether the stage writes a drive's PDO mapping and assignment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Assignment {
+    /// The stage writes the mapping (0x16xx/0x1Axx) and the assignment (0x1C12/0x1C13) in
+    /// PRE-OP.
+    #[default]
+    Configurable,
+    /// The drive's mapping is fixed: the stage writes nothing, reads the assignment and the
+    /// mapping back (where the drive has CoE) and refuses a drive whose mapping differs from
+    /// the table's.
+    Fixed,
+}
+
+/// The PDO mapping of one drive axis: the objects of its RxPDO (outputs, default 0x1600 + 0x10 *
+/// axis) and TxPDO (inputs, default 0x1A00 + 0x10 * axis), in image order.
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct PdoMapping {
+    /// Configurable or fixed.
+    pub assignment: Assignment,
+    /// The RxPDO object.
+    pub rx_pdo: u16,
+    /// The TxPDO object.
+    pub tx_pdo: u16,
     /// RxPDO (main device -> drive) entries.
-    #[serde(default = "PdoMapping::default_outputs")]
     pub outputs: Vec<PdoEntry>,
     /// TxPDO (drive -> main device) entries.
-    #[serde(default = "PdoMapping::default_inputs")]
     pub inputs: Vec<PdoEntry>,
+}
+
+/// `[drive.pdo]` as written (defaults resolved per axis by [`RawPdo::resolve`]).
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RawPdo {
+    /// Configurable (default) or fixed.
+    #[serde(default)]
+    pub assignment: Assignment,
+    /// RxPDO object (default 0x1600 + 0x10 * axis).
+    pub rx_pdo: Option<u16>,
+    /// TxPDO object (default 0x1A00 + 0x10 * axis).
+    pub tx_pdo: Option<u16>,
+    /// Outputs (default: the CiA 402 minimum set of the axis).
+    pub outputs: Option<Vec<PdoEntry>>,
+    /// Inputs (default: the CiA 402 minimum set of the axis).
+    pub inputs: Option<Vec<PdoEntry>>,
+}
+
+impl RawPdo {
+    /// The mapping of axis `axis`, defaults filled in.
+    pub fn resolve(self, axis: u8) -> PdoMapping {
+        let off = |v: Vec<PdoEntry>| {
+            v.into_iter()
+                .map(|e| PdoEntry::new(objects::of_axis(e.index, axis), e.subindex, e.bits))
+                .collect()
+        };
+        PdoMapping {
+            assignment: self.assignment,
+            rx_pdo: self.rx_pdo.unwrap_or(0x1600 + 0x10 * u16::from(axis)),
+            tx_pdo: self.tx_pdo.unwrap_or(0x1A00 + 0x10 * u16::from(axis)),
+            outputs: self
+                .outputs
+                .unwrap_or_else(|| off(PdoMapping::default_outputs())),
+            inputs: self
+                .inputs
+                .unwrap_or_else(|| off(PdoMapping::default_inputs())),
+        }
+    }
 }
 
 impl PdoMapping {
@@ -82,11 +138,9 @@ impl PdoMapping {
 }
 
 impl Default for PdoMapping {
+    /// The configurable default mapping of axis 0.
     fn default() -> Self {
-        Self {
-            outputs: Self::default_outputs(),
-            inputs: Self::default_inputs(),
-        }
+        RawPdo::default().resolve(0)
     }
 }
 
@@ -100,5 +154,13 @@ mod tests {
         assert_eq!(PdoEntry::new(0x2000, 3, 32).mapping_value(), 0x2000_0320);
         let m = PdoMapping::default();
         assert_eq!((m.output_bytes(), m.input_bytes()), (11, 11));
+        assert_eq!(
+            (m.rx_pdo, m.tx_pdo, m.assignment),
+            (0x1600, 0x1A00, Assignment::Configurable)
+        );
+        let a1 = RawPdo::default().resolve(1);
+        assert_eq!((a1.rx_pdo, a1.tx_pdo), (0x1610, 0x1A10));
+        assert_eq!(a1.outputs[0].index, 0x6840);
+        assert_eq!(a1.inputs[1].index, 0x6864);
     }
 }

@@ -6,11 +6,12 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 use std::path::Path;
 use std::time::Instant;
+use touchplan_drive::{AxisInputs, AxisOutputs};
 use touchplan_ethercat::config::EthercatConfig;
 use touchplan_ethercat::cycle::{Cycle, CycleConfig, ExchangeStatus};
-use touchplan_ipc::{DriveInputs, DriveOutputs, JointCommand, MAX_JOINTS};
+use touchplan_ipc::{JointCommand, MAX_JOINTS};
 
-fn setup() -> (Cycle, JointCommand, [DriveInputs; MAX_JOINTS]) {
+fn setup() -> (Cycle, JointCommand, [AxisInputs; MAX_JOINTS]) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let cfg = EthercatConfig::load_with_base(root.join("config/ethercat/sim.toml"), &root)
         .expect("config");
@@ -24,7 +25,7 @@ fn setup() -> (Cycle, JointCommand, [DriveInputs; MAX_JOINTS]) {
     for (i, v) in cmd.velocity[..cycle.len()].iter_mut().enumerate() {
         *v = 0.1 * (i as f64 - 4.0);
     }
-    let mut inputs = [DriveInputs::default(); MAX_JOINTS];
+    let mut inputs = [AxisInputs::default(); MAX_JOINTS];
     for (i, d) in inputs.iter_mut().enumerate() {
         d.statusword = 0x0237; // operation enabled
         d.position_actual = 1000 * i as i32;
@@ -36,8 +37,8 @@ fn step(
     cycle: &mut Cycle,
     k: u64,
     cmd: &mut JointCommand,
-    inputs: &[DriveInputs; MAX_JOINTS],
-    out: &mut [DriveOutputs; MAX_JOINTS],
+    inputs: &[AxisInputs; MAX_JOINTS],
+    out: &mut [AxisOutputs; MAX_JOINTS],
 ) {
     cmd.header.cycle = k - 1;
     cycle.prepare(k, Some(black_box(&*cmd)), out);
@@ -56,7 +57,7 @@ fn step(
 
 fn bench(c: &mut Criterion) {
     let (mut cycle, mut cmd, inputs) = setup();
-    let mut out = [DriveOutputs::default(); MAX_JOINTS];
+    let mut out = [AxisOutputs::default(); MAX_JOINTS];
     let mut k = 1;
     c.bench_function("cycle_9_drives", |b| {
         b.iter(|| {

@@ -26,8 +26,8 @@ use crate::limits::{JointLimits, limits_for};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use touchplan_drive::error::{invalid, parse, read};
-use touchplan_drive::load_drives;
-pub use touchplan_drive::{ConfigError, DriveConfig, OperatingMode};
+use touchplan_drive::load_bus;
+pub use touchplan_drive::{ConfigError, DriveConfig, OperatingMode, SubDeviceConfig};
 use touchplan_ipc::rt::RtSettings;
 
 /// Which bus the stage drives.
@@ -83,30 +83,66 @@ impl Default for SimBackendConfig {
 }
 
 /// Settings of the ethercrab backend.
+///
+/// Two kinds of timeout: start-up ones (bring-up and re-initialisation: discovery, SII, SDO,
+/// state transitions), generous because a late answer there fails the whole start-up, and the
+/// cycle's one, short because an exchange must end within its cycle (a late answer is a missed
+/// cycle, dropped and counted, never an error).
 #[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EthercrabConfig {
     /// Network interface of the bus.
     pub interface: String,
-    /// Timeout of one PDU round trip (us).
-    #[serde(default = "default_pdu_timeout")]
-    pub pdu_timeout_us: u64,
-    /// Timeout of one mailbox (SDO) transfer (ms).
+    /// Start-up: timeout of one PDU round trip (ms). A busy desk reads replies ~3 ms late.
+    #[serde(default = "default_startup_pdu_timeout")]
+    pub startup_pdu_timeout_ms: u64,
+    /// Start-up: timeout of one mailbox (SDO) transfer (ms).
     #[serde(default = "default_mailbox_timeout")]
     pub mailbox_timeout_ms: u64,
-    /// Timeout of one state transition (ms).
+    /// Start-up: timeout of one state transition (ms).
     #[serde(default = "default_transition_timeout")]
     pub state_transition_timeout_ms: u64,
+    /// Cycle: how long one exchange waits for its reply (us; default 90 % of the cycle).
+    pub cycle_timeout_us: Option<u64>,
+    /// Between two attempts to re-initialise a lost bus (ms).
+    #[serde(default = "default_reinit_interval")]
+    pub reinit_interval_ms: u64,
+    /// Distributed clocks: frames of the static drift compensation at start-up.
+    #[serde(default = "default_static_sync")]
+    pub dc_static_sync_iterations: u32,
+    /// Distributed clocks: the first SYNC0 pulse this long after the configuration (ms).
+    #[serde(default = "default_sync_start")]
+    pub dc_start_delay_ms: u64,
+    /// Distributed clocks: where in the SYNC0 cycle the cycle frame should pass the reference
+    /// clock (us after a SYNC0 pulse); the drives' `shift_ns` are relative to it.
+    #[serde(default)]
+    pub dc_frame_phase_us: u64,
 }
 
-fn default_pdu_timeout() -> u64 {
-    1000
+fn default_startup_pdu_timeout() -> u64 {
+    100
 }
 fn default_mailbox_timeout() -> u64 {
-    100
+    500
 }
 fn default_transition_timeout() -> u64 {
     5000
+}
+fn default_reinit_interval() -> u64 {
+    1000
+}
+fn default_static_sync() -> u32 {
+    1000
+}
+fn default_sync_start() -> u64 {
+    100
+}
+
+impl EthercrabConfig {
+    /// The cycle timeout (ns) for a cycle of `period_us`.
+    pub fn cycle_timeout_ns(&self, period_us: u64) -> u64 {
+        self.cycle_timeout_us.unwrap_or(period_us * 9 / 10) * 1000
+    }
 }
 
 #[derive(Deserialize)]
@@ -123,6 +159,7 @@ struct RawConfig {
     hold_ramp_s: f64,
     #[serde(default = "default_retries")]
     fault_reset_retries: u32,
+    bus_lost_ms: Option<f64>,
     drives: PathBuf,
     robot: RobotConfig,
     #[serde(default)]
@@ -170,6 +207,10 @@ pub struct EthercatConfig {
     pub drives_file: PathBuf,
     /// The drive table, in bus order.
     pub drives: Vec<DriveConfig>,
+    /// The other SubDevices of the bus (couplers, I/O terminals).
+    pub subdevices: Vec<SubDeviceConfig>,
+    /// No good exchange for this long is the bus lost (ms).
+    pub bus_lost_ms: f64,
     /// The robot model (urdf resolved).
     pub robot: RobotConfig,
     /// Real-time settings of the stage's process.
@@ -181,19 +222,11 @@ pub struct EthercatConfig {
 }
 
 impl EthercatConfig {
-    /// Bad exchanges in a row after which the bus counts as lost (a Fault): the smallest
-    /// process-data watchdog of the drive table (`sm_watchdog_ms`), in cycles, at least 1.
-    pub fn bus_fault_limit(&self) -> u32 {
-        let ms = self
-            .drives
-            .iter()
-            .map(|d| d.sm_watchdog_ms)
-            .fold(f64::INFINITY, f64::min);
-        if !ms.is_finite() {
-            return 0;
-        }
-        let cycles = (ms * 1000.0 / self.cycle_period_us.max(1) as f64).ceil();
-        cycles.clamp(1.0, f64::from(u32::MAX)) as u32
+    /// The time without a good exchange after which the bus counts as lost (a Fault), ns:
+    /// `bus_lost_ms`, by default the smallest process-data watchdog of the drive table
+    /// (`sm_watchdog_ms`: the drives have stopped on their own by then).
+    pub fn bus_lost_ns(&self) -> u64 {
+        (self.bus_lost_ms * 1e6).round() as u64
     }
 
     /// Loads `path`; relative paths inside resolve against the current directory.
@@ -261,7 +294,7 @@ impl EthercatConfig {
             }
         }
         let drives_file = base.join(&raw.drives);
-        let drives = load_drives(&drives_file).map_err(|e| match e {
+        let table = load_bus(&drives_file).map_err(|e| match e {
             ConfigError::Read { file, source } => invalid(
                 path,
                 "drives",
@@ -269,6 +302,55 @@ impl EthercatConfig {
             ),
             other => other,
         })?;
+        let drives = table.drives;
+        let watchdog = drives
+            .iter()
+            .map(|d| d.sm_watchdog_ms)
+            .fold(f64::INFINITY, f64::min);
+        let bus_lost_ms = raw.bus_lost_ms.unwrap_or(watchdog);
+        if !(bus_lost_ms.is_finite() && bus_lost_ms >= period_s * 1e3 && bus_lost_ms <= 60_000.0) {
+            return Err(invalid(
+                path,
+                "bus_lost_ms",
+                format!("must be between one cycle and 60000 ms, is {bus_lost_ms}"),
+            ));
+        }
+        if raw.mode == OperatingMode::Cst {
+            if raw.backend == BackendKind::Sim {
+                return Err(invalid(
+                    path,
+                    "mode",
+                    "\"cst\" needs the ethercrab backend (the simulator's drives have no torque)",
+                ));
+            }
+            if let Some(d) = drives.iter().find(|d| d.torque.is_none()) {
+                return Err(invalid(
+                    &drives_file,
+                    format!("drive[{}].torque", d.bus_position),
+                    "mode \"cst\" needs a [drive.torque] velocity loop for every drive",
+                ));
+            }
+        }
+        if let Some(e) = &raw.ethercrab {
+            let t = e.cycle_timeout_ns(raw.cycle_period_us);
+            if t == 0 || t > raw.cycle_period_us * 1000 {
+                return Err(invalid(
+                    path,
+                    "ethercrab.cycle_timeout_us",
+                    format!("must be in 1..={} (at most one cycle)", raw.cycle_period_us),
+                ));
+            }
+            if e.startup_pdu_timeout_ms == 0 || e.mailbox_timeout_ms == 0 {
+                return Err(invalid(path, "ethercrab", "start-up timeouts must be > 0"));
+            }
+            if e.dc_frame_phase_us >= raw.cycle_period_us {
+                return Err(invalid(
+                    path,
+                    "ethercrab.dc_frame_phase_us",
+                    "must be less than one cycle",
+                ));
+            }
+        }
         let mut robot = raw.robot;
         robot.urdf = base.join(&robot.urdf);
         Ok(Self {
@@ -281,6 +363,8 @@ impl EthercatConfig {
             fault_reset_retries: raw.fault_reset_retries,
             drives_file,
             drives,
+            subdevices: table.subdevices,
+            bus_lost_ms,
             robot,
             rt: raw.rt,
             sim: raw.sim,

@@ -30,20 +30,38 @@
 //!    target, so enabling it never jumps.
 //! 7. **Scaling** ([`touchplan_drive::scaling`]) to counts, rounded and saturated.
 //!
+//! 8. **CST**: in cyclic synchronous torque the velocity after the limits is the set point of
+//!    the stage's velocity loop, `torque = clamp(gain * (v - v_actual), +-max)` per drive
+//!    (`[drive.torque]`), sent as 0x6071.
+//!
 //! A bad exchange (`working_counter_ok == false`) keeps the last good inputs, sets
 //! [`INPUTS_STALE`] in `JointState::flags` and counts a bus miss; `miss_limit` in a row make
-//! the stage Degraded, `bus_fault_limit` in a row (the drives' watchdog time) a Fault: the
-//! drives have stopped on their own by then, their state is unknown, the supervisor cuts power.
+//! the stage Degraded. No good exchange for `bus_lost_ns` (a time, not a count of exchanges:
+//! the drives' watchdog by default) is the bus lost: a Fault, [`BUS_LOST`] in the flags, every
+//! drive state Unknown (the drives have stopped on their own by then; the supervisor cuts
+//! power). A bus lost also latches [`ENABLE_INHIBITED`]: when the bus is back the drives are
+//! held disabled (target Switch on disabled, no fault reset) until [`Cycle::permit_enable`]
+//! (the stage calls it on an explicit power-on), never by themselves.
 
 use crate::cia402::{Cia402, Target};
 use crate::config::EthercatConfig;
 use crate::limits::JointLimits;
+use touchplan_drive::table::TorqueLoop;
+use touchplan_drive::{AxisInputs, AxisOutputs};
 use touchplan_drive::{DriveState, OperatingMode, Scaling};
-use touchplan_ipc::{DriveInputs, DriveOutputs, JointCommand, JointState, MAX_JOINTS, StageState};
+use touchplan_ipc::{JointCommand, JointState, MAX_JOINTS, StageState};
 
 /// `JointState::flags`: the exchange of this cycle failed (bad working counter or no answer);
 /// positions and velocities are the last good ones (the contract's bit, re-exported).
 pub const INPUTS_STALE: u32 = touchplan_ipc::JointState::INPUTS_STALE;
+
+/// `JointState::flags`: the bus is lost (no good exchange for `bus_lost_ns`): the drive states
+/// are unknown, `statusword` is 0. Defined here until the contract (`touchplan_ipc`) has it.
+pub const BUS_LOST: u32 = 1 << 9;
+
+/// `JointState::flags`: the drives are held disabled after a bus loss until an explicit
+/// power-on ([`Cycle::permit_enable`]). Defined here until the contract has it.
+pub const ENABLE_INHIBITED: u32 = 1 << 10;
 
 /// What the bus exchange reported.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -52,6 +70,16 @@ pub struct ExchangeStatus {
     pub working_counter_ok: bool,
     /// The drives have power (relay energized).
     pub powered: bool,
+}
+
+impl ExchangeStatus {
+    /// A good exchange.
+    pub fn good(powered: bool) -> Self {
+        Self {
+            working_counter_ok: true,
+            powered,
+        }
+    }
 }
 
 /// The static parameters of a [`Cycle`].
@@ -63,10 +91,10 @@ pub struct CycleConfig {
     pub dt: f64,
     /// Misses in a row before the hold ramp.
     pub miss_limit: u32,
-    /// Bad exchanges in a row after which the stage reports Fault: the drives' process-data
-    /// watchdog has expired by then (they stopped on their own) and their state is unknown, so
-    /// the supervisor must cut power. 0 = never.
-    pub bus_fault_limit: u32,
+    /// Time without a good exchange after which the bus is lost and the stage reports Fault:
+    /// the drives' process-data watchdog has expired by then (they stopped on their own) and
+    /// their state is unknown, so the supervisor must cut power (ns). 0 = never.
+    pub bus_lost_ns: u64,
     /// Ramp to zero within this time (s).
     pub hold_ramp_s: f64,
     /// Fault-reset attempts per drive.
@@ -75,6 +103,8 @@ pub struct CycleConfig {
     pub limits: Vec<JointLimits>,
     /// Per drive (bus order): the scaling.
     pub scaling: Vec<Scaling>,
+    /// Per drive (bus order): the velocity loop in CST (required there).
+    pub torque: Vec<Option<TorqueLoop>>,
 }
 
 impl CycleConfig {
@@ -84,11 +114,12 @@ impl CycleConfig {
             mode: cfg.mode,
             dt: cfg.period_s(),
             miss_limit: cfg.miss_limit,
-            bus_fault_limit: cfg.bus_fault_limit(),
+            bus_lost_ns: cfg.bus_lost_ns(),
             hold_ramp_s: cfg.hold_ramp_s,
             fault_reset_retries: cfg.fault_reset_retries,
             limits: limits.to_vec(),
             scaling: cfg.drives.iter().map(|d| d.scaling()).collect(),
+            torque: cfg.drives.iter().map(|d| d.torque).collect(),
         }
     }
 }
@@ -119,6 +150,8 @@ pub struct Counters {
     pub clamped_cycles: u64,
     /// Exchanges with a bad working counter or no answer.
     pub bus_misses: u64,
+    /// Times the bus was lost.
+    pub bus_lost: u64,
     /// Holds entered.
     pub holds: u64,
 }
@@ -130,13 +163,14 @@ pub struct Cycle {
     mode: OperatingMode,
     dt: f64,
     miss_limit: u32,
-    bus_fault_limit: u32,
+    bus_lost_ns: u64,
     hold_ramp_s: f64,
     limits: [JointLimits; MAX_JOINTS],
     scaling: [Scaling; MAX_JOINTS],
+    torque: [Option<TorqueLoop>; MAX_JOINTS],
     sm: [Cia402; MAX_JOINTS],
     /// The last good inputs.
-    inputs: [DriveInputs; MAX_JOINTS],
+    inputs: [AxisInputs; MAX_JOINTS],
     applied: [f64; MAX_JOINTS],
     ramp_step: [f64; MAX_JOINTS],
     target_pos: [f64; MAX_JOINTS],
@@ -152,6 +186,10 @@ pub struct Cycle {
     transitions: [Option<(DriveState, DriveState)>; MAX_JOINTS],
     latched: [bool; MAX_JOINTS],
     powered: bool,
+    /// Time of the last good exchange (0: no exchange yet).
+    last_good_ns: u64,
+    lost: bool,
+    inhibited: bool,
 }
 
 const NO_LIMITS: JointLimits = JointLimits {
@@ -187,6 +225,13 @@ impl Cycle {
         if cfg.miss_limit == 0 {
             return Err(CycleError::Parameter("miss_limit"));
         }
+        if cfg.mode == OperatingMode::Cst
+            && (cfg.torque.len() != n || cfg.torque.iter().any(Option::is_none))
+        {
+            return Err(CycleError::Parameter(
+                "torque (every drive needs [drive.torque] in cst)",
+            ));
+        }
         if cfg
             .limits
             .iter()
@@ -205,6 +250,10 @@ impl Cycle {
         limits[..n].copy_from_slice(&cfg.limits);
         let mut scaling = [Scaling::default(); MAX_JOINTS];
         scaling[..n].copy_from_slice(&cfg.scaling);
+        let mut torque = [None; MAX_JOINTS];
+        for (t, c) in torque.iter_mut().zip(&cfg.torque) {
+            *t = *c;
+        }
         let mut sm = [Cia402::new(cfg.fault_reset_retries); MAX_JOINTS];
         for s in &mut sm[..n] {
             s.set_target(Target::Enabled);
@@ -214,12 +263,13 @@ impl Cycle {
             mode: cfg.mode,
             dt: cfg.dt,
             miss_limit: cfg.miss_limit,
-            bus_fault_limit: cfg.bus_fault_limit,
+            bus_lost_ns: cfg.bus_lost_ns,
             hold_ramp_s: cfg.hold_ramp_s,
             limits,
             scaling,
+            torque,
             sm,
-            inputs: [DriveInputs::default(); MAX_JOINTS],
+            inputs: [AxisInputs::default(); MAX_JOINTS],
             applied: [0.0; MAX_JOINTS],
             ramp_step: [0.0; MAX_JOINTS],
             target_pos: [0.0; MAX_JOINTS],
@@ -235,6 +285,9 @@ impl Cycle {
             transitions: [None; MAX_JOINTS],
             latched: [false; MAX_JOINTS],
             powered: false,
+            last_good_ns: 0,
+            lost: false,
+            inhibited: false,
         })
     }
 
@@ -283,9 +336,27 @@ impl Cycle {
         &self.applied[..self.n]
     }
 
-    /// The CiA 402 state of each drive, from the last good inputs.
+    /// The CiA 402 state of each drive, from the last good inputs; Unknown while the bus is
+    /// lost.
     pub fn drive_state(&self, i: usize) -> DriveState {
-        self.sm[i].state()
+        if self.lost {
+            DriveState::Unknown
+        } else {
+            self.sm[i].state()
+        }
+    }
+
+    /// Lets the drives be enabled again after a bus loss (an explicit power-on): target
+    /// Operation enabled, fault resets re-armed.
+    pub fn permit_enable(&mut self) {
+        self.inhibited = false;
+        self.set_target(Target::Enabled);
+        self.rearm_fault_resets();
+    }
+
+    /// The drives are held disabled (after a bus loss, until [`Cycle::permit_enable`]).
+    pub fn enable_inhibited(&self) -> bool {
+        self.inhibited
     }
 
     /// The state transition drive `i` made in the last `prepare`, if any.
@@ -299,7 +370,7 @@ impl Cycle {
     }
 
     /// The last good inputs of the drives.
-    pub fn inputs(&self) -> &[DriveInputs] {
+    pub fn inputs(&self) -> &[AxisInputs] {
         &self.inputs[..self.n]
     }
 
@@ -310,24 +381,27 @@ impl Cycle {
             .all(|s| s.state() == DriveState::OperationEnabled)
     }
 
-    /// `bus_fault_limit` bad exchanges in a row (see [`CycleConfig::bus_fault_limit`]).
+    /// No good exchange for `bus_lost_ns` (see [`CycleConfig::bus_lost_ns`]).
     pub fn bus_lost(&self) -> bool {
-        self.bus_fault_limit > 0 && self.bus_consecutive >= self.bus_fault_limit
+        self.lost
     }
 
-    /// Some drive in Fault or Fault reaction active.
+    /// Some drive in Fault or Fault reaction active (as last seen; not while the bus is lost).
     pub fn any_fault(&self) -> bool {
-        self.sm[..self.n].iter().any(|s| s.state().is_fault())
+        !self.lost && self.sm[..self.n].iter().any(|s| s.state().is_fault())
     }
 
-    /// The heartbeat state this cycle implies: Fault (a drive fault, or `bus_fault_limit` bad
-    /// exchanges in a row: the bus is lost for longer than the drives' watchdog), Degraded
-    /// (holding after commands stopped, or `miss_limit` bad exchanges in a row), Running
-    /// (following), Ready (the clock runs, no planner yet).
+    /// The heartbeat state this cycle implies: Fault (a drive fault, or the bus lost for
+    /// `bus_lost_ns`: longer than the drives' watchdog), Degraded (holding after commands
+    /// stopped, `miss_limit` bad exchanges in a row, or the drives held disabled after a bus
+    /// loss), Running (following), Ready (the clock runs, no planner yet).
     pub fn stage_state(&self) -> StageState {
         if self.any_fault() || self.bus_lost() {
             StageState::Fault
-        } else if self.following == Following::Holding || self.bus_consecutive >= self.miss_limit {
+        } else if self.following == Following::Holding
+            || self.bus_consecutive >= self.miss_limit
+            || self.inhibited
+        {
             StageState::Degraded
         } else if self.following == Following::Waiting {
             StageState::Ready
@@ -343,7 +417,8 @@ impl Cycle {
         let n = self.n;
         let valid = c.count as usize == n
             && match (c.mode, self.mode) {
-                (JointCommand::VELOCITY, _) | (JointCommand::POSITION, OperatingMode::Csv) => {
+                (JointCommand::VELOCITY, _)
+                | (JointCommand::POSITION, OperatingMode::Csv | OperatingMode::Cst) => {
                     c.velocity[..n].iter().all(|v| v.is_finite())
                 }
                 (JointCommand::POSITION, OperatingMode::Csp) => c.position[..n]
@@ -363,7 +438,7 @@ impl Cycle {
 
     /// Computes the outputs of tick `k` from the newest command (see the module docs) into
     /// `out[..len()]`. Allocates nothing.
-    pub fn prepare(&mut self, k: u64, cmd: Option<&JointCommand>, out: &mut [DriveOutputs]) {
+    pub fn prepare(&mut self, k: u64, cmd: Option<&JointCommand>, out: &mut [AxisOutputs]) {
         let n = self.n;
         self.clamped = false;
         self.cmd_cycle = 0;
@@ -449,7 +524,7 @@ impl Cycle {
             let actual = self.scaling[i].position_from_counts(self.inputs[i].position_actual);
             let enabled = step.state == DriveState::OperationEnabled;
             let mut v = desired[i];
-            if !enabled || self.mode == OperatingMode::Csv {
+            if !enabled || self.mode != OperatingMode::Csp {
                 // CSV: the position reference is the measurement; not enabled: track it so
                 // enabling never jumps.
                 self.target_pos[i] = actual;
@@ -479,8 +554,17 @@ impl Cycle {
             let o = &mut out[i];
             o.controlword = step.controlword;
             o.mode = self.mode.code();
-            o.pad = 0;
             o.target_velocity = self.scaling[i].velocity_to_counts(v);
+            o.target_torque = match (self.mode, self.torque[i]) {
+                (OperatingMode::Cst, Some(t)) if enabled => {
+                    let actual =
+                        self.scaling[i].velocity_from_counts(self.inputs[i].velocity_actual);
+                    let m = f64::from(t.max_permille);
+                    let tq = (t.gain * (v - actual)).clamp(-m, m);
+                    if tq.is_finite() { tq.round() as i16 } else { 0 }
+                }
+                _ => 0,
+            };
             o.target_position = if self.mode == OperatingMode::Csp && enabled {
                 self.scaling[i].position_to_counts(self.target_pos[i])
             } else {
@@ -498,19 +582,32 @@ impl Cycle {
         &mut self,
         k: u64,
         t_cycle_ns: u64,
-        inputs: &[DriveInputs],
+        inputs: &[AxisInputs],
         status: ExchangeStatus,
     ) -> JointState {
         let n = self.n;
         self.powered = status.powered;
         let mut flags = 0;
+        if self.last_good_ns == 0 {
+            self.last_good_ns = t_cycle_ns.max(1);
+        }
         if status.working_counter_ok && inputs.len() >= n {
             self.inputs[..n].copy_from_slice(&inputs[..n]);
             self.bus_consecutive = 0;
+            self.last_good_ns = t_cycle_ns.max(1);
+            self.lost = false;
         } else {
             self.counters.bus_misses += 1;
             self.bus_consecutive = self.bus_consecutive.saturating_add(1);
             flags |= INPUTS_STALE;
+            let lost = self.bus_lost_ns > 0
+                && t_cycle_ns.saturating_sub(self.last_good_ns) >= self.bus_lost_ns;
+            if lost && !self.lost {
+                self.counters.bus_lost += 1;
+                self.inhibited = true;
+                self.set_target(Target::Disabled);
+            }
+            self.lost = lost;
         }
         let mut js = JointState::default();
         js.header.cycle = k;
@@ -522,13 +619,20 @@ impl Cycle {
             let d = &self.inputs[i];
             js.position[i] = self.scaling[i].position_from_counts(d.position_actual);
             js.velocity[i] = self.scaling[i].velocity_from_counts(d.velocity_actual);
-            js.statusword[i] = d.statusword;
+            js.statusword[i] = if self.lost { 0 } else { d.statusword };
             let s = DriveState::from_statusword(d.statusword);
             enabled &= s == DriveState::OperationEnabled;
             fault |= s.is_fault();
         }
-        if status.powered {
+        if self.lost {
+            flags |= BUS_LOST;
+            enabled = false;
+            fault = false;
+        } else if status.powered {
             flags |= JointState::POWERED;
+        }
+        if self.inhibited {
+            flags |= ENABLE_INHIBITED;
         }
         if enabled {
             flags |= JointState::ENABLED;

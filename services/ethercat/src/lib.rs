@@ -11,13 +11,19 @@
 //! - [`pdo`]: the process-data image of all drives and its working counter;
 //! - [`startup`]: a drive's PRE-OP configuration (SDO and register writes);
 //! - [`cia402`]: the drive state machine, main-device side;
-//! - [`cycle`]: one cycle as a pure struct (deadline, hold, limits, mapping);
+//! - [`cycle`]: one cycle as a pure struct (deadline, hold, limits, mapping, bus loss and the
+//!   enable inhibit after it);
+//! - [`clock`]: the cycle timer, steerable to follow the distributed clock;
+//! - [`errors`]: the heartbeat's error codes;
 //! - [`backend`]: the bus behind one trait: `sim` (iceoryx2, protocol in [`backend::sim`]) and
-//!   `ethercrab` (a real MainDevice).
+//!   `ethercrab` (a real MainDevice: start-up through our own TX/RX loop over ethercrab's
+//!   `PduTx`/`PduRx`, our own cyclic frame, re-initialisation of a lost bus, DC phase lock).
 pub mod backend;
 pub mod cia402;
+pub mod clock;
 pub mod config;
 pub mod cycle;
+pub mod errors;
 pub mod limits;
 pub mod pdo;
 pub mod startup;

@@ -1,17 +1,25 @@
 //! `touchplan-ethercat`: the 1 kHz cycle master stage (see the library docs).
+//!
+//! The loop: at every tick of the (steerable) cycle timer, the newest `JointCommand` goes
+//! through the [`Cycle`] into the drive outputs, the backend exchanges them, and the inputs
+//! become `JointState` k, followed by the cycle event. Until the bus is up the first time the
+//! stage is Starting and publishes nothing (the backend brings the bus up within each tick's
+//! time budget); Ready follows. After a bus loss the drives stay disabled until an explicit
+//! power-on: a `power/command` cut followed by an energize (the supervisor's `touchplan power
+//! on`), seen after the loss.
 
 use anyhow::Context;
 use clap::Parser;
-use std::time::Duration;
+use touchplan_drive::{AxisInputs, AxisOutputs};
+use touchplan_ethercat::backend::Backend;
 use touchplan_ethercat::backend::ethercrab::EthercrabBackend;
 use touchplan_ethercat::backend::sim::SimBackend;
-use touchplan_ethercat::backend::{Backend, ExchangeStatus};
+use touchplan_ethercat::clock::SteeredTimer;
 use touchplan_ethercat::config::{BackendKind, EthercatConfig};
 use touchplan_ethercat::cycle::{Cycle, CycleConfig};
+use touchplan_ethercat::errors;
 use touchplan_ipc::cli::CommonArgs;
-use touchplan_ipc::{
-    DriveInputs, DriveOutputs, MAX_JOINTS, PeriodicTimer, Stage, StageState, Wake, topics,
-};
+use touchplan_ipc::{MAX_JOINTS, Stage, StageState, Wake, topics};
 
 #[global_allocator]
 static ALLOC: touchplan_ipc::alloc::CyclicAlloc = touchplan_ipc::alloc::CyclicAlloc;
@@ -27,6 +35,32 @@ struct Args {
 }
 
 const DEFAULT_CONFIG: &str = "config/ethercat/sim.toml";
+
+/// The explicit power-on after a bus loss: a cut, then an energize, on `power/command`.
+#[derive(Debug, Default)]
+struct PowerWatch {
+    saw_cut: bool,
+    was_inhibited: bool,
+}
+
+impl PowerWatch {
+    /// Feeds one `PowerCommand`; true when the drives may be enabled again.
+    fn feed(&mut self, energize: bool, inhibited: bool) -> bool {
+        if inhibited && !self.was_inhibited {
+            self.saw_cut = false; // only commands after the loss count
+        }
+        self.was_inhibited = inhibited;
+        if !inhibited {
+            return false;
+        }
+        if !energize {
+            self.saw_cut = true;
+            false
+        } else {
+            self.saw_cut
+        }
+    }
+}
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
@@ -58,28 +92,24 @@ fn main() -> anyhow::Result<()> {
                 .context("opening the sim bus")?,
         ),
         BackendKind::Ethercrab => {
-            let ec = cfg
-                .ethercrab
-                .as_ref()
-                .context("backend ethercrab needs [ethercrab]")?;
-            Box::new(
-                EthercrabBackend::start(ec, &cfg.drives, cfg.mode.code())
-                    .context("bringing up the EtherCAT bus")?,
-            )
+            Box::new(EthercrabBackend::start(&cfg).context("opening the EtherCAT bus")?)
         }
     };
     let mut joint_state = topics::JOINT_STATE.publisher(stage.node(), &ns)?;
     let cycle_event = topics::CYCLE.notifier(stage.node(), &ns)?;
     let commands = topics::JOINT_COMMAND.subscriber(stage.node(), &ns, 4)?;
-    let timer = PeriodicTimer::new(Duration::from_micros(cfg.cycle_period_us))?;
-    let token = stage.attach(&timer)?;
-    tracing::info!(%ns, backend = backend.name(), drives = n, config = %path.display(), "ethercat stage running");
-    stage.ready()?;
+    let power = topics::POWER_COMMAND.subscriber(stage.node(), &ns, 16)?;
+    let mut timer =
+        SteeredTimer::new(cfg.cycle_period_us * 1000).context("creating the cycle timer")?;
+    let token = stage.attach_fd(timer.fd())?;
+    tracing::info!(%ns, backend = backend.name(), drives = n, config = %path.display(), "ethercat stage starting");
 
-    let mut outputs = [DriveOutputs::default(); MAX_JOINTS];
-    let mut inputs = [DriveInputs::default(); MAX_JOINTS];
-    let mut last_state = StageState::Ready;
+    let mut outputs = [AxisOutputs::default(); MAX_JOINTS];
+    let mut inputs = [AxisInputs::default(); MAX_JOINTS];
+    let mut started = false;
+    let mut last_state = StageState::Starting;
     let mut last_logged_fault = 0u64;
+    let mut watch = PowerWatch::default();
     loop {
         match stage.wait(None)? {
             Wake::Terminate(sig) => {
@@ -90,13 +120,40 @@ fn main() -> anyhow::Result<()> {
                 let Some(tick) = timer.try_tick()? else {
                     continue;
                 };
-                let started = stage.begin_cycle();
+                let started_at = stage.begin_cycle();
+                // Cycle numbers start at 1 (0 means "no cycle" in JointState::cmd_cycle).
+                let k = tick.index + 1;
+                if !started {
+                    // The bus is brought up within the tick's budget; nothing is published.
+                    outputs = [AxisOutputs::default(); MAX_JOINTS];
+                    backend
+                        .exchange(k, tick.scheduled_ns, &outputs[..n], &mut inputs[..n])
+                        .context("bringing up the bus")?;
+                    stage.set_error_code(backend.error_code());
+                    timer.steer(backend.take_tick_correction_ns())?;
+                    if backend.bus_up() {
+                        started = true;
+                        stage.ready()?;
+                        last_state = StageState::Ready;
+                        tracing::info!(cycle = k, "ethercat stage ready");
+                    }
+                    stage.end_cycle(started_at, k, false);
+                    continue;
+                }
                 if tick.missed > 0 {
                     stage.add_deadline_misses(tick.missed);
                     cycle.add_overruns(tick.missed);
                 }
-                // Cycle numbers start at 1 (0 means "no cycle" in JointState::cmd_cycle).
-                let k = tick.index + 1;
+                let inhibited = cycle.enable_inhibited();
+                let mut permit = false;
+                power.for_each(|p| permit |= watch.feed(p.energize != 0, inhibited))?;
+                if permit {
+                    tracing::info!(
+                        cycle = k,
+                        "power commanded on after the bus loss: drives may enable"
+                    );
+                    cycle.permit_enable();
+                }
                 let cmd = commands.latest()?;
                 let misses_before = cycle.counters().deadline_misses;
                 cycle.prepare(k, cmd.as_ref(), &mut outputs);
@@ -108,11 +165,30 @@ fn main() -> anyhow::Result<()> {
                 cycle_event
                     .notify()
                     .map_err(|e| anyhow::anyhow!("notifying the cycle event: {e:?}"))?;
+                timer.steer(backend.take_tick_correction_ns())?;
                 let missed = cycle.counters().deadline_misses > misses_before + tick.missed
-                    || !status_ok(status);
+                    || !status.working_counter_ok;
+                let code = if cycle.any_fault() {
+                    cycle
+                        .inputs()
+                        .iter()
+                        .map(|d| u32::from(d.error_code))
+                        .find(|c| *c != 0)
+                        .unwrap_or(0)
+                } else if cycle.bus_lost() {
+                    match backend.error_code() {
+                        0 => errors::BUS_LOST,
+                        c => c,
+                    }
+                } else if cycle.enable_inhibited() {
+                    errors::ENABLE_INHIBITED
+                } else {
+                    backend.error_code()
+                };
+                stage.set_error_code(code);
                 let state = cycle.stage_state();
                 if state != last_state {
-                    tracing::info!(from = %last_state, to = %state, cycle = k, "stage state");
+                    tracing::info!(from = %last_state, to = %state, cycle = k, error_code = format!("{code:#x}"), "stage state");
                     if state == StageState::Fault && k > last_logged_fault + 1000 {
                         last_logged_fault = k;
                         for i in 0..n {
@@ -121,22 +197,15 @@ fn main() -> anyhow::Result<()> {
                                 drive = i,
                                 state = cycle.drive_state(i).as_str(),
                                 error_code = d.error_code,
+                                bus_lost = cycle.bus_lost(),
                                 "drive"
                             );
                         }
                     }
-                    if state == StageState::Fault {
-                        let code = cycle
-                            .inputs()
-                            .iter()
-                            .map(|d| d.error_code)
-                            .find(|c| *c != 0);
-                        stage.set_error_code(u32::from(code.unwrap_or(0)));
-                    }
                     stage.set_state(state);
                     last_state = state;
                 }
-                stage.end_cycle(started, k, missed);
+                stage.end_cycle(started_at, k, missed);
             }
             _ => {}
         }
@@ -145,6 +214,18 @@ fn main() -> anyhow::Result<()> {
     Ok(())
 }
 
-fn status_ok(s: ExchangeStatus) -> bool {
-    s.working_counter_ok
+#[cfg(test)]
+mod tests {
+    use super::PowerWatch;
+
+    #[test]
+    fn power_on_needs_a_cut_then_an_energize_after_the_loss() {
+        let mut w = PowerWatch::default();
+        assert!(!w.feed(true, false), "no inhibit, nothing to permit");
+        assert!(!w.feed(false, false));
+        // a cut before the loss does not count
+        assert!(!w.feed(true, true), "energize without a cut after the loss");
+        assert!(!w.feed(false, true));
+        assert!(w.feed(true, true));
+    }
 }

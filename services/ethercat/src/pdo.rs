@@ -76,6 +76,9 @@ mod tests {
     fn custom_mapping_and_working_counter() {
         let mut d = drive();
         d.pdo = PdoMapping {
+            assignment: touchplan_drive::Assignment::Configurable,
+            rx_pdo: 0x1600,
+            tx_pdo: 0x1A00,
             outputs: vec![
                 PdoEntry::new(0x6040, 0, 16),
                 PdoEntry::new(0x2000, 1, 32), // vendor object: zeroed

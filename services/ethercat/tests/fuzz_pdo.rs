@@ -16,11 +16,12 @@
 use proptest::prelude::*;
 use std::path::Path;
 use touchplan_drive::objects::{self, known_bits};
+use touchplan_drive::{AxisInputs, AxisOutputs};
 use touchplan_drive::{DriveConfig, DriveImage, OperatingMode, PdoEntry, Scaling, parse_drives};
 use touchplan_ethercat::cycle::{Cycle, CycleConfig, ExchangeStatus};
 use touchplan_ethercat::limits::JointLimits;
 use touchplan_ethercat::pdo::ImageLayout;
-use touchplan_ipc::{DriveInputs, DriveOutputs, JointCommand, JointState, MAX_JOINTS};
+use touchplan_ipc::{JointCommand, JointState, MAX_JOINTS};
 
 const DRIVES: &str = include_str!("../../../config/ethercat/drives.toml");
 const DT: f64 = 0.001;
@@ -113,13 +114,13 @@ fn le(buf: &[u8], at: Option<usize>, n: usize) -> u64 {
     v
 }
 
-fn outputs() -> impl Strategy<Value = DriveOutputs> {
-    (any::<u16>(), any::<i8>(), any::<i32>(), any::<i32>()).prop_map(|(c, m, p, v)| DriveOutputs {
+fn outputs() -> impl Strategy<Value = AxisOutputs> {
+    (any::<u16>(), any::<i8>(), any::<i32>(), any::<i32>()).prop_map(|(c, m, p, v)| AxisOutputs {
         controlword: c,
         mode: m,
-        pad: 0,
         target_position: p,
         target_velocity: v,
+        target_torque: 0,
     })
 }
 
@@ -146,7 +147,7 @@ proptest! {
         prop_assert_eq!(le(&buf, img.target_position, 4) as u32, if img.target_position.is_some() { o.target_position as u32 } else { 0 });
         prop_assert_eq!(le(&buf, img.target_velocity, 4) as u32, if img.target_velocity.is_some() { o.target_velocity as u32 } else { 0 });
 
-        let mut di = DriveInputs::default();
+        let mut di = AxisInputs::default();
         img.decode_inputs(&input_bytes, &mut di);
         if input_bytes.len() >= img.input_len {
             prop_assert_eq!(di.statusword, le(&input_bytes, img.statusword, 2) as u16);
@@ -155,7 +156,7 @@ proptest! {
             prop_assert_eq!(di.mode_display, le(&input_bytes, img.mode_display, 1) as u8 as i8);
             prop_assert_eq!(di.error_code, le(&input_bytes, img.error_code, 2) as u16);
         }
-        prop_assert_eq!((di.pad, di.pad2), (0, 0));
+        prop_assert_eq!(di.torque_actual, le(&input_bytes, img.torque_actual, 2) as u16 as i16);
 
         // The same mapping written as TOML passes the validator.
         let text = DRIVES.replacen("[[drive]]", "[[drive]]\npdo.outputs = OUTS\npdo.inputs = INS", 1);
@@ -188,7 +189,7 @@ proptest! {
         let img = DriveImage::new(&d);
         let mut buf = vec![0x5Au8; out_len];
         img.encode_outputs(&o, &mut buf);
-        let mut di = DriveInputs::default();
+        let mut di = AxisInputs::default();
         img.decode_inputs(&input_bytes, &mut di);
         let drives = vec![d; n_drives];
         let layout = ImageLayout::new(&drives);
@@ -334,15 +335,16 @@ proptest! {
             mode,
             dt: DT,
             miss_limit,
-            bus_fault_limit: 100,
+            bus_lost_ns: 100_000_000,
             hold_ramp_s,
             fault_reset_retries: 3,
             limits: lim[..n].to_vec(),
             scaling: scaling.clone(),
+            torque: vec![None; n],
         };
         let mut cycle = Cycle::new(&cfg).expect("valid parameters");
-        let mut out = [DriveOutputs::default(); MAX_JOINTS];
-        let mut inputs = [DriveInputs::default(); MAX_JOINTS];
+        let mut out = [AxisOutputs::default(); MAX_JOINTS];
+        let mut inputs = [AxisInputs::default(); MAX_JOINTS];
         for (k, st) in steps.iter().enumerate() {
             let k = k as u64 + 1;
             let cmd = st.cmd.as_ref().map(|(dc, count, m, v, p)| {
@@ -383,7 +385,7 @@ proptest! {
                 let (w, p, v) = st.words[i];
                 inputs[i] = if st.emulate {
                     let sw = emulate(inputs[i].statusword, out[i].controlword);
-                    DriveInputs {
+                    AxisInputs {
                         statusword: sw,
                         mode_display: mode.code(),
                         position_actual: if csp { out[i].target_position } else {
@@ -393,7 +395,7 @@ proptest! {
                         ..Default::default()
                     }
                 } else {
-                    DriveInputs { statusword: w, position_actual: p, velocity_actual: v, ..Default::default() }
+                    AxisInputs { statusword: w, position_actual: p, velocity_actual: v, ..Default::default() }
                 };
             }
             let js: JointState = cycle.finish(
@@ -428,15 +430,16 @@ proptest! {
             mode: if csp { OperatingMode::Csp } else { OperatingMode::Csv },
             dt,
             miss_limit,
-            bus_fault_limit: 100,
+            bus_lost_ns: 100_000_000,
             hold_ramp_s,
             fault_reset_retries: 1,
             limits: vec![JointLimits { lower, upper, max_velocity }; n],
             scaling: vec![Scaling::new(1e5, 1, 0.0); n],
+            torque: vec![None; n],
         };
         let Ok(mut cycle) = Cycle::new(&cfg) else { return Ok(()); };
-        let mut out = [DriveOutputs::default(); MAX_JOINTS];
-        let mut inputs = [DriveInputs::default(); MAX_JOINTS];
+        let mut out = [AxisOutputs::default(); MAX_JOINTS];
+        let mut inputs = [AxisInputs::default(); MAX_JOINTS];
         for k in 1..40u64 {
             let mut c = JointCommand { count: n as u32, mode: if k % 2 == 0 { JointCommand::POSITION } else { JointCommand::VELOCITY }, ..Default::default() };
             c.header.cycle = k - 1;
@@ -557,7 +560,7 @@ fn nan_limits_are_refused() {
             mode: OperatingMode::Csp,
             dt: DT,
             miss_limit: 3,
-            bus_fault_limit: 100,
+            bus_lost_ns: 100_000_000,
             hold_ramp_s: 0.1,
             fault_reset_retries: 1,
             limits: vec![JointLimits {
@@ -566,6 +569,7 @@ fn nan_limits_are_refused() {
                 max_velocity: 1.0,
             }],
             scaling: vec![Scaling::new(1e5, 1, 0.0)],
+            torque: vec![None; 1],
         };
         assert!(
             Cycle::new(&cfg).is_err(),

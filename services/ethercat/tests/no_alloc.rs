@@ -1,11 +1,12 @@
 //! The cycle (CiA 402, deadline/hold, limits, scaling, JointState) allocates nothing.
 
 use std::path::Path;
+use touchplan_drive::{AxisInputs, AxisOutputs};
 use touchplan_ethercat::config::EthercatConfig;
 use touchplan_ethercat::cycle::{Cycle, CycleConfig, ExchangeStatus};
 use touchplan_ethercat::pdo::ImageLayout;
 use touchplan_ipc::alloc::CyclicAlloc;
-use touchplan_ipc::{DriveInputs, DriveOutputs, JointCommand, MAX_JOINTS};
+use touchplan_ipc::{JointCommand, MAX_JOINTS};
 
 #[global_allocator]
 static ALLOC: CyclicAlloc = CyclicAlloc;
@@ -19,8 +20,8 @@ fn the_cycle_allocates_nothing() {
     let mut cycle = Cycle::new(&CycleConfig::from_config(&cfg, &limits)).expect("cycle");
     let layout = ImageLayout::new(&cfg.drives);
     let n = cycle.len();
-    let mut out = [DriveOutputs::default(); MAX_JOINTS];
-    let mut inputs = [DriveInputs::default(); MAX_JOINTS];
+    let mut out = [AxisOutputs::default(); MAX_JOINTS];
+    let mut inputs = [AxisInputs::default(); MAX_JOINTS];
     let mut image = [0u8; 64];
     let mut cmd = JointCommand {
         count: n as u32,
@@ -56,7 +57,7 @@ fn the_cycle_allocates_nothing() {
             layout.drive(i).encode_outputs(&out[i], &mut image);
             layout
                 .drive(i)
-                .decode_inputs(&image, &mut DriveInputs::default());
+                .decode_inputs(&image, &mut AxisInputs::default());
         }
         let js = cycle.finish(
             k,

@@ -13,7 +13,7 @@ pub mod ethercrab;
 pub mod sim;
 
 pub use crate::cycle::ExchangeStatus;
-use touchplan_ipc::{DriveInputs, DriveOutputs};
+use touchplan_drive::{AxisInputs, AxisOutputs};
 
 /// Errors of a backend.
 #[derive(Debug, thiserror::Error)]
@@ -55,9 +55,25 @@ pub trait Backend {
         &mut self,
         cycle: u64,
         t_cycle_ns: u64,
-        outputs: &[DriveOutputs],
-        inputs: &mut [DriveInputs],
+        outputs: &[AxisOutputs],
+        inputs: &mut [AxisInputs],
     ) -> Result<ExchangeStatus, BackendError>;
+
+    /// Process data flows (false while the bus is started or re-initialised).
+    fn bus_up(&self) -> bool {
+        true
+    }
+
+    /// The correction of the stage's next tick (ns; negative = earlier), taken once: the
+    /// phase lock to the distributed clock. 0 without DC.
+    fn take_tick_correction_ns(&mut self) -> i64 {
+        0
+    }
+
+    /// The backend's part of the heartbeat's error code ([`crate::errors`]), 0 when fine.
+    fn error_code(&self) -> u32 {
+        0
+    }
 }
 
 /// The working counter an exchange of `drives` read-write drives must return (EtherCAT LRW:

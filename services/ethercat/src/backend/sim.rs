@@ -30,11 +30,12 @@
 //! arrives meanwhile is seen at the stage's next wait).
 
 use super::{Backend, BackendError, ExchangeStatus, expected_working_counter, working_counter_ok};
+use touchplan_drive::{AxisInputs, AxisOutputs};
 use touchplan_ipc::iceoryx2::port::listener::Listener;
 use touchplan_ipc::iceoryx2::port::notifier::Notifier;
 use touchplan_ipc::{
-    DriveInputs, DriveOutputs, IoxNode, MAX_JOINTS, Namespace, ProcessDataIn, ProcessDataOut,
-    Publisher, Service, Subscriber, Token, Waiter, Wake, monotonic_ns, topics,
+    DriveOutputs, IoxNode, MAX_JOINTS, Namespace, ProcessDataIn, ProcessDataOut, Publisher,
+    Service, Subscriber, Token, Waiter, Wake, monotonic_ns, topics,
 };
 
 /// Counters of the sim backend.
@@ -114,8 +115,8 @@ impl Backend for SimBackend {
         &mut self,
         cycle: u64,
         t_cycle_ns: u64,
-        outputs: &[DriveOutputs],
-        inputs: &mut [DriveInputs],
+        outputs: &[AxisOutputs],
+        inputs: &mut [AxisInputs],
     ) -> Result<ExchangeStatus, BackendError> {
         let n = outputs.len().min(MAX_JOINTS).min(inputs.len());
         // Old answers (late for their cycle) and their events go first.
@@ -129,7 +130,9 @@ impl Backend for SimBackend {
         out.header.cycle = cycle;
         out.header.t_cycle_ns = t_cycle_ns;
         out.count = n as u32;
-        out.drives[..n].copy_from_slice(&outputs[..n]);
+        for (d, o) in out.drives[..n].iter_mut().zip(&outputs[..n]) {
+            *d = DriveOutputs::from(*o);
+        }
         self.publisher.send(out)?;
         self.notifier
             .notify()
@@ -175,7 +178,9 @@ impl Backend for SimBackend {
         let ok = a.count as usize == n
             && working_counter_ok(expected_working_counter(n), a.working_counter);
         if ok {
-            inputs[..n].copy_from_slice(&a.drives[..n]);
+            for (i, d) in inputs[..n].iter_mut().zip(&a.drives[..n]) {
+                *i = AxisInputs::from(*d);
+            }
             self.counters.good += 1;
         } else {
             self.counters.bad_answers += 1;

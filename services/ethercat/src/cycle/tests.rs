@@ -2,6 +2,7 @@
 
 use super::*;
 use touchplan_drive::cia402::controlword;
+use touchplan_drive::table::TorqueLoop;
 
 const DT: f64 = 0.001;
 const SW_ENABLED: u16 = 0x0237;
@@ -11,7 +12,7 @@ fn config(n: usize, mode: OperatingMode) -> CycleConfig {
         mode,
         dt: DT,
         miss_limit: 3,
-        bus_fault_limit: 100,
+        bus_lost_ns: 100_000_000,
         hold_ramp_s: 0.1,
         fault_reset_retries: 3,
         limits: (0..n)
@@ -24,25 +25,33 @@ fn config(n: usize, mode: OperatingMode) -> CycleConfig {
         scaling: (0..n)
             .map(|i| Scaling::new(1e5, if i % 2 == 0 { 1 } else { -1 }, 0.0))
             .collect(),
+        torque: (0..n)
+            .map(|_| {
+                Some(TorqueLoop {
+                    gain: 100.0,
+                    max_permille: 500,
+                })
+            })
+            .collect(),
     }
 }
 
 /// A perfect drive: follows the controlword, integrates the target velocity (CSV) or takes
 /// the target position (CSP).
 struct FakeBus {
-    inputs: [DriveInputs; MAX_JOINTS],
+    inputs: [AxisInputs; MAX_JOINTS],
     mode: OperatingMode,
 }
 
 impl FakeBus {
     fn new(mode: OperatingMode) -> Self {
-        let mut inputs = [DriveInputs::default(); MAX_JOINTS];
+        let mut inputs = [AxisInputs::default(); MAX_JOINTS];
         for d in &mut inputs {
             d.statusword = 0x0250; // switch on disabled
         }
         Self { inputs, mode }
     }
-    fn exchange(&mut self, out: &[DriveOutputs]) {
+    fn exchange(&mut self, out: &[AxisOutputs]) {
         for (d, o) in self.inputs.iter_mut().zip(out) {
             let state = DriveState::from_statusword(d.statusword);
             d.statusword = match (state, o.controlword) {
@@ -66,6 +75,11 @@ impl FakeBus {
                             ((f64::from(o.target_position - d.position_actual)) / DT) as i32;
                         d.position_actual = o.target_position;
                     }
+                    OperatingMode::Cst => {
+                        // acceleration 1e5 counts/s^2 per 0.1 % of torque
+                        d.velocity_actual += (f64::from(o.target_torque) * 1e5 * DT) as i32;
+                        d.position_actual += (f64::from(d.velocity_actual) * DT).round() as i32;
+                    }
                 }
             } else {
                 d.velocity_actual = 0;
@@ -77,7 +91,7 @@ impl FakeBus {
 struct Rig {
     cycle: Cycle,
     bus: FakeBus,
-    out: [DriveOutputs; MAX_JOINTS],
+    out: [AxisOutputs; MAX_JOINTS],
     k: u64,
     last: JointState,
 }
@@ -87,7 +101,7 @@ impl Rig {
         Self {
             cycle: Cycle::new(&config(n, mode)).expect("cycle"),
             bus: FakeBus::new(mode),
-            out: [DriveOutputs::default(); MAX_JOINTS],
+            out: [AxisOutputs::default(); MAX_JOINTS],
             k: 0,
             last: JointState::default(),
         }
@@ -321,7 +335,7 @@ fn bad_exchanges_keep_the_last_inputs_and_are_flagged() {
     let before = r.last;
     r.k += 1;
     r.cycle.prepare(r.k, None, &mut r.out);
-    let garbage = [DriveInputs {
+    let garbage = [AxisInputs {
         statusword: 0x0008,
         position_actual: 12345,
         ..Default::default()
@@ -356,9 +370,88 @@ fn a_bus_lost_past_the_watchdog_is_a_fault() {
         );
     }
     assert!(r.cycle.bus_lost());
+    assert_ne!(r.last.flags & BUS_LOST, 0);
+    assert_eq!(r.last.statusword[0], 0, "unknown while lost");
+    assert_eq!(
+        r.last.flags & (JointState::ENABLED | JointState::POWERED),
+        0
+    );
+    assert_eq!(r.cycle.drive_state(0), DriveState::Unknown);
+    assert_eq!(r.cycle.counters().bus_lost, 1);
     // One good exchange: the bus is back (the drives' own state decides from here).
     r.follow(0.1, 1);
     assert!(!r.cycle.bus_lost());
+}
+
+#[test]
+fn after_a_bus_loss_the_drives_stay_disabled_until_permitted() {
+    let mut r = Rig::new(2, OperatingMode::Csv);
+    r.enable();
+    r.follow(0.1, 10);
+    for _ in 0..100 {
+        r.bad_exchange();
+    }
+    assert!(r.cycle.bus_lost() && r.cycle.enable_inhibited());
+    // the bus is back: the drives are taken to Switch on disabled and kept there
+    for _ in 0..200 {
+        let c = r.command(0.1);
+        let s = r.tick(Some(&c));
+        assert_eq!(s.flags & JointState::ENABLED, 0);
+    }
+    assert_ne!(r.last.flags & ENABLE_INHIBITED, 0);
+    assert_eq!(r.cycle.drive_state(0), DriveState::SwitchOnDisabled);
+    assert_eq!(r.cycle.stage_state(), StageState::Degraded);
+    assert!(
+        r.out[..2]
+            .iter()
+            .all(|o| o.controlword == controlword::DISABLE_VOLTAGE && o.target_velocity == 0)
+    );
+    r.cycle.permit_enable();
+    r.follow(0.1, 10);
+    assert_ne!(r.last.flags & JointState::ENABLED, 0);
+    assert_eq!(r.last.flags & ENABLE_INHIBITED, 0);
+    assert_eq!(r.cycle.stage_state(), StageState::Running);
+}
+
+#[test]
+fn bus_lost_is_a_time_not_a_count() {
+    let mut c = config(1, OperatingMode::Csv);
+    c.bus_lost_ns = 50_000_000;
+    let mut cycle = Cycle::new(&c).expect("cycle");
+    let mut out = [AxisOutputs::default(); 1];
+    cycle.prepare(1, None, &mut out);
+    cycle.finish(
+        1,
+        1_000_000_000,
+        &[AxisInputs::default()],
+        ExchangeStatus::good(true),
+    );
+    // two bad exchanges 49 ms and 50 ms later
+    cycle.prepare(2, None, &mut out);
+    cycle.finish(2, 1_049_000_000, &[], ExchangeStatus::default());
+    assert!(!cycle.bus_lost());
+    cycle.prepare(3, None, &mut out);
+    cycle.finish(3, 1_050_000_000, &[], ExchangeStatus::default());
+    assert!(cycle.bus_lost());
+}
+
+#[test]
+fn cst_closes_the_velocity_loop_with_a_torque() {
+    let mut r = Rig::new(1, OperatingMode::Cst);
+    r.enable();
+    assert_eq!(r.out[0].mode, 10);
+    r.follow(0.2, 1);
+    // v = 0: torque = gain 100 * 0.2 = 20 (0.1 %)
+    assert_eq!(r.out[0].target_torque, 20);
+    r.follow(0.2, 300);
+    let v = r.last.velocity[0];
+    assert!((v - 0.2).abs() < 0.02, "{v}");
+    r.follow(100.0, 1);
+    assert!(r.out[0].target_torque <= 500, "clamped to max_permille");
+    // a cst cycle without a torque loop is refused
+    let mut c = config(2, OperatingMode::Cst);
+    c.torque[1] = None;
+    assert!(Cycle::new(&c).is_err());
 }
 
 #[test]
