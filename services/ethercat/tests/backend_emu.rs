@@ -11,6 +11,8 @@
 //! bus), unplug -> bus lost within the configured 100 ms -> replug -> re-initialised, the
 //! drives held disabled until permitted.
 
+#![allow(clippy::needless_range_loop)] // joints are indexed in several arrays at once
+
 mod support;
 
 use std::time::Duration;
@@ -61,7 +63,9 @@ impl Rig {
             self.backend
                 .exchange(self.k, t, &self.out[..JOINTS], &mut self.inp[..JOINTS])
                 .expect("exchange");
-            self.timer.steer(self.backend.take_tick_correction_ns()).expect("steer");
+            self.timer
+                .steer(self.backend.take_tick_correction_ns())
+                .expect("steer");
         }
         Duration::from_nanos(monotonic_ns() - t0)
     }
@@ -90,14 +94,21 @@ impl Rig {
         if self.cycle.bus_lost() && self.lost_at.is_none() {
             self.lost_at = Some(monotonic_ns());
         }
-        self.timer.steer(self.backend.take_tick_correction_ns()).expect("steer");
+        self.timer
+            .steer(self.backend.take_tick_correction_ns())
+            .expect("steer");
         if let Some(l) = self.backend.phase_lock() {
             self.phase_errors.push(l.last_error_ns);
         }
         self.last
     }
 
-    fn until(&mut self, cycles: usize, v: Option<f64>, mut f: impl FnMut(&JointState, &Cycle) -> bool) -> Option<usize> {
+    fn until(
+        &mut self,
+        cycles: usize,
+        v: Option<f64>,
+        mut f: impl FnMut(&JointState, &Cycle) -> bool,
+    ) -> Option<usize> {
         for i in 0..cycles {
             let s = self.tick(v);
             if f(&s, &self.cycle) {
@@ -137,13 +148,22 @@ fn the_backend_runs_the_mixed_bus_survives_late_replies_and_reinitialises() {
         }
         for i in [1, 2, 3] {
             let e = &b.escs[i];
-            assert_eq!(e.od.uint(0x1C32, 1), 2, "{}: sync mode DC SYNC0", e.spec.name);
+            assert_eq!(
+                e.od.uint(0x1C32, 1),
+                2,
+                "{}: sync mode DC SYNC0",
+                e.spec.name
+            );
             assert!(e.clock.sync0_running, "{}: SYNC0 running", e.spec.name);
             assert_eq!(e.clock.sync0_cycle, 1_000_000);
         }
         let fixed = &b.escs[4];
         assert!(!fixed.clock.sync0_running, "no [dc] for the fixed drive");
-        assert_eq!(fixed.od.uint(0x1A00, 0), 6, "the fixed mapping is untouched");
+        assert_eq!(
+            fixed.od.uint(0x1A00, 0),
+            6,
+            "the fixed mapping is untouched"
+        );
         // drive A got the stage's mapping (4 entries) and 0x6007 = 1
         assert_eq!(b.escs[1].od.uint(0x1600, 0), 4);
         assert_eq!(b.escs[1].od.int(0x6007, 0), 1);
@@ -162,17 +182,34 @@ fn the_backend_runs_the_mixed_bus_survives_late_replies_and_reinitialises() {
         assert!((0.1..0.16).contains(&moved), "joint {j} moved {moved}");
     }
     assert_eq!(r.cycle.stage_state(), StageState::Running);
-    let io: Vec<(String, u8)> = r.backend.named_io().map(|(n, v)| (n.to_string(), v)).collect();
-    assert_eq!(io, [("io_in0".to_string(), 0xFF), ("io_in1_bit3".to_string(), 1)], "inverted zero outputs");
+    let io: Vec<(String, u8)> = r
+        .backend
+        .named_io()
+        .map(|(n, v)| (n.to_string(), v))
+        .collect();
+    assert_eq!(
+        io,
+        [("io_in0".to_string(), 0xFF), ("io_in1_bit3".to_string(), 1)],
+        "inverted zero outputs"
+    );
     // the phase lock holds the cycle frame at the reference's SYNC0: the median |error| of the
     // last 200 cycles against the first ones (a test thread without real-time priority: the
     // wake-up jitter stays in the error)
-    let mut tail: Vec<i64> = r.phase_errors.iter().rev().take(200).map(|e| e.abs()).collect();
+    let mut tail: Vec<i64> = r
+        .phase_errors
+        .iter()
+        .rev()
+        .take(200)
+        .map(|e| e.abs())
+        .collect();
     tail.sort_unstable();
     let median = tail[tail.len() / 2];
     let first = r.phase_errors.first().copied().unwrap_or(0);
     eprintln!("phase error: first {first} ns, median |error| of the last 200 cycles {median} ns");
-    assert!(median < 100_000, "phase held near the target: median {median} ns");
+    assert!(
+        median < 100_000,
+        "phase held near the target: median {median} ns"
+    );
     // a baseline of 1000 cycles, then 1000 with a late reply every 100 frames: missed cycles,
     // never the bus (this host's own misses are the baseline)
     let (m0, l0) = (r.misses, r.backend.counters().late);
@@ -204,7 +241,10 @@ fn the_backend_runs_the_mixed_bus_survives_late_replies_and_reinitialises() {
         l2 - l1
     );
     assert!(injected >= 9, "{injected}");
-    assert!(l2 - l1 >= injected, "every held reply came back late and was dropped");
+    assert!(
+        l2 - l1 >= injected,
+        "every held reply came back late and was dropped"
+    );
     assert!(m2 - m1 >= injected, "each cost its cycle");
     assert_eq!(r.cycle.stage_state(), StageState::Running);
     // unplug: bus lost within ~100 ms, Fault, drive states unknown
@@ -213,7 +253,10 @@ fn the_backend_runs_the_mixed_bus_survives_late_replies_and_reinitialises() {
     let lost = r.until(2000, Some(0.0), |_, c| c.bus_lost());
     assert!(lost.is_some(), "bus lost after unplug");
     let to_fault = r.lost_at.expect("lost") - t_unplug;
-    eprintln!("unplug -> bus lost (Fault): {:.1} ms", to_fault as f64 / 1e6);
+    eprintln!(
+        "unplug -> bus lost (Fault): {:.1} ms",
+        to_fault as f64 / 1e6
+    );
     assert!(to_fault >= 95_000_000, "not before bus_lost_ms: {to_fault}");
     assert_eq!(r.cycle.stage_state(), StageState::Fault);
     // the emulated drives' watchdog (50 ms) took them out of OP meanwhile
@@ -237,11 +280,19 @@ fn the_backend_runs_the_mixed_bus_survives_late_replies_and_reinitialises() {
     assert!(!r.cycle.bus_lost());
     assert!(r.cycle.enable_inhibited());
     assert_ne!(r.last.flags & ENABLE_INHIBITED, 0);
-    assert_eq!(r.last.flags & JointState::ENABLED, 0, "not enabled by itself");
+    assert_eq!(
+        r.last.flags & JointState::ENABLED,
+        0,
+        "not enabled by itself"
+    );
     assert_eq!(r.backend.counters().ups, 2);
     // permitted: enabled again (fault resets included)
     r.cycle.permit_enable();
     let enabled = r.until(500, Some(0.0), |s, _| s.flags & JointState::ENABLED != 0);
-    assert!(enabled.is_some(), "enabled after the permit: {:x?}", &r.last.statusword[..JOINTS]);
+    assert!(
+        enabled.is_some(),
+        "enabled after the permit: {:x?}",
+        &r.last.statusword[..JOINTS]
+    );
     drop(emu);
 }

@@ -18,8 +18,8 @@
 //!   fault injection (drop, hold back, wrong working counter, unplug/replug);
 //! - [`device`]: what a SubDevice is (drive with N axes and fixed or configurable PDOs,
 //!   coupler, I/O terminal; identity);
-//! - [`net`], [`netns`], [`runner`]: the raw socket, the namespace/veth guard for tests, the
-//!   loop with its control commands.
+//! - [`net`], [`netns`], [`runner`], [`thread`]: the raw socket, the namespace/veth guard for
+//!   tests, the loop with its control commands, the emulator on a thread inside a namespace.
 
 pub mod app;
 pub mod axis;
@@ -35,3 +35,4 @@ pub mod pdo;
 pub mod regs;
 pub mod runner;
 pub mod sii;
+pub mod thread;

@@ -90,6 +90,20 @@ impl Netns {
         SUBDEVICE_END
     }
 
+    /// Moves the calling thread into the namespace (`setns`; the other threads of the process
+    /// stay where they are). Sockets opened afterwards belong to the namespace.
+    pub fn enter_current_thread(&self) -> Result<(), String> {
+        let path = format!("/var/run/netns/{}", self.name);
+        let f = std::fs::File::open(&path).map_err(|e| format!("{path}: {e}"))?;
+        use std::os::fd::AsRawFd;
+        // SAFETY: a valid descriptor of a network namespace; affects only this thread.
+        let r = unsafe { libc::setns(f.as_raw_fd(), libc::CLONE_NEWNET) };
+        if r != 0 {
+            return Err(format!("setns {path}: {}", std::io::Error::last_os_error()));
+        }
+        Ok(())
+    }
+
     /// A command that runs `program` inside the namespace (`ip netns exec`).
     pub fn command(&self, program: impl AsRef<std::ffi::OsStr>) -> Command {
         let mut c = Command::new("ip");

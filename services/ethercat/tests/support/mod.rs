@@ -22,7 +22,9 @@ pub const COUNTS: f64 = 10_000.0;
 
 /// A chain of `n` revolute joints about z, 0.1 m apart, +-3 rad, 2 rad/s.
 pub fn urdf(n: usize) -> String {
-    let mut s = String::from("<?xml version=\"1.0\"?>\n<robot name=\"test\">\n<link name=\"base_link\"/>\n");
+    let mut s = String::from(
+        "<?xml version=\"1.0\"?>\n<robot name=\"test\">\n<link name=\"base_link\"/>\n",
+    );
     let mut parent = "base_link".to_string();
     for i in 1..=n {
         let child = format!("link{i}");
@@ -58,7 +60,11 @@ pub fn devices() -> Vec<DeviceSpec> {
 
 /// The drive table of [`devices`].
 pub fn drive_table(watchdog_ms: f64, dc: bool) -> String {
-    let dc = if dc { "dc = { shift_ns = 300000 }\n" } else { "" };
+    let dc = if dc {
+        "dc = { shift_ns = 300000 }\n"
+    } else {
+        ""
+    };
     let v = TEST_VENDOR;
     format!(
         r#"
