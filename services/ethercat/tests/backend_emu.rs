@@ -15,6 +15,9 @@
 
 mod support;
 
+#[global_allocator]
+static ALLOC: touchplan_ipc::alloc::CyclicAlloc = touchplan_ipc::alloc::CyclicAlloc;
+
 use std::time::Duration;
 use support::*;
 use touchplan_drive::{AxisInputs, AxisOutputs};
@@ -137,7 +140,7 @@ fn the_backend_runs_the_mixed_bus_survives_late_replies_and_reinitialises() {
         last: JointState::default(),
         misses: 0,
         lost_at: None,
-        phase_errors: Vec::new(),
+        phase_errors: Vec::with_capacity(100_000),
     };
     let up = r.bring_up(Duration::from_secs(30));
     eprintln!("bring-up to OP: {up:?}");
@@ -182,6 +185,16 @@ fn the_backend_runs_the_mixed_bus_survives_late_replies_and_reinitialises() {
         assert!((0.1..0.16).contains(&moved), "joint {j} moved {moved}");
     }
     assert_eq!(r.cycle.stage_state(), StageState::Running);
+    // the cyclic path allocates nothing (this thread: cycle, backend, wire end)
+    for _ in 0..50 {
+        r.tick(Some(0.1));
+    }
+    let before = touchplan_ipc::alloc::CyclicAlloc::thread_system_allocations();
+    for _ in 0..500 {
+        r.tick(Some(0.1));
+    }
+    let allocs = touchplan_ipc::alloc::CyclicAlloc::thread_system_allocations() - before;
+    assert_eq!(allocs, 0, "allocations in 500 cycles");
     let io: Vec<(String, u8)> = r
         .backend
         .named_io()

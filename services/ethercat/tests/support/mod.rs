@@ -172,11 +172,43 @@ dc_frame_phase_us = 0
     cfg
 }
 
-/// A queue of frames with a condition variable.
+/// Frame buffers that circulate between the two ends (so the main device's end allocates
+/// nothing once warm: the backend's cyclic path can be checked for allocations).
 #[derive(Default)]
+pub struct Pool(Mutex<Vec<Vec<u8>>>);
+
+impl Pool {
+    fn with(n: usize) -> Arc<Self> {
+        Arc::new(Self(Mutex::new(
+            (0..n).map(|_| Vec::with_capacity(2048)).collect(),
+        )))
+    }
+    fn take(&self) -> Vec<u8> {
+        self.0
+            .lock()
+            .expect("pool")
+            .pop()
+            .unwrap_or_else(|| Vec::with_capacity(2048))
+    }
+    fn give(&self, mut v: Vec<u8>) {
+        v.clear();
+        self.0.lock().expect("pool").push(v);
+    }
+}
+
+/// A queue of frames with a condition variable.
 pub struct Queue {
     q: Mutex<VecDeque<Vec<u8>>>,
     cv: Condvar,
+}
+
+impl Default for Queue {
+    fn default() -> Self {
+        Self {
+            q: Mutex::new(VecDeque::with_capacity(256)),
+            cv: Condvar::new(),
+        }
+    }
 }
 
 impl Queue {
@@ -210,17 +242,21 @@ impl Queue {
 pub struct MemWire {
     to_emu: Arc<Queue>,
     from_emu: Arc<Queue>,
+    pool: Arc<Pool>,
 }
 
 impl Wire for MemWire {
     fn send(&self, frame: &[u8]) -> std::io::Result<()> {
-        self.to_emu.push(frame.to_vec());
+        let mut v = self.pool.take();
+        v.extend_from_slice(frame);
+        self.to_emu.push(v);
         Ok(())
     }
     fn try_recv(&self, buf: &mut [u8]) -> std::io::Result<Option<usize>> {
         Ok(self.from_emu.pop().map(|f| {
             let n = f.len().min(buf.len());
             buf[..n].copy_from_slice(&f[..n]);
+            self.pool.give(f);
             n
         }))
     }
@@ -243,6 +279,7 @@ impl MemEmulator {
         let bus = Arc::new(Mutex::new(Bus::new(specs, now_ns())));
         let to_emu = Arc::new(Queue::default());
         let from_emu = Arc::new(Queue::default());
+        let pool = Pool::with(256);
         let stop = Arc::new(AtomicBool::new(false));
         let thread = {
             let (bus, to_emu, from_emu, stop) =
@@ -280,7 +317,11 @@ impl MemEmulator {
                 stop,
                 thread: Some(thread),
             },
-            MemWire { to_emu, from_emu },
+            MemWire {
+                to_emu,
+                from_emu,
+                pool,
+            },
         )
     }
 }
