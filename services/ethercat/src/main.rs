@@ -210,6 +210,18 @@ fn main() -> anyhow::Result<()> {
             _ => {}
         }
     }
+    if let Some(r) = backend.report() {
+        tracing::info!(counters = %r, "bus");
+    }
+    let c = cycle.counters();
+    tracing::info!(
+        cycles = stage.heartbeat().cycles,
+        deadline_misses = c.deadline_misses,
+        overruns = c.overruns,
+        bus_misses = c.bus_misses,
+        bus_lost = c.bus_lost,
+        "cycle"
+    );
     stage.shutdown();
     Ok(())
 }

@@ -197,6 +197,40 @@ pub fn snapshot(bus: &Bus, now: u64) -> serde_json::Value {
 pub struct RunOptions {
     /// Spin on the socket instead of sleeping in poll (lower latency, one busy CPU).
     pub busy_poll: bool,
+    /// Run the loop's thread under SCHED_FIFO at this priority (needs CAP_SYS_NICE).
+    pub fifo_priority: Option<i32>,
+    /// Pin the loop's thread to this CPU.
+    pub cpu: Option<usize>,
+}
+
+/// Applies the real-time options to the calling thread.
+pub fn apply_rt(opts: &RunOptions) -> Result<(), String> {
+    if let Some(cpu) = opts.cpu {
+        // SAFETY: a zeroed cpu_set_t is valid; CPU_SET writes within it.
+        let r = unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            libc::CPU_SET(cpu, &mut set);
+            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+        };
+        if r != 0 {
+            return Err(format!(
+                "sched_setaffinity: {}",
+                std::io::Error::last_os_error()
+            ));
+        }
+    }
+    if let Some(p) = opts.fifo_priority {
+        let param = libc::sched_param { sched_priority: p };
+        // SAFETY: a valid sched_param; 0 is the calling thread.
+        let r = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+        if r != 0 {
+            return Err(format!(
+                "sched_setscheduler: {}",
+                std::io::Error::last_os_error()
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Runs the bus on `sock` until `Quit` (or the control channel closes); `Stats` lines go to

@@ -70,6 +70,10 @@ impl EmuThread {
                         return Err(e);
                     }
                 }
+                if let Err(e) = runner::apply_rt(&opts) {
+                    let _ = ready_tx.send(Err(e.clone()));
+                    return Err(e);
+                }
                 let sock = match RawSocket::open(&interface, ETHERTYPE) {
                     Ok(s) => s,
                     Err(e) => {

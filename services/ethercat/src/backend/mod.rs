@@ -74,6 +74,11 @@ pub trait Backend {
     fn error_code(&self) -> u32 {
         0
     }
+
+    /// Its counters, for the log at the end.
+    fn report(&self) -> Option<String> {
+        None
+    }
 }
 
 /// The working counter an exchange of `drives` read-write drives must return (EtherCAT LRW:

@@ -5,6 +5,8 @@
 
 #![allow(dead_code)]
 
+pub mod veth;
+
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};

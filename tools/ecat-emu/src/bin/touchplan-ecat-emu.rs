@@ -86,6 +86,7 @@ fn main() -> anyhow::Result<()> {
         &mut out,
         RunOptions {
             busy_poll: args.busy_poll,
+            ..Default::default()
         },
     )
     .context("running the bus")

@@ -617,4 +617,34 @@ impl Backend for EthercrabBackend {
     fn error_code(&self) -> u32 {
         self.error_code
     }
+
+    fn report(&self) -> Option<String> {
+        let c = &self.counters;
+        let d = &self.driver.stats;
+        let dc = self.lock.map_or(String::new(), |l| {
+            format!(
+                " dc_phase_error_ns={} dc_worst_locked_error_ns={} dc_locked_cycles={}",
+                l.last_error_ns,
+                l.worst_locked_error_ns,
+                l.locked_cycles()
+            )
+        });
+        Some(format!(
+            "good={} timeouts={} late={} bad_wkc={} not_op={} foreign={} lost={} bring_ups={} ups={} \
+             startup_frames_sent={} startup_replies={} stray_replies_dropped={} late_cyclic_in_startup={}{dc}",
+            c.good,
+            c.timeouts,
+            c.late,
+            c.bad_wkc,
+            c.not_op,
+            c.foreign,
+            c.lost,
+            c.bring_ups,
+            c.ups,
+            d.sent,
+            d.received,
+            d.stray,
+            d.late_cyclic
+        ))
+    }
 }
