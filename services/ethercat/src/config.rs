@@ -330,6 +330,20 @@ impl EthercatConfig {
                     "mode \"cst\" needs a [drive.torque] velocity loop for every drive",
                 ));
             }
+            let torque = |d: &DriveConfig| {
+                let t = touchplan_drive::objects::of_axis(
+                    touchplan_drive::objects::TARGET_TORQUE,
+                    d.axis,
+                );
+                d.pdo.outputs.iter().any(|e| e.index == t)
+            };
+            if let Some(d) = drives.iter().find(|d| !torque(d)) {
+                return Err(invalid(
+                    &drives_file,
+                    format!("drive[{}].pdo.outputs", d.bus_position),
+                    "mode \"cst\" needs the target torque (0x6071) mapped",
+                ));
+            }
         }
         if let Some(e) = &raw.ethercrab {
             let t = e.cycle_timeout_ns(raw.cycle_period_us);

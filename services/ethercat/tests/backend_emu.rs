@@ -259,6 +259,23 @@ fn the_backend_runs_the_mixed_bus_survives_late_replies_and_reinitialises() {
         "every held reply came back late and was dropped"
     );
     assert!(m2 - m1 >= injected, "each cost its cycle");
+    // dropped frames and wrong working counters: missed cycles, counted, never the bus
+    let (timeouts, bad) = (r.backend.counters().timeouts, r.backend.counters().bad_wkc);
+    emu.bus.lock().expect("bus").faults.drop_next = 5;
+    for _ in 0..20 {
+        r.tick(Some(0.0));
+    }
+    emu.bus.lock().expect("bus").faults.wkc_next = 5;
+    for _ in 0..20 {
+        r.tick(Some(0.0));
+        assert!(!r.cycle.bus_lost());
+    }
+    assert!(r.backend.counters().timeouts >= timeouts + 5);
+    assert_eq!(
+        r.backend.counters().bad_wkc,
+        bad + 5,
+        "five wrong working counters"
+    );
     assert_eq!(r.cycle.stage_state(), StageState::Running);
     // unplug: bus lost within ~100 ms, Fault, drive states unknown
     let t_unplug = monotonic_ns();
@@ -308,4 +325,76 @@ fn the_backend_runs_the_mixed_bus_survives_late_replies_and_reinitialises() {
         &r.last.statusword[..JOINTS]
     );
     drop(emu);
+}
+
+/// Cyclic synchronous torque end to end: two drives mapping 0x6071/0x6077, the stage's velocity
+/// loop drives the emulated axes (no DC).
+#[test]
+fn cst_moves_the_emulated_axes() {
+    let dir = TempDir::new("ecat-mem-cst");
+    let drives = (0..JOINTS)
+        .map(|i| {
+            format!(
+                r#"
+[[drive]]
+joint = "joint{}"
+bus_position = {i}
+counts_per_unit = {COUNTS}
+sm_watchdog_ms = 50.0
+torque = {{ gain = 400.0, max_permille = 300 }}
+[drive.pdo]
+outputs = [ {{ index = 0x6040, bits = 16 }}, {{ index = 0x6071, bits = 16 }}, {{ index = 0x6060, bits = 8 }} ]
+inputs = [ {{ index = 0x6041, bits = 16 }}, {{ index = 0x6064, bits = 32 }}, {{ index = 0x606C, bits = 32 }}, {{ index = 0x6077, bits = 16 }} ]
+"#,
+                i + 1
+            )
+        })
+        .collect::<String>();
+    let path = write_config(&dir.0, "mem", "cst", false, "");
+    std::fs::write(dir.0.join("drives.toml"), drives).expect("drives");
+    let cfg = EthercatConfig::load(&path).expect("config");
+    let limits = cfg.joint_limits().expect("limits");
+    // 1000 counts/s^2 per 0.1 % of torque: with the gain above, the loop's gain per cycle is
+    // 400 * 1000 * 1e-3 / 10000 = 0.04 (stable, ~25 ms); friction 5/s leaves v = 0.356 rad/s
+    // for 0.4 commanded
+    let specs: Vec<_> = (0..JOINTS)
+        .map(|i| {
+            let mut d = touchplan_ecat_emu::device::DeviceSpec::drive(&format!("EMU-CST-{i}"));
+            d.physics.accel_per_permille = 1000.0;
+            d
+        })
+        .collect();
+    let (emu, wire) = MemEmulator::start(&specs);
+    let mut r = Rig {
+        backend: EthercrabBackend::with_wire(&cfg, Box::new(wire)).expect("backend"),
+        cycle: Cycle::new(&CycleConfig::from_config(&cfg, &limits)).expect("cycle"),
+        timer: SteeredTimer::new(1_000_000).expect("timer"),
+        k: 0,
+        out: [AxisOutputs::default(); MAX_JOINTS],
+        inp: [AxisInputs::default(); MAX_JOINTS],
+        last: JointState::default(),
+        misses: 0,
+        lost_at: None,
+        phase_errors: Vec::with_capacity(10_000),
+    };
+    r.bring_up(Duration::from_secs(30));
+    assert!(
+        r.until(200, None, |s, _| s.flags & JointState::ENABLED != 0)
+            .is_some(),
+        "enabled in cst"
+    );
+    for _ in 0..400 {
+        r.tick(Some(0.4));
+    }
+    let b = emu.bus.lock().expect("bus");
+    for (j, e) in b.escs.iter().enumerate() {
+        let f = e.app.axes()[0].feedback();
+        assert_eq!(f.mode_display, 10, "cst");
+        let v = r.last.velocity[j];
+        assert!(
+            (0.25..0.55).contains(&v),
+            "joint {j}: velocity {v} for 0.4 commanded"
+        );
+    }
+    assert!(r.out[..JOINTS].iter().all(|o| o.mode == 10));
 }
