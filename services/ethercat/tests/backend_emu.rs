@@ -8,7 +8,7 @@
 //! In order: bring-up to OP (checked in the emulator: every SubDevice in OP, sync mode 2 and
 //! SYNC0 running on the DC drives, the fixed drive's mapping untouched), Operation enabled and
 //! motion in csv, named I/O, the phase lock, a late reply every 100 cycles (no loss of the
-//! bus), unplug -> bus lost within the configured 100 ms -> replug -> re-initialised, the
+//! bus), unplug -> bus lost after the configured 200 ms -> replug -> re-initialised, the
 //! drives held disabled until permitted.
 
 #![allow(clippy::needless_range_loop)] // joints are indexed in several arrays at once
@@ -176,13 +176,20 @@ fn the_backend_runs_the_mixed_bus_survives_late_replies_and_reinitialises() {
     let enabled = r.until(200, None, |s, _| s.flags & JointState::ENABLED != 0);
     assert!(enabled.is_some(), "drives enabled: {:?}", r.last.statusword);
     let p0 = r.last.position;
+    let t0 = monotonic_ns();
     for _ in 0..300 {
         r.tick(Some(0.5));
     }
+    let elapsed = (monotonic_ns() - t0) as f64 * 1e-9;
     for j in 0..JOINTS {
         let moved = r.last.position[j] - p0[j];
-        // 0.5 rad/s for 0.3 s, through the drive's lag: at least 0.1 rad, at most 0.16 rad
-        assert!((0.1..0.16).contains(&moved), "joint {j} moved {moved}");
+        // 0.5 rad/s for the time it took (the emulated axes integrate real time), less the
+        // drives' start-up lag and a cycle of reply delay
+        let expect = 0.5 * elapsed;
+        assert!(
+            moved > expect - 0.03 && moved < expect + 0.005,
+            "joint {j} moved {moved} in {elapsed} s"
+        );
     }
     assert_eq!(r.cycle.stage_state(), StageState::Running);
     // the cyclic path allocates nothing (this thread: cycle, backend, wire end)
@@ -205,23 +212,19 @@ fn the_backend_runs_the_mixed_bus_survives_late_replies_and_reinitialises() {
         [("io_in0".to_string(), 0xFF), ("io_in1_bit3".to_string(), 1)],
         "inverted zero outputs"
     );
-    // the phase lock holds the cycle frame at the reference's SYNC0: the median |error| of the
-    // last 200 cycles against the first ones (a test thread without real-time priority: the
-    // wake-up jitter stays in the error)
-    let mut tail: Vec<i64> = r
-        .phase_errors
-        .iter()
-        .rev()
-        .take(200)
-        .map(|e| e.abs())
-        .collect();
+    // the phase lock holds the cycle frame at the reference's SYNC0 although the reference runs
+    // 50 ppm fast (unlocked, the phase would drift 50 us per second from an arbitrary start):
+    // the median of the signed error of the last 500 cycles is within a tenth of a cycle (this
+    // test thread has no real-time priority: its wake-up jitter is in every single error and
+    // averages out)
+    let mut tail: Vec<i64> = r.phase_errors.iter().rev().take(500).copied().collect();
     tail.sort_unstable();
     let median = tail[tail.len() / 2];
-    let first = r.phase_errors.first().copied().unwrap_or(0);
-    eprintln!("phase error: first {first} ns, median |error| of the last 200 cycles {median} ns");
+    let spread = tail[tail.len() * 9 / 10] - tail[tail.len() / 10];
+    eprintln!("phase error: median {median} ns, p10..p90 spread {spread} ns");
     assert!(
-        median < 100_000,
-        "phase held near the target: median {median} ns"
+        median.abs() < 100_000,
+        "phase held at the target: median {median} ns"
     );
     // a baseline of 1000 cycles, then 1000 with a late reply every 100 frames: missed cycles,
     // never the bus (this host's own misses are the baseline)
@@ -277,7 +280,7 @@ fn the_backend_runs_the_mixed_bus_survives_late_replies_and_reinitialises() {
         "five wrong working counters"
     );
     assert_eq!(r.cycle.stage_state(), StageState::Running);
-    // unplug: bus lost within ~100 ms, Fault, drive states unknown
+    // unplug: bus lost after ~200 ms, Fault, drive states unknown
     let t_unplug = monotonic_ns();
     emu.bus.lock().expect("bus").unplug(0, t_unplug);
     let lost = r.until(2000, Some(0.0), |_, c| c.bus_lost());
@@ -287,7 +290,10 @@ fn the_backend_runs_the_mixed_bus_survives_late_replies_and_reinitialises() {
         "unplug -> bus lost (Fault): {:.1} ms",
         to_fault as f64 / 1e6
     );
-    assert!(to_fault >= 95_000_000, "not before bus_lost_ms: {to_fault}");
+    assert!(
+        to_fault >= 195_000_000,
+        "not before bus_lost_ms (200): {to_fault}"
+    );
     assert_eq!(r.cycle.stage_state(), StageState::Fault);
     // the emulated drives' watchdog (50 ms) took them out of OP meanwhile
     std::thread::sleep(Duration::from_millis(100));

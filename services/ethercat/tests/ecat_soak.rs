@@ -13,7 +13,6 @@ mod support;
 
 use std::time::{Duration, Instant};
 use support::veth::{Harness, stage_ready};
-use support::*;
 use touchplan_ecat_emu::runner::{Control, RunOptions, apply_rt};
 use touchplan_ethercat::cycle::BUS_LOST;
 use touchplan_ethercat::errors;
@@ -58,7 +57,7 @@ fn soak() {
     let seconds = env("SOAK_SECONDS", 600);
     let every = env("SOAK_LATE_EVERY", 1000);
     let late_us = env("SOAK_LATE_US", 3000);
-    let rt = "[rt]\nfifo_priority = 80\ncpu_affinity = [1]\nmlockall = true\n";
+    let rt = "bus_lost_ms = 100\n[rt]\nfifo_priority = 80\ncpu_affinity = [1]\nmlockall = true\n";
     let emu_opts = RunOptions {
         busy_poll: false,
         fifo_priority: Some(70),

@@ -65,7 +65,7 @@ fn csv_late_replies_unplug_replug_and_power_on() {
     assert_eq!(bad, None, "late replies must not lose the bus");
     let delayed = h.emu.stats()["bus"]["delayed"].as_u64().unwrap_or(0);
     assert!(delayed >= 15, "{delayed} replies held back");
-    // unplug: Fault with BUS_LOST within bus_lost_ms (100) plus this host's slack
+    // unplug: Fault with BUS_LOST after bus_lost_ms (200) plus this host's slack
     let t_unplug = monotonic_ns();
     h.emu.send(Control::Unplug(0));
     let fault = h.run(Duration::from_secs(5), |s, st, code| {
@@ -77,7 +77,10 @@ fn csv_late_replies_unplug_replug_and_power_on() {
         "unplug -> Fault (BUS_LOST): {:.1} ms",
         (fault - t_unplug) as f64 / 1e6
     );
-    assert!(fault - t_unplug >= 95_000_000);
+    assert!(
+        fault - t_unplug >= 195_000_000,
+        "not before bus_lost_ms (200)"
+    );
     // replug: re-initialised, held disabled
     std::thread::sleep(Duration::from_millis(200));
     let t_replug = monotonic_ns();

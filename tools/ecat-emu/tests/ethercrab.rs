@@ -95,7 +95,9 @@ fn ethercrab_brings_the_emulated_bus_to_op() {
     let maindevice = MainDevice::new(
         pdu_loop,
         Timeouts {
-            pdu: Duration::from_millis(100),
+            // generous: the machine may be busy (a failed start-up is not what this tests)
+            pdu: Duration::from_millis(300),
+            eeprom: Duration::from_millis(1000),
             state_transition: Duration::from_secs(5),
             mailbox_response: Duration::from_millis(500),
             ..Default::default()

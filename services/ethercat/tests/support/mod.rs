@@ -50,8 +50,12 @@ pub fn devices() -> Vec<DeviceSpec> {
     b.drift_ppm = 30.0;
     let mut a = DeviceSpec::drive("EMU-DRIVE-A");
     a.drift_ppm = -20.0;
+    // the reference clock (the first with DC: the coupler) runs 50 ppm fast against the host:
+    // the stage's cycle has to follow it
+    let mut coupler = DeviceSpec::coupler("EMU-COUPLER");
+    coupler.drift_ppm = 50.0;
     vec![
-        DeviceSpec::coupler("EMU-COUPLER"),
+        coupler,
         a,
         b,
         DeviceSpec::drive("EMU-DRIVE-2AX").with_axes(2),
@@ -139,6 +143,12 @@ pub fn write_config(dir: &Path, interface: &str, mode: &str, dc: bool, extra: &s
     let drives = dir.join("drives.toml");
     std::fs::write(&drives, drive_table(50.0, dc)).expect("drives");
     let cfg = dir.join("ethercat.toml");
+    // 200 ms unless `extra` says otherwise: the tests' stage runs without real-time priority
+    let bus_lost = if extra.contains("bus_lost_ms") {
+        ""
+    } else {
+        "bus_lost_ms = 200\n"
+    };
     std::fs::write(
         &cfg,
         format!(
@@ -148,8 +158,7 @@ mode = "{mode}"
 miss_limit = 3
 hold_ramp_s = 0.1
 fault_reset_retries = 3
-bus_lost_ms = 100
-drives = "{}"
+{bus_lost}drives = "{}"
 {extra}
 [robot]
 urdf = "{}"

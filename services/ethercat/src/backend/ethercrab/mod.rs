@@ -180,7 +180,7 @@ impl EthercrabBackend {
             mailbox_response: Duration::from_millis(e.mailbox_timeout_ms),
             mailbox_echo: Duration::from_millis(e.mailbox_timeout_ms),
             state_transition: Duration::from_millis(e.state_transition_timeout_ms),
-            eeprom: Duration::from_millis(e.startup_pdu_timeout_ms.max(10)),
+            eeprom: Duration::from_millis(e.mailbox_timeout_ms.max(e.startup_pdu_timeout_ms)),
             ..Default::default()
         };
         let any_dc = cfg.drives.iter().any(|d| d.dc.is_some_and(|c| c.sync0));
