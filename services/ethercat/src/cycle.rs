@@ -394,9 +394,11 @@ impl Cycle {
     /// The heartbeat state this cycle implies: Fault (a drive fault, or the bus lost for
     /// `bus_lost_ns`: longer than the drives' watchdog), Degraded (holding after commands
     /// stopped, `miss_limit` bad exchanges in a row, or the drives held disabled after a bus
-    /// loss), Running (following), Ready (the clock runs, no planner yet).
+    /// loss: then also when a drive reports the fault it took on its watchdog meanwhile, which
+    /// the explicit power-on resets; `JointState` still flags it), Running (following), Ready
+    /// (the clock runs, no planner yet).
     pub fn stage_state(&self) -> StageState {
-        if self.any_fault() || self.bus_lost() {
+        if self.bus_lost() || (self.any_fault() && !self.inhibited) {
             StageState::Fault
         } else if self.following == Following::Holding
             || self.bus_consecutive >= self.miss_limit

@@ -168,20 +168,20 @@ fn main() -> anyhow::Result<()> {
                 timer.steer(backend.take_tick_correction_ns())?;
                 let missed = cycle.counters().deadline_misses > misses_before + tick.missed
                     || !status.working_counter_ok;
-                let code = if cycle.any_fault() {
-                    cycle
-                        .inputs()
-                        .iter()
-                        .map(|d| u32::from(d.error_code))
-                        .find(|c| *c != 0)
-                        .unwrap_or(0)
-                } else if cycle.bus_lost() {
+                let code = if cycle.bus_lost() {
                     match backend.error_code() {
                         0 => errors::BUS_LOST,
                         c => c,
                     }
                 } else if cycle.enable_inhibited() {
                     errors::ENABLE_INHIBITED
+                } else if cycle.any_fault() {
+                    cycle
+                        .inputs()
+                        .iter()
+                        .map(|d| u32::from(d.error_code))
+                        .find(|c| *c != 0)
+                        .unwrap_or(0)
                 } else {
                     backend.error_code()
                 };

@@ -274,10 +274,12 @@ fn the_backend_runs_the_mixed_bus_survives_late_replies_and_reinitialises() {
         assert!(!r.cycle.bus_lost());
     }
     assert!(r.backend.counters().timeouts >= timeouts + 5);
-    assert_eq!(
-        r.backend.counters().bad_wkc,
-        bad + 5,
-        "five wrong working counters"
+    // five corrupted in the emulator; the backend saw those that came back in time
+    assert_eq!(emu.bus.lock().expect("bus").stats.wkc_corrupted, 5);
+    let seen = r.backend.counters().bad_wkc - bad;
+    assert!(
+        (1..=5).contains(&seen),
+        "{seen} wrong working counters seen"
     );
     assert_eq!(r.cycle.stage_state(), StageState::Running);
     // unplug: bus lost after ~200 ms, Fault, drive states unknown
@@ -403,4 +405,60 @@ inputs = [ {{ index = 0x6041, bits = 16 }}, {{ index = 0x6064, bits = 32 }}, {{ 
         );
     }
     assert!(r.out[..JOINTS].iter().all(|o| o.mode == 10));
+}
+
+/// Repeated unplug/replug with replies held back (`cargo test -- --ignored reinit`): every
+/// re-initialisation must come back.
+#[test]
+#[ignore = "stress: run by hand"]
+fn reinit_stress() {
+    let dir = TempDir::new("ecat-mem-stress");
+    let path = write_config(&dir.0, "mem", "csv", true, "");
+    let cfg = EthercatConfig::load(&path).expect("config");
+    let limits = cfg.joint_limits().expect("limits");
+    let (emu, wire) = MemEmulator::start(&devices());
+    let mut r = Rig {
+        backend: EthercrabBackend::with_wire(&cfg, Box::new(wire)).expect("backend"),
+        cycle: Cycle::new(&CycleConfig::from_config(&cfg, &limits)).expect("cycle"),
+        timer: SteeredTimer::new(1_000_000).expect("timer"),
+        k: 0,
+        out: [AxisOutputs::default(); MAX_JOINTS],
+        inp: [AxisInputs::default(); MAX_JOINTS],
+        last: JointState::default(),
+        misses: 0,
+        lost_at: None,
+        phase_errors: Vec::with_capacity(1_000_000),
+    };
+    r.bring_up(Duration::from_secs(30));
+    {
+        let mut b = emu.bus.lock().expect("bus");
+        b.faults.delay_us = 3000;
+        b.faults.delay_every = 37;
+    }
+    for round in 0..20 {
+        let t = monotonic_ns();
+        emu.bus.lock().expect("bus").unplug(0, t);
+        r.until(5000, Some(0.0), |_, c| c.bus_lost()).expect("lost");
+        // replug at a random-ish moment into the re-initialisation attempts
+        for _ in 0..(round * 37 % 400) {
+            r.tick(Some(0.0));
+        }
+        emu.bus.lock().expect("bus").replug(monotonic_ns());
+        let t0 = monotonic_ns();
+        let mut ok = false;
+        for _ in 0..10_000 {
+            r.tick(Some(0.0));
+            if r.backend.bus_up() && !r.cycle.bus_lost() {
+                ok = true;
+                break;
+            }
+        }
+        eprintln!(
+            "round {round}: back after {:.0} ms; {:?} {:?}",
+            (monotonic_ns() - t0) as f64 / 1e6,
+            r.backend.counters(),
+            r.backend.driver_counters()
+        );
+        assert!(ok, "round {round}: not re-initialised in 10 s");
+    }
 }

@@ -1,6 +1,8 @@
 //! The long run of the ethercrab backend against the emulator (ignored by `cargo test`; run by
-//! `tools/ecat-soak/run`): the stage under SCHED_FIFO (80, CPU 1, mlockall), the emulator under
-//! SCHED_FIFO (70, CPU 0), this test as planner under SCHED_FIFO (60, CPU 0), the issue's
+//! `tools/ecat-soak/run`): the stage under SCHED_FIFO (90, CPU 1, mlockall), the emulator under
+//! SCHED_FIFO (95, CPU 0: it plays the hardware, nothing on a shared host may starve it; a
+//! co-tenant's busy loop at the same priority would, FIFO does not share), this test as planner
+//! under SCHED_FIFO (85, CPU 0), the issue's
 //! topology with DC, 1 kHz, a reply held back `SOAK_LATE_US` (3000) every `SOAK_LATE_EVERY`
 //! (1000) cycles, for `SOAK_SECONDS` (600). Then one unplug and replug.
 //!
@@ -57,19 +59,24 @@ fn soak() {
     let seconds = env("SOAK_SECONDS", 600);
     let every = env("SOAK_LATE_EVERY", 1000);
     let late_us = env("SOAK_LATE_US", 3000);
-    let rt = "bus_lost_ms = 100\n[rt]\nfifo_priority = 80\ncpu_affinity = [1]\nmlockall = true\n";
+    let with_rt = env("SOAK_RT", 1) == 1;
+    let rt = if with_rt {
+        "bus_lost_ms = 100\n[rt]\nfifo_priority = 90\ncpu_affinity = [1]\nmlockall = true\n"
+    } else {
+        "bus_lost_ms = 100\n"
+    };
     let emu_opts = RunOptions {
         busy_poll: false,
-        fifo_priority: Some(70),
-        cpu: Some(0),
+        fifo_priority: with_rt.then_some(95),
+        cpu: with_rt.then_some(0),
     };
-    let Some(mut h) = Harness::up("ecat-soak", "csv", rt, emu_opts) else {
+    let Some(mut h) = Harness::up("ecat-soak", "csv", rt, emu_opts, "info") else {
         return;
     };
     if let Err(e) = apply_rt(&RunOptions {
         busy_poll: false,
-        fifo_priority: Some(60),
-        cpu: Some(0),
+        fifo_priority: with_rt.then_some(85),
+        cpu: with_rt.then_some(0),
     }) {
         eprintln!("NOTICE: the test thread runs without real-time priority: {e}");
     }

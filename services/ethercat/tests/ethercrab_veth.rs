@@ -27,7 +27,7 @@ use touchplan_ipc::{JointState, StageState, monotonic_ns};
 
 #[test]
 fn csv_late_replies_unplug_replug_and_power_on() {
-    let Some(mut h) = Harness::up("ecat-veth-csv", "csv", "", RunOptions::default()) else {
+    let Some(mut h) = Harness::up("ecat-veth-csv", "csv", "", RunOptions::default(), "warn") else {
         return;
     };
     stage_ready(&mut h);
@@ -99,16 +99,16 @@ fn csv_late_replies_unplug_replug_and_power_on() {
     });
     assert_eq!(enabled, None, "the drives must not enable by themselves");
     assert_ne!(h.last.flags & ENABLE_INHIBITED, 0);
-    // the emulated drives faulted on their watchdog meanwhile (0x6007 = 1): the stage reports
-    // that fault truthfully (its 0x603F code) and keeps them disabled, or, without a fault,
-    // ENABLE_INHIBITED
-    let watchdog_fault = 0x8100;
-    assert!(
-        (h.state == StageState::Fault && h.code == watchdog_fault)
-            || (h.state == StageState::Degraded && h.code == errors::ENABLE_INHIBITED),
-        "state {:?} code {:#x}",
-        h.state,
-        h.code
+    // the emulated drives faulted on their watchdog meanwhile (0x6007 = 1): JointState flags
+    // the fault, the stage is Degraded with ENABLE_INHIBITED (the supervisor may power on)
+    assert_ne!(
+        h.last.flags & JointState::FAULT,
+        0,
+        "the watchdog faults are shown"
+    );
+    assert_eq!(
+        (h.state, h.code),
+        (StageState::Degraded, errors::ENABLE_INHIBITED)
     );
     // the explicit power-on: a cut, then energize
     h.power(false);
@@ -146,7 +146,7 @@ fn csv_late_replies_unplug_replug_and_power_on() {
 
 #[test]
 fn csp_enables_and_moves() {
-    let Some(mut h) = Harness::up("ecat-veth-csp", "csp", "", RunOptions::default()) else {
+    let Some(mut h) = Harness::up("ecat-veth-csp", "csp", "", RunOptions::default(), "warn") else {
         return;
     };
     stage_ready(&mut h);

@@ -401,6 +401,13 @@ fn after_a_bus_loss_the_drives_stay_disabled_until_permitted() {
     assert_ne!(r.last.flags & ENABLE_INHIBITED, 0);
     assert_eq!(r.cycle.drive_state(0), DriveState::SwitchOnDisabled);
     assert_eq!(r.cycle.stage_state(), StageState::Degraded);
+    // a drive that faulted meanwhile: still Degraded (the power-on resets it), flagged
+    r.bus.inputs[1].statusword = 0x0218;
+    let s = r.tick(None);
+    assert_ne!(s.flags & JointState::FAULT, 0);
+    assert_eq!(r.cycle.stage_state(), StageState::Degraded);
+    r.bus.inputs[1].statusword = 0x0250;
+    r.tick(None);
     assert!(
         r.out[..2]
             .iter()

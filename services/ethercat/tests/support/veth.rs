@@ -41,7 +41,7 @@ impl Harness {
     /// The bus of [`devices`] and the stage in `mode`; `extra` goes into the stage's
     /// configuration (e.g. an `[rt]` table), `opts` to the emulator. `None` (after printing
     /// SKIP) where namespaces cannot be made.
-    pub fn up(tag: &str, mode: &str, extra: &str, opts: RunOptions) -> Option<Self> {
+    pub fn up(tag: &str, mode: &str, extra: &str, opts: RunOptions, log: &str) -> Option<Self> {
         let ns = match Netns::create() {
             Ok(ns) => ns,
             Err(e) => {
@@ -72,7 +72,7 @@ impl Harness {
             "--config",
         ])
         .arg(&cfg)
-        .env("TOUCHPLAN_LOG", "info");
+        .env("TOUCHPLAN_LOG", log);
         let child = Guard::spawn(c);
         Some(Self {
             child,

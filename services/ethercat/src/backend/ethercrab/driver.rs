@@ -21,7 +21,7 @@ use ethercrab::{PduRx, PduTx};
 use touchplan_ipc::monotonic_ns;
 
 /// Counters of the driver.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default)]
 pub struct DriverStats {
     /// Frames sent for ethercrab.
     pub sent: u64,
@@ -33,6 +33,8 @@ pub struct DriverStats {
     pub late_cyclic: u64,
     /// Send errors.
     pub send_errors: u64,
+    /// Why ethercrab refused the last stray reply.
+    pub last_stray: Option<ethercrab::error::Error>,
 }
 
 /// The TX/RX loop's state: ethercrab's frame ends and the socket.
@@ -54,7 +56,10 @@ fn dispatch(rx: &mut PduRx<'static>, stats: &mut DriverStats, frame: &[u8]) {
     match rx.receive_frame(frame) {
         Ok(ethercrab::ReceiveAction::Processed) => stats.received += 1,
         Ok(_) => {}
-        Err(_) => stats.stray += 1,
+        Err(e) => {
+            stats.stray += 1;
+            stats.last_stray = Some(e);
+        }
     }
 }
 

@@ -267,7 +267,16 @@ impl EthercrabBackend {
         if !self.ever_up && matches!(e, BringUpError::Mismatch(_)) {
             return Err(BackendError::Mismatch(e.to_string()));
         }
-        tracing::warn!(error = %e, retry_in_ms = self.cfg.reinit_interval_ms, "EtherCAT bring-up failed");
+        let d = &self.driver.stats;
+        tracing::warn!(
+            error = %e,
+            retry_in_ms = self.cfg.reinit_interval_ms,
+            frames_sent = d.sent,
+            replies = d.received,
+            stray = d.stray,
+            last_stray = ?d.last_stray,
+            "EtherCAT bring-up failed"
+        );
         self.phase = Phase::Idle {
             next_ns: now + self.cfg.reinit_interval_ms * 1_000_000,
         };
