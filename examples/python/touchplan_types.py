@@ -109,7 +109,9 @@ class JointStateFlags:
     CLAMPED = 8
     FAULT = 16
     INPUTS_STALE = 256
-    NAMES = {1: "powered", 2: "enabled", 4: "holding", 8: "clamped", 16: "fault", 256: "inputs_stale"}
+    BUS_LOST = 512
+    ENABLE_INHIBITED = 1024
+    NAMES = {1: "powered", 2: "enabled", 4: "holding", 8: "clamped", 16: "fault", 256: "inputs_stale", 512: "bus_lost", 1024: "enable_inhibited"}
 
 
 class JointCommandMode:
@@ -274,6 +276,8 @@ class JointState(_Contract):
     CLAMPED = 8
     FAULT = 16
     INPUTS_STALE = 256
+    BUS_LOST = 512
+    ENABLE_INHIBITED = 1024
 
 
 class DriveOutputs(_Contract):

@@ -107,6 +107,8 @@ pub const JOINT_STATE_FLAGS: Names = Names {
         (c(JointState::CLAMPED), "clamped"),
         (c(JointState::FAULT), "fault"),
         (c(JointState::INPUTS_STALE), "inputs_stale"),
+        (c(JointState::BUS_LOST), "bus_lost"),
+        (c(JointState::ENABLE_INHIBITED), "enable_inhibited"),
     ],
 };
 

@@ -220,6 +220,12 @@ impl JointState {
     /// The bus exchange of this cycle failed (no answer, bad working counter): the positions and
     /// velocities are the last good inputs.
     pub const INPUTS_STALE: u32 = 1 << 8;
+    /// The bus is lost (no good exchange for the EtherCAT stage's `bus_lost_ms`): the drive
+    /// states are unknown and `statusword` is 0; the stage reports Fault.
+    pub const BUS_LOST: u32 = 1 << 9;
+    /// The bus is back after a loss and the drives are held disabled until power is commanded
+    /// on again (a `power/command` cut followed by an energize: `touchplan power on`).
+    pub const ENABLE_INHIBITED: u32 = 1 << 10;
 }
 
 contract! {
@@ -641,6 +647,10 @@ impl ControlRequest {
     pub const STOP: u32 = 2;
     /// Restart one stage (SIGTERM, then SIGKILL after the stop timeout; then start it again).
     pub const RESTART: u32 = 3;
+    /// Clear a latched power cut and energize again (`touchplan power on`): accepted only when
+    /// every stage is up and none reports Fault (an EtherCAT stage holding its drives disabled
+    /// after a bus loss reports Degraded and is waiting for exactly this).
+    pub const POWER_ON: u32 = 4;
 }
 
 contract! {

@@ -419,6 +419,25 @@ fn a_drive_fault_cuts_power_and_the_ethercat_stage_keeps_running() {
         p.invariants().relay_change_after(off + 1, true).is_none(),
         "power came back after a drive fault"
     );
+    // An operator cannot power on over a stage in Fault: refused, with the stage named.
+    let on_cmd =
+        p.sb.command("touchplan")
+            .args(["power", "on"])
+            .output()
+            .expect("touchplan power on");
+    let said = format!(
+        "{}{}",
+        String::from_utf8_lossy(&on_cmd.stdout),
+        String::from_utf8_lossy(&on_cmd.stderr)
+    );
+    assert!(
+        !on_cmd.status.success() && said.contains("ethercat reports Fault"),
+        "touchplan power on over a drive fault: {said}"
+    );
+    assert!(
+        p.invariants().relay_change_after(off + 1, true).is_none(),
+        "power came back after a refused power-on"
+    );
     drop(control);
     eprintln!("{}", p.stop().summary());
 }
@@ -459,6 +478,25 @@ fn power_lost_while_the_supervisor_stalled_does_not_come_back_by_itself() {
         status.contains("refresh lapsed") && status.contains("relay dropped, stays off"),
         "no reason in the status: {status}"
     );
+    // The operator's explicit power-on clears the latch: the relay comes back.
+    let on_cmd =
+        p.sb.command("touchplan")
+            .args(["power", "on"])
+            .output()
+            .expect("touchplan power on");
+    assert!(
+        on_cmd.status.success(),
+        "touchplan power on: {}{}",
+        String::from_utf8_lossy(&on_cmd.stdout),
+        String::from_utf8_lossy(&on_cmd.stderr)
+    );
+    let said = String::from_utf8_lossy(&on_cmd.stdout);
+    assert!(
+        said.contains("the cut was: ") && said.contains("energized after"),
+        "touchplan power on said: {said}"
+    );
+    p.wait_relay(off, true, Duration::from_secs(5))
+        .expect("the relay did not come back after touchplan power on");
     eprintln!("{}", p.stop().summary());
 }
 

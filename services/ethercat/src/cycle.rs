@@ -28,21 +28,39 @@
 //!    command in CSP becomes the velocity `(p_cmd - p) / dt`, then goes through the same limits.
 //!    A drive that is not in Operation enabled gets velocity 0 and its actual position as
 //!    target, so enabling it never jumps.
-//! 7. **Scaling** ([`crate::scaling`]) to counts, rounded and saturated.
+//! 7. **Scaling** ([`touchplan_drive::scaling`]) to counts, rounded and saturated.
+//!
+//! 8. **CST**: in cyclic synchronous torque the velocity after the limits is the set point of
+//!    the stage's velocity loop, `torque = clamp(gain * (v - v_actual), +-max)` per drive
+//!    (`[drive.torque]`), sent as 0x6071.
 //!
 //! A bad exchange (`working_counter_ok == false`) keeps the last good inputs, sets
 //! [`INPUTS_STALE`] in `JointState::flags` and counts a bus miss; `miss_limit` in a row make
-//! the stage Degraded, `bus_fault_limit` in a row (the drives' watchdog time) a Fault: the
-//! drives have stopped on their own by then, their state is unknown, the supervisor cuts power.
+//! the stage Degraded. No good exchange for `bus_lost_ns` (a time, not a count of exchanges:
+//! the drives' watchdog by default) is the bus lost: a Fault, [`BUS_LOST`] in the flags, every
+//! drive state Unknown (the drives have stopped on their own by then; the supervisor cuts
+//! power). A bus lost also latches [`ENABLE_INHIBITED`]: when the bus is back the drives are
+//! held disabled (target Switch on disabled, no fault reset) until [`Cycle::permit_enable`]
+//! (the stage calls it on an explicit power-on), never by themselves.
 
-use crate::cia402::{Cia402, DriveState, Target};
-use crate::config::{EthercatConfig, JointLimits, OperatingMode};
-use crate::scaling::Scaling;
-use touchplan_ipc::{DriveInputs, DriveOutputs, JointCommand, JointState, MAX_JOINTS, StageState};
+use crate::cia402::{Cia402, Target};
+use crate::config::EthercatConfig;
+use crate::limits::JointLimits;
+use touchplan_drive::table::TorqueLoop;
+use touchplan_drive::{AxisInputs, AxisOutputs};
+use touchplan_drive::{DriveState, OperatingMode, Scaling};
+use touchplan_ipc::{JointCommand, JointState, MAX_JOINTS, StageState};
 
 /// `JointState::flags`: the exchange of this cycle failed (bad working counter or no answer);
 /// positions and velocities are the last good ones (the contract's bit, re-exported).
 pub const INPUTS_STALE: u32 = touchplan_ipc::JointState::INPUTS_STALE;
+
+/// `JointState::flags`: the bus is lost (the contract's bit, re-exported).
+pub const BUS_LOST: u32 = touchplan_ipc::JointState::BUS_LOST;
+
+/// `JointState::flags`: the drives are held disabled after a bus loss until an explicit
+/// power-on ([`Cycle::permit_enable`]) (the contract's bit, re-exported).
+pub const ENABLE_INHIBITED: u32 = touchplan_ipc::JointState::ENABLE_INHIBITED;
 
 /// What the bus exchange reported.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -51,6 +69,16 @@ pub struct ExchangeStatus {
     pub working_counter_ok: bool,
     /// The drives have power (relay energized).
     pub powered: bool,
+}
+
+impl ExchangeStatus {
+    /// A good exchange.
+    pub fn good(powered: bool) -> Self {
+        Self {
+            working_counter_ok: true,
+            powered,
+        }
+    }
 }
 
 /// The static parameters of a [`Cycle`].
@@ -62,10 +90,10 @@ pub struct CycleConfig {
     pub dt: f64,
     /// Misses in a row before the hold ramp.
     pub miss_limit: u32,
-    /// Bad exchanges in a row after which the stage reports Fault: the drives' process-data
-    /// watchdog has expired by then (they stopped on their own) and their state is unknown, so
-    /// the supervisor must cut power. 0 = never.
-    pub bus_fault_limit: u32,
+    /// Time without a good exchange after which the bus is lost and the stage reports Fault:
+    /// the drives' process-data watchdog has expired by then (they stopped on their own) and
+    /// their state is unknown, so the supervisor must cut power (ns). 0 = never.
+    pub bus_lost_ns: u64,
     /// Ramp to zero within this time (s).
     pub hold_ramp_s: f64,
     /// Fault-reset attempts per drive.
@@ -74,6 +102,8 @@ pub struct CycleConfig {
     pub limits: Vec<JointLimits>,
     /// Per drive (bus order): the scaling.
     pub scaling: Vec<Scaling>,
+    /// Per drive (bus order): the velocity loop in CST (required there).
+    pub torque: Vec<Option<TorqueLoop>>,
 }
 
 impl CycleConfig {
@@ -83,11 +113,12 @@ impl CycleConfig {
             mode: cfg.mode,
             dt: cfg.period_s(),
             miss_limit: cfg.miss_limit,
-            bus_fault_limit: cfg.bus_fault_limit(),
+            bus_lost_ns: cfg.bus_lost_ns(),
             hold_ramp_s: cfg.hold_ramp_s,
             fault_reset_retries: cfg.fault_reset_retries,
             limits: limits.to_vec(),
             scaling: cfg.drives.iter().map(|d| d.scaling()).collect(),
+            torque: cfg.drives.iter().map(|d| d.torque).collect(),
         }
     }
 }
@@ -118,6 +149,8 @@ pub struct Counters {
     pub clamped_cycles: u64,
     /// Exchanges with a bad working counter or no answer.
     pub bus_misses: u64,
+    /// Times the bus was lost.
+    pub bus_lost: u64,
     /// Holds entered.
     pub holds: u64,
 }
@@ -129,13 +162,14 @@ pub struct Cycle {
     mode: OperatingMode,
     dt: f64,
     miss_limit: u32,
-    bus_fault_limit: u32,
+    bus_lost_ns: u64,
     hold_ramp_s: f64,
     limits: [JointLimits; MAX_JOINTS],
     scaling: [Scaling; MAX_JOINTS],
+    torque: [Option<TorqueLoop>; MAX_JOINTS],
     sm: [Cia402; MAX_JOINTS],
     /// The last good inputs.
-    inputs: [DriveInputs; MAX_JOINTS],
+    inputs: [AxisInputs; MAX_JOINTS],
     applied: [f64; MAX_JOINTS],
     ramp_step: [f64; MAX_JOINTS],
     target_pos: [f64; MAX_JOINTS],
@@ -151,6 +185,10 @@ pub struct Cycle {
     transitions: [Option<(DriveState, DriveState)>; MAX_JOINTS],
     latched: [bool; MAX_JOINTS],
     powered: bool,
+    /// Time of the last good exchange (0: no exchange yet).
+    last_good_ns: u64,
+    lost: bool,
+    inhibited: bool,
 }
 
 const NO_LIMITS: JointLimits = JointLimits {
@@ -186,6 +224,13 @@ impl Cycle {
         if cfg.miss_limit == 0 {
             return Err(CycleError::Parameter("miss_limit"));
         }
+        if cfg.mode == OperatingMode::Cst
+            && (cfg.torque.len() != n || cfg.torque.iter().any(Option::is_none))
+        {
+            return Err(CycleError::Parameter(
+                "torque (every drive needs [drive.torque] in cst)",
+            ));
+        }
         if cfg
             .limits
             .iter()
@@ -204,6 +249,10 @@ impl Cycle {
         limits[..n].copy_from_slice(&cfg.limits);
         let mut scaling = [Scaling::default(); MAX_JOINTS];
         scaling[..n].copy_from_slice(&cfg.scaling);
+        let mut torque = [None; MAX_JOINTS];
+        for (t, c) in torque.iter_mut().zip(&cfg.torque) {
+            *t = *c;
+        }
         let mut sm = [Cia402::new(cfg.fault_reset_retries); MAX_JOINTS];
         for s in &mut sm[..n] {
             s.set_target(Target::Enabled);
@@ -213,12 +262,13 @@ impl Cycle {
             mode: cfg.mode,
             dt: cfg.dt,
             miss_limit: cfg.miss_limit,
-            bus_fault_limit: cfg.bus_fault_limit,
+            bus_lost_ns: cfg.bus_lost_ns,
             hold_ramp_s: cfg.hold_ramp_s,
             limits,
             scaling,
+            torque,
             sm,
-            inputs: [DriveInputs::default(); MAX_JOINTS],
+            inputs: [AxisInputs::default(); MAX_JOINTS],
             applied: [0.0; MAX_JOINTS],
             ramp_step: [0.0; MAX_JOINTS],
             target_pos: [0.0; MAX_JOINTS],
@@ -234,6 +284,9 @@ impl Cycle {
             transitions: [None; MAX_JOINTS],
             latched: [false; MAX_JOINTS],
             powered: false,
+            last_good_ns: 0,
+            lost: false,
+            inhibited: false,
         })
     }
 
@@ -282,9 +335,27 @@ impl Cycle {
         &self.applied[..self.n]
     }
 
-    /// The CiA 402 state of each drive, from the last good inputs.
+    /// The CiA 402 state of each drive, from the last good inputs; Unknown while the bus is
+    /// lost.
     pub fn drive_state(&self, i: usize) -> DriveState {
-        self.sm[i].state()
+        if self.lost {
+            DriveState::Unknown
+        } else {
+            self.sm[i].state()
+        }
+    }
+
+    /// Lets the drives be enabled again after a bus loss (an explicit power-on): target
+    /// Operation enabled, fault resets re-armed.
+    pub fn permit_enable(&mut self) {
+        self.inhibited = false;
+        self.set_target(Target::Enabled);
+        self.rearm_fault_resets();
+    }
+
+    /// The drives are held disabled (after a bus loss, until [`Cycle::permit_enable`]).
+    pub fn enable_inhibited(&self) -> bool {
+        self.inhibited
     }
 
     /// The state transition drive `i` made in the last `prepare`, if any.
@@ -298,7 +369,7 @@ impl Cycle {
     }
 
     /// The last good inputs of the drives.
-    pub fn inputs(&self) -> &[DriveInputs] {
+    pub fn inputs(&self) -> &[AxisInputs] {
         &self.inputs[..self.n]
     }
 
@@ -309,24 +380,29 @@ impl Cycle {
             .all(|s| s.state() == DriveState::OperationEnabled)
     }
 
-    /// `bus_fault_limit` bad exchanges in a row (see [`CycleConfig::bus_fault_limit`]).
+    /// No good exchange for `bus_lost_ns` (see [`CycleConfig::bus_lost_ns`]).
     pub fn bus_lost(&self) -> bool {
-        self.bus_fault_limit > 0 && self.bus_consecutive >= self.bus_fault_limit
+        self.lost
     }
 
-    /// Some drive in Fault or Fault reaction active.
+    /// Some drive in Fault or Fault reaction active (as last seen; not while the bus is lost).
     pub fn any_fault(&self) -> bool {
-        self.sm[..self.n].iter().any(|s| s.state().is_fault())
+        !self.lost && self.sm[..self.n].iter().any(|s| s.state().is_fault())
     }
 
-    /// The heartbeat state this cycle implies: Fault (a drive fault, or `bus_fault_limit` bad
-    /// exchanges in a row: the bus is lost for longer than the drives' watchdog), Degraded
-    /// (holding after commands stopped, or `miss_limit` bad exchanges in a row), Running
-    /// (following), Ready (the clock runs, no planner yet).
+    /// The heartbeat state this cycle implies: Fault (a drive fault, or the bus lost for
+    /// `bus_lost_ns`: longer than the drives' watchdog), Degraded (holding after commands
+    /// stopped, `miss_limit` bad exchanges in a row, or the drives held disabled after a bus
+    /// loss: then also when a drive reports the fault it took on its watchdog meanwhile, which
+    /// the explicit power-on resets; `JointState` still flags it), Running (following), Ready
+    /// (the clock runs, no planner yet).
     pub fn stage_state(&self) -> StageState {
-        if self.any_fault() || self.bus_lost() {
+        if self.bus_lost() || (self.any_fault() && !self.inhibited) {
             StageState::Fault
-        } else if self.following == Following::Holding || self.bus_consecutive >= self.miss_limit {
+        } else if self.following == Following::Holding
+            || self.bus_consecutive >= self.miss_limit
+            || self.inhibited
+        {
             StageState::Degraded
         } else if self.following == Following::Waiting {
             StageState::Ready
@@ -342,7 +418,8 @@ impl Cycle {
         let n = self.n;
         let valid = c.count as usize == n
             && match (c.mode, self.mode) {
-                (JointCommand::VELOCITY, _) | (JointCommand::POSITION, OperatingMode::Csv) => {
+                (JointCommand::VELOCITY, _)
+                | (JointCommand::POSITION, OperatingMode::Csv | OperatingMode::Cst) => {
                     c.velocity[..n].iter().all(|v| v.is_finite())
                 }
                 (JointCommand::POSITION, OperatingMode::Csp) => c.position[..n]
@@ -362,7 +439,7 @@ impl Cycle {
 
     /// Computes the outputs of tick `k` from the newest command (see the module docs) into
     /// `out[..len()]`. Allocates nothing.
-    pub fn prepare(&mut self, k: u64, cmd: Option<&JointCommand>, out: &mut [DriveOutputs]) {
+    pub fn prepare(&mut self, k: u64, cmd: Option<&JointCommand>, out: &mut [AxisOutputs]) {
         let n = self.n;
         self.clamped = false;
         self.cmd_cycle = 0;
@@ -448,7 +525,7 @@ impl Cycle {
             let actual = self.scaling[i].position_from_counts(self.inputs[i].position_actual);
             let enabled = step.state == DriveState::OperationEnabled;
             let mut v = desired[i];
-            if !enabled || self.mode == OperatingMode::Csv {
+            if !enabled || self.mode != OperatingMode::Csp {
                 // CSV: the position reference is the measurement; not enabled: track it so
                 // enabling never jumps.
                 self.target_pos[i] = actual;
@@ -478,8 +555,17 @@ impl Cycle {
             let o = &mut out[i];
             o.controlword = step.controlword;
             o.mode = self.mode.code();
-            o.pad = 0;
             o.target_velocity = self.scaling[i].velocity_to_counts(v);
+            o.target_torque = match (self.mode, self.torque[i]) {
+                (OperatingMode::Cst, Some(t)) if enabled => {
+                    let actual =
+                        self.scaling[i].velocity_from_counts(self.inputs[i].velocity_actual);
+                    let m = f64::from(t.max_permille);
+                    let tq = (t.gain * (v - actual)).clamp(-m, m);
+                    if tq.is_finite() { tq.round() as i16 } else { 0 }
+                }
+                _ => 0,
+            };
             o.target_position = if self.mode == OperatingMode::Csp && enabled {
                 self.scaling[i].position_to_counts(self.target_pos[i])
             } else {
@@ -497,19 +583,32 @@ impl Cycle {
         &mut self,
         k: u64,
         t_cycle_ns: u64,
-        inputs: &[DriveInputs],
+        inputs: &[AxisInputs],
         status: ExchangeStatus,
     ) -> JointState {
         let n = self.n;
         self.powered = status.powered;
         let mut flags = 0;
+        if self.last_good_ns == 0 {
+            self.last_good_ns = t_cycle_ns.max(1);
+        }
         if status.working_counter_ok && inputs.len() >= n {
             self.inputs[..n].copy_from_slice(&inputs[..n]);
             self.bus_consecutive = 0;
+            self.last_good_ns = t_cycle_ns.max(1);
+            self.lost = false;
         } else {
             self.counters.bus_misses += 1;
             self.bus_consecutive = self.bus_consecutive.saturating_add(1);
             flags |= INPUTS_STALE;
+            let lost = self.bus_lost_ns > 0
+                && t_cycle_ns.saturating_sub(self.last_good_ns) >= self.bus_lost_ns;
+            if lost && !self.lost {
+                self.counters.bus_lost += 1;
+                self.inhibited = true;
+                self.set_target(Target::Disabled);
+            }
+            self.lost = lost;
         }
         let mut js = JointState::default();
         js.header.cycle = k;
@@ -521,13 +620,20 @@ impl Cycle {
             let d = &self.inputs[i];
             js.position[i] = self.scaling[i].position_from_counts(d.position_actual);
             js.velocity[i] = self.scaling[i].velocity_from_counts(d.velocity_actual);
-            js.statusword[i] = d.statusword;
+            js.statusword[i] = if self.lost { 0 } else { d.statusword };
             let s = DriveState::from_statusword(d.statusword);
             enabled &= s == DriveState::OperationEnabled;
             fault |= s.is_fault();
         }
-        if status.powered {
+        if self.lost {
+            flags |= BUS_LOST;
+            enabled = false;
+            fault = false;
+        } else if status.powered {
             flags |= JointState::POWERED;
+        }
+        if self.inhibited {
+            flags |= ENABLE_INHIBITED;
         }
         if enabled {
             flags |= JointState::ENABLED;
@@ -556,395 +662,4 @@ impl Cycle {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::cia402::controlword;
-
-    const DT: f64 = 0.001;
-    const SW_ENABLED: u16 = 0x0237;
-
-    fn config(n: usize, mode: OperatingMode) -> CycleConfig {
-        CycleConfig {
-            mode,
-            dt: DT,
-            miss_limit: 3,
-            bus_fault_limit: 100,
-            hold_ramp_s: 0.1,
-            fault_reset_retries: 3,
-            limits: (0..n)
-                .map(|_| JointLimits {
-                    lower: -1.0,
-                    upper: 1.0,
-                    max_velocity: 2.0,
-                })
-                .collect(),
-            scaling: (0..n)
-                .map(|i| Scaling::new(1e5, if i % 2 == 0 { 1 } else { -1 }, 0.0))
-                .collect(),
-        }
-    }
-
-    /// A perfect drive: follows the controlword, integrates the target velocity (CSV) or takes
-    /// the target position (CSP).
-    struct FakeBus {
-        inputs: [DriveInputs; MAX_JOINTS],
-        mode: OperatingMode,
-    }
-
-    impl FakeBus {
-        fn new(mode: OperatingMode) -> Self {
-            let mut inputs = [DriveInputs::default(); MAX_JOINTS];
-            for d in &mut inputs {
-                d.statusword = 0x0250; // switch on disabled
-            }
-            Self { inputs, mode }
-        }
-        fn exchange(&mut self, out: &[DriveOutputs]) {
-            for (d, o) in self.inputs.iter_mut().zip(out) {
-                let state = DriveState::from_statusword(d.statusword);
-                d.statusword = match (state, o.controlword) {
-                    (DriveState::Fault, cw) if cw & controlword::FAULT_RESET == 0 => d.statusword,
-                    (DriveState::Fault, _) => 0x0250,
-                    (_, controlword::DISABLE_VOLTAGE) => 0x0250,
-                    (DriveState::SwitchOnDisabled, controlword::SHUTDOWN) => 0x0231,
-                    (DriveState::ReadyToSwitchOn, controlword::SWITCH_ON) => 0x0233,
-                    (DriveState::SwitchedOn, controlword::ENABLE_OPERATION) => SW_ENABLED,
-                    (DriveState::OperationEnabled, controlword::ENABLE_OPERATION) => SW_ENABLED,
-                    _ => d.statusword,
-                };
-                if DriveState::from_statusword(d.statusword) == DriveState::OperationEnabled {
-                    match self.mode {
-                        OperatingMode::Csv => {
-                            d.velocity_actual = o.target_velocity;
-                            d.position_actual += (f64::from(o.target_velocity) * DT).round() as i32;
-                        }
-                        OperatingMode::Csp => {
-                            d.velocity_actual =
-                                ((f64::from(o.target_position - d.position_actual)) / DT) as i32;
-                            d.position_actual = o.target_position;
-                        }
-                    }
-                } else {
-                    d.velocity_actual = 0;
-                }
-            }
-        }
-    }
-
-    struct Rig {
-        cycle: Cycle,
-        bus: FakeBus,
-        out: [DriveOutputs; MAX_JOINTS],
-        k: u64,
-        last: JointState,
-    }
-
-    impl Rig {
-        fn new(n: usize, mode: OperatingMode) -> Self {
-            Self {
-                cycle: Cycle::new(&config(n, mode)).expect("cycle"),
-                bus: FakeBus::new(mode),
-                out: [DriveOutputs::default(); MAX_JOINTS],
-                k: 0,
-                last: JointState::default(),
-            }
-        }
-        fn tick(&mut self, cmd: Option<&JointCommand>) -> JointState {
-            self.k += 1;
-            self.cycle.prepare(self.k, cmd, &mut self.out);
-            self.bus.exchange(&self.out[..self.cycle.len()]);
-            let inputs = self.bus.inputs;
-            self.last = self.cycle.finish(
-                self.k,
-                self.k * 1_000_000,
-                &inputs[..self.cycle.len()],
-                ExchangeStatus {
-                    working_counter_ok: true,
-                    powered: true,
-                },
-            );
-            self.last
-        }
-        fn command(&self, v: f64) -> JointCommand {
-            let mut c = JointCommand {
-                count: self.cycle.len() as u32,
-                mode: JointCommand::VELOCITY,
-                ..Default::default()
-            };
-            c.header.cycle = self.k; // computed from JointState k, applied at k+1
-            for x in &mut c.velocity[..self.cycle.len()] {
-                *x = v;
-            }
-            c
-        }
-        fn enable(&mut self) {
-            for _ in 0..10 {
-                self.tick(None);
-            }
-            assert!(self.cycle.all_enabled());
-            assert_ne!(self.last.flags & JointState::ENABLED, 0);
-        }
-        /// One cycle with a fresh command whose exchange fails (no answer).
-        fn bad_exchange(&mut self) {
-            let c = self.command(0.1);
-            self.k += 1;
-            self.cycle.prepare(self.k, Some(&c), &mut self.out);
-            self.last =
-                self.cycle
-                    .finish(self.k, self.k * 1_000_000, &[], ExchangeStatus::default());
-        }
-        fn follow(&mut self, v: f64, cycles: usize) {
-            for _ in 0..cycles {
-                let c = self.command(v);
-                self.tick(Some(&c));
-            }
-        }
-    }
-
-    #[test]
-    fn enables_drives_then_waits_ready_and_holding_without_misses() {
-        let mut r = Rig::new(3, OperatingMode::Csv);
-        r.enable();
-        assert_eq!(r.cycle.stage_state(), StageState::Ready);
-        assert_ne!(r.last.flags & JointState::HOLDING, 0);
-        assert_eq!(r.cycle.counters().deadline_misses, 0);
-        assert!(
-            r.out[..3]
-                .iter()
-                .all(|o| o.target_velocity == 0 && o.mode == 9)
-        );
-    }
-
-    #[test]
-    fn fresh_commands_are_applied_and_scaled() {
-        let mut r = Rig::new(3, OperatingMode::Csv);
-        r.enable();
-        r.follow(0.5, 5);
-        assert_eq!(r.cycle.stage_state(), StageState::Running);
-        assert_eq!(r.out[0].target_velocity, 50_000);
-        assert_eq!(r.out[1].target_velocity, -50_000); // sign -1
-        assert!((r.last.velocity[1] - 0.5).abs() < 1e-9);
-        assert_eq!(r.last.cmd_cycle, r.k - 1);
-        assert_eq!(
-            r.last.flags & (JointState::HOLDING | JointState::CLAMPED),
-            0
-        );
-        assert!(r.last.position[0] > 0.0);
-    }
-
-    #[test]
-    fn late_or_missing_commands_hold_then_ramp_to_zero_linearly() {
-        let mut r = Rig::new(2, OperatingMode::Csv);
-        r.enable();
-        r.follow(1.0, 10);
-        // a late command (cycle k-2) counts as a miss
-        let mut late = r.command(1.0);
-        late.header.cycle -= 1;
-        r.tick(Some(&late));
-        assert_eq!(r.cycle.following(), Following::Missing);
-        assert_eq!(r.cycle.applied_velocity()[0], 1.0, "zero-order hold");
-        r.tick(None);
-        assert_eq!(r.last.consecutive_misses, 2);
-        assert_eq!(r.last.flags & JointState::HOLDING, 0);
-        let s = r.tick(None); // third miss: hold
-        assert_ne!(s.flags & JointState::HOLDING, 0);
-        assert_eq!(r.cycle.stage_state(), StageState::Degraded);
-        let mut v = vec![r.cycle.applied_velocity()[0]];
-        for _ in 0..150 {
-            r.tick(None);
-            v.push(r.cycle.applied_velocity()[0]);
-        }
-        // linear: 1.0 -> 0 in 0.1 s = 100 cycles, step 0.01
-        assert!((v[0] - 0.99).abs() < 1e-12, "{}", v[0]);
-        for w in v.windows(2) {
-            assert!(w[1] <= w[0] && w[0] - w[1] <= 0.01 + 1e-12);
-        }
-        let zero_at = v.iter().position(|x| *x == 0.0).expect("reaches zero");
-        assert!((98..=100).contains(&zero_at), "{zero_at}");
-        assert_eq!(r.out[0].target_velocity, 0);
-        assert_eq!(r.cycle.counters().holds, 1);
-        assert_eq!(r.cycle.counters().deadline_misses, 153);
-    }
-
-    #[test]
-    fn recovery_after_hold_is_rate_limited() {
-        let mut r = Rig::new(1, OperatingMode::Csv);
-        r.enable();
-        r.follow(0.0, 2);
-        for _ in 0..5 {
-            r.tick(None);
-        }
-        assert_eq!(r.cycle.following(), Following::Holding);
-        r.follow(1.5, 1);
-        assert_eq!(r.cycle.stage_state(), StageState::Running);
-        // a = 2.0 / 0.1 = 20 rad/s^2 -> 0.02 per cycle
-        assert!((r.cycle.applied_velocity()[0] - 0.02).abs() < 1e-12);
-        r.follow(1.5, 80);
-        assert!((r.cycle.applied_velocity()[0] - 1.5).abs() < 1e-12);
-        r.follow(0.3, 1);
-        assert_eq!(
-            r.cycle.applied_velocity()[0],
-            0.3,
-            "direct after catching up"
-        );
-    }
-
-    #[test]
-    fn non_finite_commands_never_reach_the_drive() {
-        let mut r = Rig::new(3, OperatingMode::Csv);
-        r.enable();
-        r.follow(0.4, 3);
-        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
-            let mut c = r.command(0.4);
-            c.velocity[1] = bad;
-            let s = r.tick(Some(&c));
-            assert_ne!(s.flags & JointState::CLAMPED, 0);
-            assert!(r.cycle.rejected_last());
-            // the whole command is dropped: zero-order hold (then the hold ramp at the 3rd)
-            assert!((39_600..=40_000).contains(&r.out[0].target_velocity));
-            assert_eq!(r.out[1].target_velocity, -r.out[0].target_velocity);
-            assert_eq!(s.cmd_cycle, 0);
-        }
-        assert_eq!(r.cycle.counters().rejected, 3);
-        assert_eq!(r.cycle.following(), Following::Holding);
-        let mut c = r.command(0.4);
-        c.count = 2;
-        r.tick(Some(&c));
-        assert!(r.cycle.rejected_last(), "wrong count");
-        let mut c = r.command(0.4);
-        c.mode = 7;
-        r.tick(Some(&c));
-        assert!(r.cycle.rejected_last(), "unknown mode");
-    }
-
-    #[test]
-    fn velocity_and_position_limits_are_enforced() {
-        let mut r = Rig::new(2, OperatingMode::Csv);
-        r.enable();
-        r.follow(5.0, 1);
-        assert_eq!(r.cycle.applied_velocity()[0], 2.0);
-        assert_ne!(r.last.flags & JointState::CLAMPED, 0);
-        let clamped = r.cycle.counters().clamped_cycles;
-        // drive up to the upper limit and stay inside
-        r.follow(2.0, 800);
-        for s in &r.last.position[..2] {
-            assert!(*s <= 1.0 + 1e-5, "{s}");
-            assert!(*s > 0.99);
-        }
-        assert!(r.cycle.counters().clamped_cycles > clamped);
-        assert!(r.out[0].target_velocity.abs() <= 1);
-        // moving back in is allowed
-        r.follow(-1.0, 1);
-        assert_eq!(r.cycle.applied_velocity()[0], -1.0);
-        assert_eq!(r.last.flags & JointState::CLAMPED, 0);
-    }
-
-    #[test]
-    fn csp_integrates_and_follows_position_commands() {
-        let mut r = Rig::new(2, OperatingMode::Csp);
-        r.enable();
-        assert!(r.out[..2].iter().all(|o| o.mode == 8));
-        r.follow(0.5, 100);
-        // 0.5 rad/s for 0.1 s
-        assert!(
-            (r.last.position[0] - 0.05).abs() < 1e-4,
-            "{}",
-            r.last.position[0]
-        );
-        assert_eq!(r.out[0].target_position, 5_000);
-        assert_eq!(r.out[1].target_position, -5_000);
-        // a position command: a jump is limited to max_velocity * dt
-        let mut c = r.command(0.0);
-        c.mode = JointCommand::POSITION;
-        c.position[0] = 0.9;
-        c.position[1] = 0.05;
-        r.tick(Some(&c));
-        assert_eq!(r.out[0].target_position, 5_000 + 200);
-        assert_eq!(r.out[1].target_position, -5_000);
-        assert_ne!(r.last.flags & JointState::CLAMPED, 0);
-        // a NaN position is rejected in CSP
-        let mut c = r.command(0.0);
-        c.mode = JointCommand::POSITION;
-        c.position[0] = f64::NAN;
-        r.tick(Some(&c));
-        assert!(r.cycle.rejected_last());
-    }
-
-    #[test]
-    fn bad_exchanges_keep_the_last_inputs_and_are_flagged() {
-        let mut r = Rig::new(2, OperatingMode::Csv);
-        r.enable();
-        r.follow(0.5, 3);
-        let before = r.last;
-        r.k += 1;
-        r.cycle.prepare(r.k, None, &mut r.out);
-        let garbage = [DriveInputs {
-            statusword: 0x0008,
-            position_actual: 12345,
-            ..Default::default()
-        }; 2];
-        let s = r.cycle.finish(r.k, 0, &garbage, ExchangeStatus::default());
-        assert_ne!(s.flags & INPUTS_STALE, 0);
-        assert_eq!(s.position[..2], before.position[..2]);
-        assert_eq!(s.flags & (JointState::POWERED | JointState::FAULT), 0);
-        assert_eq!(r.cycle.counters().bus_misses, 1);
-    }
-
-    #[test]
-    fn a_bus_lost_past_the_watchdog_is_a_fault() {
-        let mut r = Rig::new(2, OperatingMode::Csv);
-        r.enable();
-        r.follow(0.1, 10);
-        assert_eq!(r.cycle.stage_state(), StageState::Running);
-        for k in 0..100 {
-            r.bad_exchange();
-            let expect = if k + 1 < 3 {
-                StageState::Running
-            } else if k + 1 < 100 {
-                StageState::Degraded
-            } else {
-                StageState::Fault
-            };
-            assert_eq!(
-                r.cycle.stage_state(),
-                expect,
-                "after {} bad exchanges",
-                k + 1
-            );
-        }
-        assert!(r.cycle.bus_lost());
-        // One good exchange: the bus is back (the drives' own state decides from here).
-        r.follow(0.1, 1);
-        assert!(!r.cycle.bus_lost());
-    }
-
-    #[test]
-    fn a_faulted_drive_reports_fault_and_gets_zero_velocity() {
-        let mut r = Rig::new(2, OperatingMode::Csv);
-        r.enable();
-        r.follow(0.5, 3);
-        r.bus.inputs[1].statusword = 0x0218; // fault
-        let c = r.command(0.5);
-        r.tick(Some(&c));
-        let c = r.command(0.5);
-        let s = r.tick(Some(&c));
-        assert_ne!(s.flags & JointState::FAULT, 0);
-        assert_eq!(s.flags & JointState::ENABLED, 0);
-        assert_eq!(r.cycle.stage_state(), StageState::Fault);
-        assert_eq!(r.out[1].target_velocity, 0);
-        assert_eq!(r.out[1].controlword, controlword::DISABLE_VOLTAGE);
-        assert_eq!(r.out[0].target_velocity, 50_000);
-    }
-
-    #[test]
-    fn rejects_bad_parameters() {
-        let mut c = config(2, OperatingMode::Csv);
-        c.scaling.pop();
-        assert!(Cycle::new(&c).is_err());
-        let mut c = config(2, OperatingMode::Csv);
-        c.limits[0].max_velocity = f64::NAN;
-        assert!(Cycle::new(&c).is_err());
-        assert!(Cycle::new(&config(0, OperatingMode::Csv)).is_err());
-        assert!(Cycle::new(&config(17, OperatingMode::Csv)).is_err());
-    }
-}
+mod tests;

@@ -185,6 +185,39 @@ pub fn status(
     }
 }
 
+/// `touchplan power on`: asks the supervisor to clear a latched cut and energize again, then
+/// waits (at most `timeout` s) until the relay is energized.
+pub fn power_on(
+    common: &CommonArgs,
+    timeout: f64,
+    out: &mut impl Write,
+) -> Result<(), ClientError> {
+    let client = Client::connect(common)?;
+    let r = client.call(
+        ControlRequest::new(ControlRequest::POWER_ON, ""),
+        CALL_TIMEOUT,
+    )?;
+    if r.ok == 0 {
+        return Err(ClientError::Refused(r.message().to_string()));
+    }
+    writeln!(out, "{}", r.message())?;
+    let t0 = Instant::now();
+    loop {
+        let r = client.status()?;
+        if r.energized != 0 {
+            writeln!(out, "energized after {:.2} s", t0.elapsed().as_secs_f64())?;
+            return Ok(out.flush()?);
+        }
+        if t0.elapsed().as_secs_f64() > timeout {
+            return Err(ClientError::Refused(format!(
+                "power not on after {timeout} s: {}",
+                r.message()
+            )));
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 /// `touchplan stop`: asks the supervisor to stop and waits (at most `timeout` s) until it is
 /// gone.
 pub fn stop(common: &CommonArgs, timeout: f64, out: &mut impl Write) -> Result<(), ClientError> {

@@ -194,6 +194,14 @@ impl DeadMan {
         }
     }
 
+    /// Clears a latched lapse (the operator's `touchplan power on`); the next refresh energizes
+    /// again if power is wanted.
+    pub fn clear_lapse(&self) {
+        self.shared.lapse_kind.store(0, Ordering::Release);
+        self.shared.lapse_gap_ns.store(0, Ordering::Release);
+        kick(&self.kick);
+    }
+
     /// Whether the last refresh sent energized the relay.
     pub fn energized(&self) -> bool {
         self.shared.energized.load(Ordering::Acquire)

@@ -66,6 +66,12 @@ enum Cmd {
         #[arg(long, default_value_t = 30.0)]
         timeout: f64,
     },
+    /// Power after a latched cut: `touchplan power on` (refused while a stage is down or in
+    /// Fault; after an EtherCAT bus loss the drives stay disabled until this).
+    Power {
+        #[command(subcommand)]
+        cmd: PowerCmd,
+    },
     /// The topics of the running pipeline: `list`, `echo NAME [-n N]`, `hz NAME`, `pub NAME JSON`.
     Topic {
         #[command(subcommand)]
@@ -77,6 +83,16 @@ enum Cmd {
         /// Arguments of `touchplan-experiment`.
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
+    },
+}
+
+#[derive(clap::Subcommand)]
+enum PowerCmd {
+    /// Clear the latched cut and energize the relay; waits until it is energized.
+    On {
+        /// Seconds to wait for the relay.
+        #[arg(long, default_value_t = 5.0)]
+        timeout: f64,
     },
 }
 
@@ -109,6 +125,9 @@ fn run() -> anyhow::Result<()> {
         Cmd::Restart { stage, timeout } => {
             client::restart(&args.common, stage, *timeout, out).map_err(Into::into)
         }
+        Cmd::Power {
+            cmd: PowerCmd::On { timeout },
+        } => client::power_on(&args.common, *timeout, out).map_err(Into::into),
         Cmd::Topic { cmd } => topic::run(&args.common, cmd),
         Cmd::Experiment { args: rest } => {
             let exe = touchplan_supervisor::spawn::resolve("touchplan-experiment");

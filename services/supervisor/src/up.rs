@@ -217,6 +217,14 @@ pub fn up(common: &CommonArgs, path: &Path, duration: f64) -> anyhow::Result<()>
                     stop_reason.get_or_insert_with(|| "touchplan stop".into());
                     watch.status(true, "stopping", StageState::Stopping)
                 }
+                ControlRequest::POWER_ON => match watch.request_power_on(running) {
+                    Ok(msg) => {
+                        deadman.clear_lapse();
+                        deadman.set(watch.energize());
+                        watch.status(true, &msg, state)
+                    }
+                    Err(msg) => watch.status(false, &msg, state),
+                },
                 ControlRequest::RESTART => {
                     match watch.request_restart(req.stage_name(), &mut bus) {
                         Ok(msg) => watch.status(true, &msg, state),

@@ -452,6 +452,43 @@ impl Watch {
         })
     }
 
+    /// `touchplan power on`: clears a latched cut and asks for power again. Refused while the
+    /// pipeline is still starting or stopping, after a give-up, while a stage is not up (no
+    /// instance, or not yet Ready) or while any stage reports Fault.
+    pub fn request_power_on(&mut self, running: bool) -> Result<String, String> {
+        if let Some(why) = &self.gave_up {
+            return Err(format!("the supervisor gave up ({why}); start it again"));
+        }
+        if !running {
+            return Err("the pipeline is not running yet (stages are starting)".into());
+        }
+        for s in &self.slots {
+            if !s.is_ready() {
+                return Err(format!(
+                    "stage {} is not up ({})",
+                    s.spec().name,
+                    s.life.note()
+                ));
+            }
+            if s.state() == Some(StageState::Fault) {
+                let code = s.life.beat().map_or(0, |b| b.heartbeat.error_code);
+                return Err(format!(
+                    "stage {} reports Fault (error code {code:#010x})",
+                    s.spec().name
+                ));
+            }
+        }
+        let was = self.latched_off.take();
+        self.energize = true;
+        Ok(match was {
+            Some(why) => {
+                tracing::warn!(was = %why, "power on by request: the latched cut is cleared");
+                format!("power on (the cut was: {why})")
+            }
+            None => "power is on".to_string(),
+        })
+    }
+
     /// The status table.
     pub fn status(&self, ok: bool, message: &str, state: StageState) -> ControlResponse {
         let mut r = ControlResponse {
