@@ -40,7 +40,7 @@ pub enum ControllerKind {
     Taskspace,
     /// The same law with `k_j`: feedback through the joint-space input (leaves the path).
     Jointspace,
-    /// Nullspace first, task space blended in above a force limit.
+    /// The nullspace law plus a bounded task-space relaxation where the nullspace runs out.
     Combined,
 }
 
@@ -195,23 +195,122 @@ impl Default for LimiterConfig {
     }
 }
 
-/// `[combined]`: nullspace first, task space above a force limit.
+/// `[combined]`: the nullspace controller plus a bounded task-space relaxation where the
+/// nullspace runs out ([`crate::combined`]).
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CombinedConfig {
-    /// Force (after threshold) above which the task space takes over what the nullspace
-    /// cannot deliver, N.
+    /// `F_lim`: the force (after the threshold (35)) the task space holds the contact at or
+    /// below, N.
     pub force_limit: f64,
-    /// Width of the smooth blend above the limit, N.
-    pub blend_width: f64,
+    /// `T_r`: time constant of the excess force's decay, s.
+    pub time_constant: f64,
+    /// `F_on`: the task-space input ramps in from `F_p = 0` to this force, N.
+    pub onset_force: f64,
+    /// `d_max`: the largest deviation of the end effector from its path, m.
+    pub max_deviation: f64,
 }
 
 impl Default for CombinedConfig {
     fn default() -> Self {
+        let r = crate::combined::Relaxation::default();
         Self {
-            force_limit: 8.0,
-            blend_width: 2.0,
+            force_limit: r.force_limit,
+            time_constant: r.time_constant,
+            onset_force: r.onset,
+            max_deviation: r.max_deviation,
         }
+    }
+}
+
+impl CombinedConfig {
+    /// The relaxation parameters.
+    pub fn relaxation(&self) -> crate::combined::Relaxation {
+        crate::combined::Relaxation {
+            force_limit: self.force_limit,
+            time_constant: self.time_constant,
+            onset: self.onset_force,
+            max_deviation: self.max_deviation,
+        }
+    }
+}
+
+/// `[stiffness]`: online estimation of the contact stiffness `c` ([`crate::stiffness`]).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StiffnessConfig {
+    /// Forgetting factor per cycle (memory about `1 ms / (1 - forgetting)`).
+    pub forgetting: f64,
+    /// Smallest `|F_p|` that goes into the estimate, N.
+    pub min_force: f64,
+    /// Smallest weighted standard deviation of the contact displacement for a valid estimate, m.
+    pub min_excitation: f64,
+    /// Largest estimated standard deviation of `c`, relative, for a valid estimate.
+    pub max_relative_std: f64,
+    /// Smallest number of samples of a contact for a valid estimate.
+    pub min_samples: u32,
+    /// Plausible range of `c`, N/m.
+    pub c_min: f64,
+    /// Plausible range of `c`, N/m.
+    pub c_max: f64,
+    /// A contact after a gap longer than this starts a new estimate, s.
+    pub reset_gap_s: f64,
+    /// Use a valid estimate as `c` in the controllers' gains (eq. (31)) instead of
+    /// `contact.stiffness`.
+    pub use_for_gains: bool,
+    /// The filter stage's low-pass, applied to the contact point's position so that it lags
+    /// like the force (config/filter/default.toml): kind.
+    pub filter: touchplan_filter::FilterKind,
+    /// Its order.
+    pub filter_order: usize,
+    /// Its cutoff, Hz (sampled at 1 kHz).
+    pub filter_cutoff_hz: f64,
+}
+
+impl Default for StiffnessConfig {
+    fn default() -> Self {
+        let s = crate::stiffness::StiffnessSettings::default();
+        let f = touchplan_filter::FilterSpec::paper();
+        Self {
+            forgetting: s.forgetting,
+            min_force: s.min_force,
+            min_excitation: s.min_excitation,
+            max_relative_std: s.max_relative_std,
+            min_samples: s.min_samples,
+            c_min: s.c_min,
+            c_max: s.c_max,
+            reset_gap_s: s.reset_gap_s,
+            use_for_gains: false,
+            filter: f.kind,
+            filter_order: f.order,
+            filter_cutoff_hz: f.cutoff_hz,
+        }
+    }
+}
+
+impl StiffnessConfig {
+    /// The estimator's settings.
+    pub fn settings(&self) -> crate::stiffness::StiffnessSettings {
+        crate::stiffness::StiffnessSettings {
+            forgetting: self.forgetting,
+            min_force: self.min_force,
+            min_excitation: self.min_excitation,
+            max_relative_std: self.max_relative_std,
+            min_samples: self.min_samples,
+            c_min: self.c_min,
+            c_max: self.c_max,
+            reset_gap_s: self.reset_gap_s,
+        }
+    }
+
+    /// The position filter's specification (at the planner's 1 kHz).
+    pub fn filter_spec(&self) -> touchplan_filter::FilterSpec {
+        touchplan_filter::FilterSpec::new(
+            self.filter,
+            self.filter_order,
+            self.filter_cutoff_hz,
+            1000.0,
+        )
     }
 }
 
@@ -381,6 +480,8 @@ pub struct PlannerConfig {
     pub limiter: LimiterConfig,
     /// Combined controller.
     pub combined: CombinedConfig,
+    /// Online stiffness estimation.
+    pub stiffness: StiffnessConfig,
     /// Secondary costs.
     pub costs: CostsConfig,
     /// Obstacles.
@@ -402,6 +503,7 @@ impl Default for PlannerConfig {
             transition: TransitionConfig::default(),
             limiter: LimiterConfig::default(),
             combined: CombinedConfig::default(),
+            stiffness: StiffnessConfig::default(),
             costs: CostsConfig::default(),
             scene: SceneConfig::default(),
             trajectory: TrajectoryConfig::default(),
@@ -520,8 +622,43 @@ impl PlannerConfig {
         }
         positive("limiter.prismatic", self.limiter.prismatic)?;
         positive("limiter.revolute", self.limiter.revolute)?;
-        non_negative("combined.force_limit", self.combined.force_limit)?;
-        non_negative("combined.blend_width", self.combined.blend_width)?;
+        let m = &self.combined;
+        if self.controller == ControllerKind::Combined && self.rmrc.beta <= 0.0 {
+            return Err((
+                "rmrc.beta".into(),
+                "must be > 0 with controller = \"combined\" (the drift compensation bounds the path deviation and brings the end effector back)".into(),
+            ));
+        }
+        non_negative("combined.force_limit", m.force_limit)?;
+        positive("combined.time_constant", m.time_constant)?;
+        non_negative("combined.onset_force", m.onset_force)?;
+        non_negative("combined.max_deviation", m.max_deviation)?;
+        let e = &self.stiffness;
+        if !(e.forgetting > 0.0 && e.forgetting <= 1.0) {
+            return Err((
+                "stiffness.forgetting".into(),
+                format!("must be in (0, 1], got {}", e.forgetting),
+            ));
+        }
+        non_negative("stiffness.min_force", e.min_force)?;
+        non_negative("stiffness.min_excitation", e.min_excitation)?;
+        positive("stiffness.max_relative_std", e.max_relative_std)?;
+        positive("stiffness.c_min", e.c_min)?;
+        positive("stiffness.c_max", e.c_max)?;
+        if e.c_min > e.c_max {
+            return Err((
+                "stiffness.c_min".into(),
+                format!("must be <= c_max ({})", e.c_max),
+            ));
+        }
+        non_negative("stiffness.reset_gap_s", e.reset_gap_s)?;
+        if let Err(err) = e.filter_spec().validate() {
+            return Err((
+                format!("stiffness.filter_{}", err.parameter())
+                    .replace("filter_sample_rate_hz", "filter"),
+                err.to_string(),
+            ));
+        }
         let k = &self.costs;
         non_negative("costs.epsilon_lim", k.epsilon_lim)?;
         non_negative("costs.epsilon_coll", k.epsilon_coll)?;

@@ -1,5 +1,6 @@
 //! Stateless extensions of section IV-E: the force threshold (35), the nullspace velocity
-//! limitation (IV-E.3) and the blend of the combined nullspace + task-space controller.
+//! limitation (IV-E.3) and a smooth blend weight (the onset of the combined controller's
+//! task-space input, [`crate::combined`]).
 //!
 //! The stateful extensions (continuous feedforward, integral transition, `k -> 0` guard) live
 //! in [`crate::feedback`].
@@ -55,7 +56,7 @@ pub fn nullspace_scale(v: &JointVector, limits: &JointVector) -> f64 {
     s
 }
 
-/// The smooth blend weight of the combined controller: 0 below `limit`, 1 above
+/// A smooth blend weight: 0 below `limit`, 1 above
 /// `limit + width`, a C1 smoothstep `3x^2 - 2x^3` in between (a step if `width == 0`).
 pub fn blend_weight(force: f64, limit: f64, width: f64) -> f64 {
     if width <= 0.0 {

@@ -241,6 +241,14 @@ impl ContactController {
         *self = Self::new(self.settings);
     }
 
+    /// Sets the stiffness `c` of eq. (28) used by [`Self::demand`] (e.g. an online estimate);
+    /// a non-finite or non-positive value is ignored.
+    pub fn set_stiffness(&mut self, c: f64) {
+        if c.is_finite() && c > 0.0 {
+            self.settings.dynamics.c = c;
+        }
+    }
+
     /// The settings.
     pub fn settings(&self) -> &ControllerSettings {
         &self.settings

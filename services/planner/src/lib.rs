@@ -12,7 +12,9 @@
 //! | [`gradient`] | eqs. (10)-(14): the elastic potential in the nullspace gradient |
 //! | [`framework`] | eqs. (15)-(29): inputs in task, joint and nullspace; contact-space projection `k_n`, `k_t`, `k_j` |
 //! | [`feedback`] | eqs. (30)-(34): second-order feedback-linearising controller, continuous feedforward, integral transition |
-//! | [`extensions`] | IV-E: force threshold (35), nullspace velocity limitation, combined-controller blend |
+//! | [`extensions`] | IV-E: force threshold (35), nullspace velocity limitation, smooth blend weight |
+//! | [`combined`] | IV-D, VI: the combined nullspace + task-space controller, bounded path relaxation |
+//! | [`stiffness`] | IV-C: online estimate of the contact stiffness `c` of eq. (28) (recursive least squares) |
 //! | [`trajectory`] | straight task-space lines through waypoints, minimum-jerk timing |
 //! | [`config`] | [`PlannerConfig`] from TOML, section V values as defaults |
 //! | [`planner`] | [`Planner`]: the whole cycle, multiple contacts (IV-F), no allocation |
@@ -38,6 +40,7 @@
 //! assert!(out.status.fault.is_none() && out.q_dot.norm() < 1e-6); // holding still
 //! ```
 
+pub mod combined;
 pub mod config;
 pub mod costs;
 pub mod extensions;
@@ -47,6 +50,7 @@ pub mod goal;
 pub mod gradient;
 pub mod planner;
 pub mod rmrc;
+pub mod stiffness;
 pub mod trajectory;
 mod types;
 

@@ -33,13 +33,15 @@
 use nalgebra::{Isometry3, Vector3};
 use touchplan_kinematics::{Chain, JointKind, LinkRef};
 
+use crate::combined::Relaxation;
 use crate::config::{ControllerKind, PlannerConfig};
 use crate::costs::{Capsule, CollisionCost, CostError, JointLimitCost, RobotBody};
-use crate::extensions::{blend_weight, force_threshold, nullspace_scale};
+use crate::extensions::{force_threshold, nullspace_scale};
 use crate::feedback::{ContactController, Phase, guarded_reciprocal};
 use crate::framework::{ContactProjection, SystemInputs, joint_velocity};
 use crate::gradient::add_elastic_gradient;
 use crate::rmrc::{Damping, Resolved, drift_compensated};
+use crate::stiffness::StiffnessEstimator;
 use crate::trajectory::{Sample, Timing, Trajectory, TrajectoryError};
 use crate::types::{JointVector, MAX_CONTACTS, active_mask};
 
@@ -149,6 +151,13 @@ pub struct ContactReport {
     pub f_int: f64,
     /// `T_t` chosen at the last release, s.
     pub t_t: f64,
+    /// `k_n / k_j`: the share of the contact point's mobility along the force that the
+    /// nullspace has (0: none, eqs. (25), (27); feedback controllers).
+    pub nullspace_authority: f64,
+    /// The online stiffness estimate of this contact, N/m, when valid ([`crate::stiffness`]).
+    pub stiffness: Option<f64>,
+    /// The stiffness `c` the controller used this cycle (eq. (31)), N/m.
+    pub stiffness_used: f64,
 }
 
 impl Default for ContactReport {
@@ -166,6 +175,9 @@ impl Default for ContactReport {
             u_j: 0.0,
             f_int: 0.0,
             t_t: 0.0,
+            nullspace_authority: 0.0,
+            stiffness: None,
+            stiffness_used: 0.0,
         }
     }
 }
@@ -189,6 +201,11 @@ pub struct PlannerStatus {
     pub limiter_scale: f64,
     /// The factor applied to the whole command for the joint velocity limits (1 = none).
     pub velocity_scale: f64,
+    /// The combined controller relaxes the path this cycle (a task-space input is applied).
+    pub task_relaxed: bool,
+    /// The factor the combined controller's task-space input was scaled by for the deviation
+    /// bound (1 = not scaled).
+    pub relax_scale: f64,
     /// Manipulability `sqrt(det(J W^-1 J^T))` of the tip (cheap; the smallest singular value
     /// is in [`Resolved::sigma_min`]).
     pub manipulability: f64,
@@ -252,8 +269,9 @@ struct Settings {
     k_min: f64,
     limiter: bool,
     limits_n: JointVector,
-    force_limit: f64,
-    blend_width: f64,
+    relax: Relaxation,
+    design_c: f64,
+    stiffness_for_gains: bool,
     scale_velocity: bool,
     max_velocity: JointVector,
     max_dt: f64,
@@ -265,8 +283,9 @@ struct Settings {
 #[derive(Clone, Copy)]
 struct Pending {
     projection: ContactProjection,
-    demand: f64,
     u_n: f64,
+    /// The stiffness `c` used this cycle.
+    c: f64,
 }
 
 /// The planner (see the module docs).
@@ -280,6 +299,7 @@ pub struct Planner {
     joint_limits: JointLimitCost,
     collision: CollisionCost,
     controllers: [ContactController; MAX_CONTACTS],
+    estimators: [StiffnessEstimator; MAX_CONTACTS],
     slots: [Option<(LinkRef, Vector3<f64>)>; MAX_CONTACTS],
     last_link: [Option<(LinkRef, Vector3<f64>)>; MAX_CONTACTS],
     trajectory: Trajectory,
@@ -385,14 +405,19 @@ impl Planner {
             k_min: config.contact.k_min,
             limiter: config.limiter.enabled,
             limits_n,
-            force_limit: config.combined.force_limit,
-            blend_width: config.combined.blend_width,
+            relax: config.combined.relaxation(),
+            design_c: config.contact.stiffness,
+            stiffness_for_gains: config.stiffness.use_for_gains,
             scale_velocity: config.safety.scale_to_velocity_limits,
             max_velocity,
             max_dt: config.safety.max_dt,
             max_speed: tr.max_speed,
             max_accel: tr.max_accel,
         };
+        let position_filter = config.stiffness.filter_spec().design().map_err(|e| {
+            PlannerError::Invalid(format!("stiffness.filter_{}", e.parameter()), e.to_string())
+        })?;
+        let estimator = StiffnessEstimator::new(config.stiffness.settings(), position_filter);
         let start = chain
             .forward(&chain.mid_configuration())
             .point(&chain.tip(), &Vector3::zeros());
@@ -405,6 +430,7 @@ impl Planner {
             joint_limits,
             collision,
             controllers: [ContactController::new(config.controller_settings()); MAX_CONTACTS],
+            estimators: std::array::from_fn(|_| estimator.clone()),
             slots,
             last_link: [None; MAX_CONTACTS],
             trajectory: Trajectory::hold(start),
@@ -466,6 +492,9 @@ impl Planner {
         }
         for c in &mut self.controllers {
             c.reset();
+        }
+        for e in &mut self.estimators {
+            e.reset();
         }
         self.last_link = [None; MAX_CONTACTS];
         self.q_cmd = q;
@@ -529,6 +558,11 @@ impl Planner {
         &self.last_q_dot
     }
 
+    /// The online stiffness estimator of a slot (diagnostics).
+    pub fn estimator(&self, slot: usize) -> Option<&StiffnessEstimator> {
+        self.estimators.get(slot)
+    }
+
     /// The contact controller of a slot (diagnostics).
     pub fn controller(&self, slot: usize) -> Option<&ContactController> {
         self.controllers.get(slot)
@@ -549,6 +583,8 @@ impl Planner {
                 limiter_active: false,
                 limiter_scale: 1.0,
                 velocity_scale: 0.0,
+                task_relaxed: false,
+                relax_scale: 1.0,
                 manipulability: f64::NAN,
                 damping: f64::NAN,
                 trajectory_done: self.trajectory.is_done(),
@@ -602,6 +638,7 @@ impl Planner {
         let feedback = !matches!(s.kind, ControllerKind::Baseline | ControllerKind::Gradient);
         let mut reports = [ContactReport::default(); MAX_CONTACTS];
         let mut pending: [Option<Pending>; MAX_CONTACTS] = [None; MAX_CONTACTS];
+        let mut contact_forces: [Option<Vector3<f64>>; MAX_CONTACTS] = [None; MAX_CONTACTS];
         let mut inputs = SystemInputs::default();
         let (mut active, mut stale) = (0u8, 0u8);
 
@@ -634,6 +671,7 @@ impl Planner {
             report.force = force;
             if force > 0.0 {
                 active += 1;
+                contact_forces[i] = f_p;
             }
             let Some((link, point)) = self.last_link[i] else {
                 continue;
@@ -648,7 +686,14 @@ impl Planner {
             if !feedback {
                 continue;
             }
+            let c_used = if s.stiffness_for_gains {
+                self.estimators[i].stiffness().unwrap_or(s.design_c)
+            } else {
+                s.design_c
+            };
+            report.stiffness_used = c_used;
             let ctl = &mut self.controllers[i];
+            ctl.set_stiffness(c_used);
             report.phase = ctl.observe(f_p.as_ref());
             let Some(dir) = ctl.direction() else {
                 continue;
@@ -661,6 +706,7 @@ impl Planner {
             report.k_n = p.k_n;
             report.k_t = p.k_t;
             report.k_j = p.k_j;
+            report.nullspace_authority = if p.k_j > 0.0 { p.k_n / p.k_j } else { 0.0 };
             report.f_int = ctl.integral();
             report.t_t = ctl.transition_time();
             let mut u_n = 0.0;
@@ -683,8 +729,8 @@ impl Planner {
             }
             pending[i] = Some(Pending {
                 projection: p,
-                demand,
                 u_n,
+                c: c_used,
             });
         }
 
@@ -699,20 +745,30 @@ impl Planner {
                 report.u_n = p.u_n * scale;
             }
         }
+        // the combined controller (crate::combined): the task space holds the force at the
+        // limit where the (limited, guarded) nullspace input cannot, within the deviation bound
+        let (mut task_relaxed, mut relax_scale) = (false, 1.0);
         if s.kind == ControllerKind::Combined {
-            // the task space delivers, blended in above the force limit, what the (limited,
-            // guarded) nullspace input leaves of the demand
+            let mut u_t_w = Vector3::zeros();
             for (report, p) in reports.iter_mut().zip(pending.iter()) {
                 if let Some(p) = p {
-                    let delivered = p.projection.k_n * p.u_n * scale;
-                    let sigma = blend_weight(report.force, s.force_limit, s.blend_width);
-                    let u_t = sigma
-                        * (p.demand - delivered)
-                        * guarded_reciprocal(p.projection.k_t, s.k_min);
-                    inputs.u_t_w += p.projection.jw_g * u_t;
+                    let delivered = p.projection.k_n * p.u_n * scale; // k_n u_n, eq. (23)
+                    let x_rest = p.projection.x_dot_d_eff - delivered;
+                    let r_t = s.relax.demand(report.force, p.c, x_rest);
+                    let u_t = r_t * guarded_reciprocal(p.projection.k_t, s.k_min);
+                    u_t_w += p.projection.jw_g * u_t; // eqs. (20), (22)
                     report.u_t = u_t;
                 }
             }
+            let (bounded, k) = s.relax.bound(&u_t_w, s.beta);
+            if k < 1.0 {
+                for report in &mut reports {
+                    report.u_t *= k;
+                }
+            }
+            relax_scale = k;
+            task_relaxed = bounded.norm_squared() > 0.0;
+            inputs.u_t_w += bounded;
         }
         inputs.alpha_grad_h = grad * s.alpha;
 
@@ -736,6 +792,16 @@ impl Planner {
         }
         self.q_cmd += q_dot * dt;
         self.last_q_dot = q_dot;
+        // the online stiffness estimate (crate::stiffness), from the configured (body-fixed)
+        // contact point of each slot
+        for (i, report) in reports.iter_mut().enumerate() {
+            let Some((link, point)) = self.slots[i].or(self.last_link[i]) else {
+                continue;
+            };
+            let r = frames.point(&link, &point);
+            self.estimators[i].update(&r, contact_forces[i].as_ref(), dt);
+            report.stiffness = self.estimators[i].stiffness();
+        }
         PlannerOutput {
             q_dot,
             q_cmd: self.q_cmd,
@@ -750,6 +816,8 @@ impl Planner {
                 limiter_active: scale < 1.0,
                 limiter_scale: scale,
                 velocity_scale,
+                task_relaxed,
+                relax_scale,
                 manipulability: resolved.manipulability(),
                 damping: resolved.lambda_sq(),
                 trajectory_done: self.trajectory.is_done(),

@@ -246,7 +246,7 @@ fn multiple_contacts_sum_their_contributions() {
 }
 
 #[test]
-fn combined_controller_relaxes_the_path_only_above_the_force_limit() {
+fn combined_controller_relaxes_the_path_only_where_the_nullspace_runs_out() {
     let q = q_test();
     let c = chain();
     // the direction in which the nullspace has (almost) no authority
@@ -261,50 +261,138 @@ fn combined_controller_relaxes_the_path_only_above_the_force_limit() {
     .unwrap();
     let e = (jp * r.nullspace() * jp.transpose()).symmetric_eigen();
     let n_weak = e.eigenvectors.column(e.eigenvalues.imin()).into_owned();
-    let run = |kind: &str, f0: f64| {
-        let mut sim = Sim::new(&clean_config(kind), q);
+    let n_strong = e.eigenvectors.column(e.eigenvalues.imax()).into_owned();
+    let run = |kind: &str, n: Vector3<f64>, f0: f64, seconds: f64| {
+        let mut cfg = clean_config(kind);
+        cfg.combined.max_deviation = 0.5; // room enough for the limit here
+        let mut sim = Sim::new(&cfg, q);
         let rp = sim.contact_point(&sim.link.clone());
         let link = sim.link;
         sim.add_plane(
             0,
             link,
             Plane {
-                p0: rp + n_weak * (f0 / 60.0),
-                n: n_weak,
+                p0: rp + n * (f0 / 60.0),
+                n,
                 c: 60.0,
             },
         );
-        sim.run(1.0)
+        (sim.run(seconds), cfg)
     };
-    // below the limit (8 N): identical to the nullspace controller
-    let low_c = run("combined", 5.0);
-    let low_n = run("nullspace", 5.0);
-    for (a, b) in low_c.iter().zip(&low_n) {
-        assert!((a.out.q_dot - b.out.q_dot).amax() < 1e-12);
+    // below the limit (F_lim = 3 N here, the force given as F_p) where the nullspace has
+    // authority: identical to the nullspace controller, no task-space input
+    let (strong_c, _) = run("combined", n_strong, 2.9, 1.0);
+    let (strong_n, _) = run("nullspace", n_strong, 2.9, 1.0);
+    for (a, b) in strong_c.iter().zip(&strong_n) {
+        assert!((a.out.q_dot - b.out.q_dot).amax() < 1e-12, "t = {}", a.t);
+        assert!(!a.out.status.task_relaxed && a.out.status.contacts[0].u_t == 0.0);
     }
-    // above: the nullspace cannot relieve the force; the task space takes over
-    let high_c = run("combined", 20.0);
-    let high_n = run("nullspace", 20.0);
+    // above it, the task space adds only what makes the excess decay at least with T_r: the
+    // force is never above the nullspace controller's, the path hardly relaxed
+    let (strong_c, _) = run("combined", n_strong, 6.0, 1.0);
+    let (strong_n, _) = run("nullspace", n_strong, 6.0, 1.0);
+    for (a, b) in strong_c.iter().zip(&strong_n) {
+        assert!(
+            a.force <= b.force + 1e-9,
+            "t = {}: {} > {}",
+            a.t,
+            a.force,
+            b.force
+        );
+    }
+    let err = strong_c
+        .iter()
+        .map(|r| r.out.status.task_error)
+        .fold(0.0, f64::max);
+    assert!(err < 0.01, "{err} m");
+    // along the weak direction the nullspace cannot; the task space holds the force at the
+    // limit (F_lim = 3 N after the threshold: 5 N here) within the deviation bound
+    let (weak_c, cfg) = run("combined", n_weak, 10.0, 2.0);
+    let (weak_n, _) = run("nullspace", n_weak, 10.0, 2.0);
     let at = |recs: &[common::Record], t: f64| recs.iter().find(|r| r.t >= t).unwrap().force;
+    let limit = cfg.combined.force_limit; // the plane's force goes in as F_p
     eprintln!(
-        "force at 0.5 s: combined {:.2} N, nullspace {:.2} N",
-        at(&high_c, 0.5),
-        at(&high_n, 0.5)
+        "force at 1.9 s: combined {:.2} N (limit {limit} N as F_p), nullspace {:.2} N",
+        at(&weak_c, 1.9),
+        at(&weak_n, 1.9)
     );
     assert!(
-        at(&high_n, 0.5) > 15.0,
-        "weak direction: nullspace alone keeps most of the force"
+        at(&weak_n, 1.9) > limit + 1.0,
+        "the nullspace alone stays well above the limit"
     );
     assert!(
-        at(&high_c, 0.5) < 10.0,
-        "combined brings it to about the limit"
+        (at(&weak_c, 1.9) - limit).abs() < 0.3,
+        "combined holds the force at the limit: {:.2} N",
+        at(&weak_c, 1.9)
     );
-    let max_err = high_c
+    let max_err = weak_c
         .iter()
         .map(|r| r.out.status.task_error)
         .fold(0.0, f64::max);
     assert!(max_err > 0.02, "the path is relaxed: {max_err} m");
-    assert!(high_c.iter().any(|r| r.out.status.contacts[0].u_t != 0.0));
+    assert!(
+        max_err <= cfg.combined.max_deviation * 1.02,
+        "within the bound: {max_err} m"
+    );
+    assert!(weak_c.iter().any(|r| r.out.status.task_relaxed));
+}
+
+#[test]
+fn combined_controller_keeps_the_deviation_bound_and_returns_to_the_path() {
+    let q = q_test();
+    let c = chain();
+    let f = c.forward(&q);
+    let jw = f.jacobian(&c.tip(), &Vector3::zeros());
+    let jp = f.jacobian(&link4(&c), &Vector3::zeros());
+    let r = touchplan_planner::rmrc::Resolved::new(
+        &jw,
+        &touchplan_planner::active_mask(9),
+        &Default::default(),
+    )
+    .unwrap();
+    let e = (jp * r.nullspace() * jp.transpose()).symmetric_eigen();
+    let n_weak = e.eigenvectors.column(e.eigenvalues.imin()).into_owned();
+    let mut cfg = clean_config("combined");
+    cfg.combined.max_deviation = 0.02; // too little to reach the force limit
+    let mut sim = Sim::new(&cfg, q);
+    let rp = sim.contact_point(&sim.link.clone());
+    let link = sim.link;
+    sim.add_plane(
+        0,
+        link,
+        Plane {
+            p0: rp + n_weak * (20.0 / 60.0),
+            n: n_weak,
+            c: 60.0,
+        },
+    );
+    let recs = sim.run(1.5);
+    let largest = recs
+        .iter()
+        .map(|r| r.out.status.task_error)
+        .fold(0.0, f64::max);
+    assert!(
+        largest <= 0.02 * 1.02,
+        "deviation {largest} m, bound 0.02 m"
+    );
+    assert!(largest > 0.015, "the bound is used: {largest} m");
+    assert!(recs.last().unwrap().out.status.relax_scale < 1.0);
+    assert!(
+        recs.last().unwrap().force > 10.0,
+        "the force stays above the limit"
+    );
+    // the obstacle goes away: back on the path (drift compensation, e^(-beta t))
+    sim.planes.clear();
+    sim.input.contacts[0].force = Vector3::zeros();
+    let back = sim.run(1.0);
+    let t_back = back
+        .iter()
+        .position(|r| r.out.status.task_error < 1e-3)
+        .expect("back on the path") as f64
+        * 1e-3;
+    assert!(t_back < 0.6, "back within 1 mm after {t_back} s");
+    assert!(back.last().unwrap().out.status.task_error < 1e-4);
+    assert!(!back.last().unwrap().out.status.task_relaxed);
 }
 
 #[test]
