@@ -111,7 +111,7 @@ pub struct SensorConfig {
     pub noise_std_n: f64,
 }
 
-/// `[cover]`: what the sensors carry besides the external load.
+/// `[cover]`: what the sensors carry besides the external load, and its shape (for eq. (7)).
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CoverConfig {
@@ -119,6 +119,32 @@ pub struct CoverConfig {
     pub mass_kg: f64,
     /// Its centre of mass in the module frame, m.
     pub com: [f64; 3],
+    /// The outer surface, for the contact point of eq. (7): `none` (default), `cylinder` (around
+    /// the module's x axis: `radius_m`, `half_length_m`) or `box` (`half_extents_m`).
+    #[serde(default)]
+    pub shape: CoverShapeKind,
+    /// Cylinder radius, m.
+    #[serde(default)]
+    pub radius_m: Option<f64>,
+    /// Cylinder half length along x, m.
+    #[serde(default)]
+    pub half_length_m: Option<f64>,
+    /// Box half extents along x, y, z, m.
+    #[serde(default)]
+    pub half_extents_m: Option<[f64; 3]>,
+}
+
+/// The cover's shape kind.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum CoverShapeKind {
+    /// Not described: eq. (7) is not available.
+    #[default]
+    None,
+    /// A cylinder around the module's x axis.
+    Cylinder,
+    /// A box with the module's axes, centred at O.
+    Box,
 }
 
 /// How the contact point handed downstream is chosen.
@@ -130,6 +156,8 @@ pub enum ContactMode {
     Fixed,
     /// The line point r_hat of eq. (5) when the force is large enough, else `point`.
     LinePoint,
+    /// The point on the cover of eq. (7) where the module resolves it, else `point`.
+    Cover,
 }
 
 /// `[contact]`.
@@ -145,10 +173,28 @@ pub struct ContactConfig {
     /// Below this force magnitude (N) the line of action, eq. (5), is not computed.
     #[serde(default = "default_min_line_force")]
     pub min_line_force_n: f64,
+    /// Eq. (7): below this force magnitude (N) the point on the cover is not resolved.
+    #[serde(default = "default_min_point_force")]
+    pub min_point_force_n: f64,
+    /// Eq. (7): largest pitch `|tau . F_hat| / |F|` of a wrench taken as a single force (m).
+    #[serde(default = "default_max_pitch")]
+    pub max_pitch_m: f64,
+    /// Eq. (7): largest angle between the force and the inward normal at the point (deg).
+    #[serde(default = "default_max_normal_angle")]
+    pub max_normal_angle_deg: f64,
 }
 
 fn default_min_line_force() -> f64 {
     0.2
+}
+fn default_min_point_force() -> f64 {
+    1.0
+}
+fn default_max_pitch() -> f64 {
+    0.005
+}
+fn default_max_normal_angle() -> f64 {
+    60.0
 }
 
 impl Default for ContactConfig {
@@ -157,6 +203,9 @@ impl Default for ContactConfig {
             mode: ContactMode::Fixed,
             point: [0.0; 3],
             min_line_force_n: default_min_line_force(),
+            min_point_force_n: default_min_point_force(),
+            max_pitch_m: default_max_pitch(),
+            max_normal_angle_deg: default_max_normal_angle(),
         }
     }
 }

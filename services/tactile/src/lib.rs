@@ -14,7 +14,8 @@
 //!    documented in [`wire`];
 //! 3. the [`WrenchEstimator`] calibrates the counts into sensor forces and computes F_res,
 //!    tau_res (eqs. (1), (2)), the gravity-compensated external force F_sen and torque tau_p
-//!    (eqs. (3), (4)), the line point r_hat (eq. (5)) and saturation flags: a [`Wrench`];
+//!    (eqs. (3), (4)), the line point r_hat (eq. (5)), the contact point on the cover (eq. (7),
+//!    [`contact_point`]) and saturation flags: a [`Wrench`];
 //! 4. [`Staleness`] says when the newest reading is too old.
 //!
 //! The module's geometry and calibration live in `config/tactile/link4.toml`, loaded into a
@@ -48,6 +49,7 @@
 //! ```
 
 pub mod config;
+pub mod contact_point;
 pub mod frame;
 pub mod module;
 pub mod sim;

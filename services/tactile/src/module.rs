@@ -26,7 +26,8 @@ use std::path::Path;
 
 use nalgebra::{SMatrix, SVector, Vector3};
 
-use crate::config::{ConfigError, ContactMode, ModuleConfig};
+use crate::config::{ConfigError, ContactMode, CoverShapeKind, ModuleConfig};
+use crate::contact_point::{CoverGeometry, PointLimits};
 use crate::wire::{SENSORS, WireFormat};
 
 /// 6x8 map from sensor compressions to `[force; torque]`.
@@ -63,6 +64,8 @@ pub struct Module {
     gravity: Vector3<f64>,
     com: Vector3<f64>,
     contact_point: Vector3<f64>,
+    cover_geometry: Option<CoverGeometry>,
+    point_limits: PointLimits,
 }
 
 impl Module {
@@ -178,9 +181,58 @@ impl Module {
         }
         let com = finite3("cover.com", &config.cover.com)?;
 
+        let cover = &config.cover;
+        let cover_geometry = match cover.shape {
+            CoverShapeKind::None => None,
+            CoverShapeKind::Cylinder => {
+                let need = |key: &str, v: Option<f64>| {
+                    v.ok_or_else(|| bad(key, "missing: the cylinder needs it".into()))
+                        .and_then(|v| positive(key, v))
+                };
+                Some(CoverGeometry::Cylinder {
+                    radius: need("cover.radius_m", cover.radius_m)?,
+                    half_length: need("cover.half_length_m", cover.half_length_m)?,
+                })
+            }
+            CoverShapeKind::Box => {
+                let h = cover.half_extents_m.ok_or_else(|| {
+                    bad("cover.half_extents_m", "missing: the box needs it".into())
+                })?;
+                for v in h {
+                    positive("cover.half_extents_m", v)?;
+                }
+                Some(CoverGeometry::Box {
+                    half: Vector3::from(h),
+                })
+            }
+        };
+
         // [contact]
         let contact_point = finite3("contact.point", &config.contact.point)?;
         positive("contact.min_line_force_n", config.contact.min_line_force_n)?;
+        let c = &config.contact;
+        positive("contact.min_point_force_n", c.min_point_force_n)?;
+        positive("contact.max_pitch_m", c.max_pitch_m)?;
+        if !(c.max_normal_angle_deg.is_finite()
+            && c.max_normal_angle_deg > 0.0
+            && c.max_normal_angle_deg < 90.0)
+        {
+            return Err(bad(
+                "contact.max_normal_angle_deg",
+                format!("{} must be in (0, 90)", c.max_normal_angle_deg),
+            ));
+        }
+        if c.mode == ContactMode::Cover && cover_geometry.is_none() {
+            return Err(bad(
+                "contact.mode",
+                "\"cover\" (eq. (7)) needs the cover's shape: set cover.shape".into(),
+            ));
+        }
+        let point_limits = PointLimits {
+            min_force: c.min_point_force_n,
+            max_pitch: c.max_pitch_m,
+            min_cos: c.max_normal_angle_deg.to_radians().cos(),
+        };
 
         // [[sensors]]
         if config.sensors.len() != SENSORS {
@@ -317,6 +369,8 @@ impl Module {
             gravity,
             com,
             contact_point,
+            cover_geometry,
+            point_limits,
         })
     }
 
@@ -419,6 +473,16 @@ impl Module {
     /// The fixed contact point (module frame).
     pub fn contact_point(&self) -> &Vector3<f64> {
         &self.contact_point
+    }
+
+    /// The cover's shape for eq. (7), if the file describes it.
+    pub fn cover_geometry(&self) -> Option<&CoverGeometry> {
+        self.cover_geometry.as_ref()
+    }
+
+    /// The limits of eq. (7)'s point.
+    pub fn point_limits(&self) -> &PointLimits {
+        &self.point_limits
     }
 
     /// Contact point mode.

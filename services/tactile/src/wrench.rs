@@ -9,6 +9,7 @@
 use nalgebra::{Isometry3, Rotation3, SVector, Vector3};
 
 use crate::config::ContactMode;
+use crate::contact_point::cover_point;
 use crate::module::{Module, SensorVector};
 use crate::wire::{Reading, SENSORS};
 
@@ -38,6 +39,12 @@ pub struct Wrench {
     pub line_point: Option<Vector3<f64>>,
     /// The contact point handed downstream (the centre of link 4 unless configured).
     pub contact_point: Vector3<f64>,
+    /// Eq. (7): the point on the cover where the wrench axis enters it, when the module resolves
+    /// it (a single, unsaturated force pressing into the cover, see [`crate::contact_point`]);
+    /// computed whenever the module file describes the cover's shape.
+    pub cover_point: Option<Vector3<f64>>,
+    /// `contact_point` is `cover_point` (contact mode `cover` and the point resolved).
+    pub contact_point_resolved: bool,
     /// F_res, the resultant of the sensors' forces on the cover, eq. (1).
     pub resultant_force: Vector3<f64>,
     /// tau_res, their torque about O, eq. (2).
@@ -76,6 +83,7 @@ impl Wrench {
             torque: rotation * self.torque,
             line_point: self.line_point.map(|p| rotation * p),
             contact_point: rotation * self.contact_point,
+            cover_point: self.cover_point.map(|p| rotation * p),
             resultant_force: rotation * self.resultant_force,
             resultant_torque: rotation * self.resultant_torque,
             ..*self
@@ -90,6 +98,7 @@ impl Wrench {
         let mut w = self.rotated(&rotation);
         let t = pose.translation.vector;
         w.line_point = w.line_point.map(|p| p + t);
+        w.cover_point = w.cover_point.map(|p| p + t);
         w.contact_point += t;
         w
     }
@@ -216,15 +225,23 @@ impl WrenchEstimator {
         // eq. (4): tau_p + tau_res (+ r_G x F_G) = 0.
         let torque = -resultant_torque - m.cover_com().cross(&weight);
         let line_point = line_point(&force, &torque, m.config().contact.min_line_force_n);
-        let contact_point = match (m.contact_mode(), line_point) {
-            (ContactMode::LinePoint, Some(p)) => p,
-            _ => *m.contact_point(),
+        let cover_point = match m.cover_geometry() {
+            Some(g) if high | low == 0 => cover_point(&force, &torque, g, m.point_limits()).ok(),
+            _ => None,
         };
+        let (contact_point, contact_point_resolved) =
+            match (m.contact_mode(), line_point, cover_point) {
+                (ContactMode::LinePoint, Some(p), _) => (p, false),
+                (ContactMode::Cover, _, Some(p)) => (p, true),
+                _ => (*m.contact_point(), false),
+            };
         Ok(Wrench {
             force,
             torque,
             line_point,
             contact_point,
+            cover_point,
+            contact_point_resolved,
             resultant_force,
             resultant_torque,
             sensor_forces: s.into(),

@@ -376,7 +376,7 @@ fn tare_zeroes_a_calibration_bias_in_every_orientation() {
 fn contact_point_is_the_link_centre_unless_configured() {
     let load = Load::force_at(v(0.0, 0.0, -3.0), v(0.06, 0.0, 0.05));
     let rot = Rotation3::identity();
-    let fixed = module();
+    let fixed = module_with(|c| c.contact.mode = ContactMode::Fixed);
     let forces = SensorModel::new(&fixed)
         .sensor_forces(&load, &rot)
         .expect("finite")
@@ -385,8 +385,19 @@ fn contact_point_is_the_link_centre_unless_configured() {
         .estimate_from_forces(&forces, &rot, 0)
         .expect("finite");
     assert_eq!(w.contact_point, Vector3::zeros());
+    assert!(!w.contact_point_resolved);
+    // eq. (7) is computed in every mode (the cover's shape is in the file)
+    assert_vec_close(
+        "cover point",
+        &w.cover_point.expect("resolved"),
+        &v(0.06, 0.0, 0.05),
+        EXACT,
+    );
 
-    let elsewhere = module_with(|c| c.contact.point = [0.05, 0.0, 0.0]);
+    let elsewhere = module_with(|c| {
+        c.contact.mode = ContactMode::Fixed;
+        c.contact.point = [0.05, 0.0, 0.0];
+    });
     let w = WrenchEstimator::new(&elsewhere)
         .estimate_from_forces(&forces, &rot, 0)
         .expect("finite");
@@ -409,6 +420,20 @@ fn contact_point_is_the_link_centre_unless_configured() {
         .estimate_from_forces(&tiny, &rot, 0)
         .expect("finite");
     assert_eq!(w.line_point, None);
+    assert_eq!(w.contact_point, Vector3::zeros());
+
+    // the committed file's mode: eq. (7) where resolved, the fixed point below its force
+    let cover = module();
+    assert_eq!(cover.contact_mode(), ContactMode::Cover);
+    let w = WrenchEstimator::new(&cover)
+        .estimate_from_forces(&forces, &rot, 0)
+        .expect("finite");
+    assert!(w.contact_point_resolved);
+    assert_vec_close("eq. (7)", &w.contact_point, &v(0.06, 0.0, 0.05), EXACT);
+    let w = WrenchEstimator::new(&cover)
+        .estimate_from_forces(&tiny, &rot, 0)
+        .expect("finite");
+    assert!(!w.contact_point_resolved && w.cover_point.is_none());
     assert_eq!(w.contact_point, Vector3::zeros());
 }
 
@@ -445,7 +470,7 @@ fn non_finite_input_is_refused() {
 
 #[test]
 fn world_frame_helpers() {
-    let m = module();
+    let m = module_with(|c| c.contact.mode = ContactMode::Fixed);
     let rot = Rotation3::from_euler_angles(0.1, 0.5, -0.7);
     let load = Load::force_at(v(1.0, 2.0, -3.0), v(0.04, 0.05, -0.01));
     let forces = SensorModel::new(&m)
@@ -471,6 +496,14 @@ fn world_frame_helpers() {
     );
     let lp = world.line_point.expect("above threshold");
     let p_world = pose * nalgebra::Point3::from(load.point);
+    // the point on the cover (eq. (7)) is moved like every point
+    let cp = pose * nalgebra::Point3::from(w.cover_point.expect("resolved"));
+    assert_vec_close(
+        "cover point in world",
+        &world.cover_point.expect("resolved"),
+        &cp.coords,
+        1e-12,
+    );
     let off = (lp - p_world.coords).cross(&world.force).norm() / world.force.norm();
     assert!(
         off < EXACT,
