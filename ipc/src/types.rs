@@ -117,6 +117,9 @@ impl TactileSample {
     pub const GRAVITY_COMPENSATED: u32 = 8;
     /// The link orientation was not available or old (no joint state).
     pub const ORIENTATION_STALE: u32 = 16;
+    /// `contact_point` is the point on the cover of eq. (7), resolved from the wrench; without
+    /// the flag it is the module's fixed point (the centre of link 4).
+    pub const CONTACT_POINT_VALID: u32 = 32;
 }
 
 contract! {
