@@ -442,6 +442,10 @@ pub struct ContactSlotConfig {
     /// Contact point `r_p` in that frame, m (the paper: the centre of link 4).
     #[serde(default)]
     pub point: [f64; 3],
+    /// Take the contact point the tactile module reports each cycle (eq. (7) on the cover where
+    /// it resolves it, else the module's fixed point) instead of `point`.
+    #[serde(default)]
+    pub point_from_sensor: bool,
 }
 
 /// `[safety]`: output guards.
@@ -510,6 +514,7 @@ impl Default for PlannerConfig {
             contacts: vec![ContactSlotConfig {
                 link: "tactile_link4".into(),
                 point: [0.0; 3],
+                point_from_sensor: false,
             }],
             safety: SafetyConfig::default(),
         }

@@ -301,6 +301,7 @@ pub struct Planner {
     controllers: [ContactController; MAX_CONTACTS],
     estimators: [StiffnessEstimator; MAX_CONTACTS],
     slots: [Option<(LinkRef, Vector3<f64>)>; MAX_CONTACTS],
+    sensor_point: [bool; MAX_CONTACTS],
     last_link: [Option<(LinkRef, Vector3<f64>)>; MAX_CONTACTS],
     trajectory: Trajectory,
     waypoints: [Vector3<f64>; crate::trajectory::MAX_SEGMENTS],
@@ -363,7 +364,9 @@ impl Planner {
         }
         let collision = CollisionCost::new(&bodies, &obstacles, config.costs.activation_distance)?;
         let mut slots = [None; MAX_CONTACTS];
+        let mut sensor_point = [false; MAX_CONTACTS];
         for (i, c) in config.contacts.iter().enumerate() {
+            sensor_point[i] = c.point_from_sensor;
             slots[i] = Some((
                 link(format!("contacts[{i}].link"), &c.link)?,
                 Vector3::from(c.point),
@@ -432,6 +435,7 @@ impl Planner {
             controllers: [ContactController::new(config.controller_settings()); MAX_CONTACTS],
             estimators: std::array::from_fn(|_| estimator.clone()),
             slots,
+            sensor_point,
             last_link: [None; MAX_CONTACTS],
             trajectory: Trajectory::hold(start),
             waypoints,
@@ -556,6 +560,13 @@ impl Planner {
     /// The last commanded joint velocity (zero after a fault or before the first step).
     pub fn last_command(&self) -> &JointVector {
         &self.last_q_dot
+    }
+
+    /// Whether slot `slot` takes the contact point the tactile module reports
+    /// (`[[contacts]] point_from_sensor`): the caller then sets `ContactInput::point` from it
+    /// each cycle (module frame = the slot's link frame).
+    pub fn point_from_sensor(&self, slot: usize) -> bool {
+        self.sensor_point.get(slot).copied().unwrap_or(false)
     }
 
     /// The online stiffness estimator of a slot (diagnostics).

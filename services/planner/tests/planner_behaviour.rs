@@ -214,6 +214,7 @@ fn multiple_contacts_sum_their_contributions() {
         .push(touchplan_planner::config::ContactSlotConfig {
             link: "link6".into(),
             point: [0.1, 0.0, 0.0],
+            point_from_sensor: false,
         });
     let make = || {
         let mut p = Planner::new(chain(), &cfg).unwrap();
