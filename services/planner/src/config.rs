@@ -255,6 +255,8 @@ pub struct StiffnessConfig {
     pub c_max: f64,
     /// A contact after a gap longer than this starts a new estimate, s.
     pub reset_gap_s: f64,
+    /// Samples with the contact point slower than this along the force do not go in, m/s.
+    pub min_speed: f64,
     /// Use a valid estimate as `c` in the controllers' gains (eq. (31)) instead of
     /// `contact.stiffness`.
     pub use_for_gains: bool,
@@ -280,6 +282,7 @@ impl Default for StiffnessConfig {
             c_min: s.c_min,
             c_max: s.c_max,
             reset_gap_s: s.reset_gap_s,
+            min_speed: s.min_speed,
             use_for_gains: false,
             filter: f.kind,
             filter_order: f.order,
@@ -300,6 +303,7 @@ impl StiffnessConfig {
             c_min: self.c_min,
             c_max: self.c_max,
             reset_gap_s: self.reset_gap_s,
+            min_speed: self.min_speed,
         }
     }
 
@@ -657,6 +661,7 @@ impl PlannerConfig {
             ));
         }
         non_negative("stiffness.reset_gap_s", e.reset_gap_s)?;
+        non_negative("stiffness.min_speed", e.min_speed)?;
         if let Err(err) = e.filter_spec().validate() {
             return Err((
                 format!("stiffness.filter_{}", err.parameter())

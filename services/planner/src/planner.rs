@@ -70,6 +70,10 @@ pub struct ContactInput {
     pub force: Vector3<f64>,
     /// Whether the filter stage already applied the threshold (35).
     pub threshold_applied: bool,
+    /// The contact point the tactile module reports this cycle, in the link frame (eq. (7) on
+    /// the cover where it resolves it, else its fixed point); `None`: not reported. Used by the
+    /// stiffness estimate, and instead of `point` where `[[contacts]] point_from_sensor`.
+    pub sensor_point: Option<Vector3<f64>>,
     /// Freshness.
     pub state: ContactState,
 }
@@ -81,6 +85,7 @@ impl Default for ContactInput {
             point: Vector3::zeros(),
             force: Vector3::zeros(),
             threshold_applied: false,
+            sensor_point: None,
             state: ContactState::Absent,
         }
     }
@@ -303,6 +308,9 @@ pub struct Planner {
     slots: [Option<(LinkRef, Vector3<f64>)>; MAX_CONTACTS],
     sensor_point: [bool; MAX_CONTACTS],
     last_link: [Option<(LinkRef, Vector3<f64>)>; MAX_CONTACTS],
+    /// Per slot, the cover point the stiffness estimate follows (link, point in its frame).
+    estimate_point: [Option<(LinkRef, Vector3<f64>)>; MAX_CONTACTS],
+    last_q: Option<JointVector>,
     trajectory: Trajectory,
     waypoints: [Vector3<f64>; crate::trajectory::MAX_SEGMENTS],
     durations: [f64; crate::trajectory::MAX_SEGMENTS],
@@ -437,6 +445,8 @@ impl Planner {
             slots,
             sensor_point,
             last_link: [None; MAX_CONTACTS],
+            estimate_point: [None; MAX_CONTACTS],
+            last_q: None,
             trajectory: Trajectory::hold(start),
             waypoints,
             durations,
@@ -501,6 +511,8 @@ impl Planner {
             e.reset();
         }
         self.last_link = [None; MAX_CONTACTS];
+        self.estimate_point = [None; MAX_CONTACTS];
+        self.last_q = None;
         self.q_cmd = q;
         self.last_q_dot = q_dot;
         self.started = true;
@@ -563,8 +575,8 @@ impl Planner {
     }
 
     /// Whether slot `slot` takes the contact point the tactile module reports
-    /// (`[[contacts]] point_from_sensor`): the caller then sets `ContactInput::point` from it
-    /// each cycle (module frame = the slot's link frame).
+    /// (`ContactInput::sensor_point`) instead of `ContactInput::point`
+    /// (`[[contacts]] point_from_sensor`).
     pub fn point_from_sensor(&self, slot: usize) -> bool {
         self.sensor_point.get(slot).copied().unwrap_or(false)
     }
@@ -657,9 +669,15 @@ impl Planner {
             let c = &input.contacts[i];
             let report = &mut reports[i];
             report.state = c.state;
+            let point = match c.sensor_point {
+                Some(p) if self.sensor_point[i] && p.iter().all(|v| v.is_finite()) => p,
+                _ => c.point,
+            };
             let f_p = match c.state {
                 ContactState::Fresh => {
-                    self.last_link[i] = Some((c.link, c.point));
+                    self.last_link[i] = Some((c.link, point));
+                    let sensed = c.sensor_point.filter(|p| p.iter().all(|v| v.is_finite()));
+                    self.estimate_point[i] = Some((c.link, sensed.unwrap_or(c.point)));
                     let f = if c.threshold_applied {
                         c.force
                     } else {
@@ -672,7 +690,7 @@ impl Planner {
                     }
                 }
                 ContactState::Stale => {
-                    self.last_link[i] = Some((c.link, c.point));
+                    self.last_link[i] = Some((c.link, point));
                     stale += 1;
                     None
                 }
@@ -803,16 +821,22 @@ impl Planner {
         }
         self.q_cmd += q_dot * dt;
         self.last_q_dot = q_dot;
-        // the online stiffness estimate (crate::stiffness), from the configured (body-fixed)
-        // contact point of each slot
+        // the online stiffness estimate (crate::stiffness): the displacement of the cover point
+        // in contact (the module's, eq. (7), where reported) since the last cycle
+        let previous = self
+            .last_q
+            .filter(|_| self.estimate_point.iter().any(Option::is_some))
+            .map(|q0| self.chain.forward(&q0));
         for (i, report) in reports.iter_mut().enumerate() {
-            let Some((link, point)) = self.slots[i].or(self.last_link[i]) else {
+            let (Some((link, point)), Some(prev)) = (self.estimate_point[i], previous.as_ref())
+            else {
                 continue;
             };
-            let r = frames.point(&link, &point);
-            self.estimators[i].update(&r, contact_forces[i].as_ref(), dt);
+            let d = frames.point(&link, &point) - prev.point(&link, &point);
+            self.estimators[i].update(&d, contact_forces[i].as_ref(), dt);
             report.stiffness = self.estimators[i].stiffness();
         }
+        self.last_q = Some(q);
         PlannerOutput {
             q_dot,
             q_cmd: self.q_cmd,

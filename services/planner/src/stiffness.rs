@@ -10,11 +10,14 @@
 //! F_k = a - c x_k,        x_k = sum_{i <= k} F_hat_i^T (r~_i - r~_{i-1})
 //! ```
 //!
-//! with `r~` the contact point's world position passed through the *same* low-pass as the force
-//! (the filter stage's Butterworth, Sec. IV-E.5): a linear filter maps the affine relation of
-//! the raw signals onto the filtered ones (the constant `a` through the DC gain 1), so the
-//! ~82 ms lag of the filtered force does not bias the slope. The displacement is accumulated
-//! along the current direction, so a slowly turning contact normal does not show up as motion.
+//! with `r = sum dr_i` the path of the contact point (each cycle's displacement `dr_i` of the
+//! cover's material point that is in contact now: the point of eq. (7) where the module resolves
+//! it, whose velocity along the normal is the obstacle's deflection rate for a frictionless
+//! sliding contact) and `r~` that path passed through the *same* low-pass as the force (the
+//! filter stage's Butterworth, Sec. IV-E.5): a linear filter maps the affine relation of the raw
+//! signals onto the filtered ones (the constant `a` through the DC gain 1), so the ~82 ms lag of
+//! the filtered force does not bias the slope. The displacement is accumulated along the current
+//! direction, so a slowly turning contact normal does not show up as motion.
 //! `F_k = |F_p|` after the threshold (35) is `|F_sen| - F_th` in contact: the offset goes into
 //! `a`, the slope is `c`.
 //!
@@ -27,7 +30,9 @@
 //! K = P phi / (lambda + phi^T P phi),  theta += K (F - phi^T theta),  P = (P - K phi^T P) / lambda
 //! ```
 //!
-//! only while in contact (`F_p > min_force`); reset at a new contact after a gap longer than
+//! only while in contact (`F_p > min_force`) and moving (`|x_dot| >= min_speed`: a contact point
+//! at rest carries no information on the slope, and forgetting then would only let it go);
+//! reset at a new contact after a gap longer than
 //! `reset_gap_s`. The estimate is *valid* (enough excitation) when, with the forgetting
 //! weights, the displacement's standard deviation is at least `min_excitation`, the estimated
 //! standard deviation of `c` (`sqrt(P_cc) s_e`, `s_e^2` the weighted mean square of the a-priori
@@ -57,6 +62,9 @@ pub struct StiffnessSettings {
     pub c_max: f64,
     /// A contact starting after a gap longer than this (s) resets the estimate.
     pub reset_gap_s: f64,
+    /// Samples with the (filtered) contact point slower than this along the force (m/s) do not
+    /// go in (no excitation).
+    pub min_speed: f64,
 }
 
 impl Default for StiffnessSettings {
@@ -70,6 +78,7 @@ impl Default for StiffnessSettings {
             c_min: 1.0,
             c_max: 1.0e4,
             reset_gap_s: 0.2,
+            min_speed: 0.002,
         }
     }
 }
@@ -82,6 +91,7 @@ const P0: f64 = 1.0e6;
 pub struct StiffnessEstimator {
     settings: StiffnessSettings,
     position: VectorFilter,
+    path: Vector3<f64>,
     last_position: Option<Vector3<f64>>,
     theta: Vector2<f64>,
     p: Matrix2<f64>,
@@ -104,6 +114,7 @@ impl StiffnessEstimator {
         Self {
             settings,
             position: VectorFilter::new(filter),
+            path: Vector3::zeros(),
             last_position: None,
             theta: Vector2::zeros(),
             p: Matrix2::identity() * P0,
@@ -122,6 +133,7 @@ impl StiffnessEstimator {
     /// Forgets everything, the position filter too.
     pub fn reset(&mut self) {
         self.position.reset();
+        self.path = Vector3::zeros();
         self.last_position = None;
         self.restart();
         self.gap = f64::INFINITY;
@@ -140,14 +152,16 @@ impl StiffnessEstimator {
         self.wee = 0.0;
     }
 
-    /// One cycle: `point` is the contact point's world position now (every cycle, in contact
-    /// or not, so that its filter runs like the force's), `force` the force on the cover
-    /// (`F_p`, world frame; zero or `None` without contact), `dt` the cycle time.
-    pub fn update(&mut self, point: &Vector3<f64>, force: Option<&Vector3<f64>>, dt: f64) {
-        if !point.iter().all(|v| v.is_finite()) {
+    /// One cycle: `displacement` is how far the contact point moved since the last cycle,
+    /// world frame (every cycle, in contact or not, so that its filter runs like the force's),
+    /// `force` the force on the cover (`F_p`, world frame; zero or `None` without contact), `dt`
+    /// the cycle time.
+    pub fn update(&mut self, displacement: &Vector3<f64>, force: Option<&Vector3<f64>>, dt: f64) {
+        if !displacement.iter().all(|v| v.is_finite()) {
             return;
         }
-        let filtered = self.position.step(*point);
+        self.path += displacement;
+        let filtered = self.position.step(self.path);
         let previous = self.last_position.replace(filtered);
         let magnitude = force.map_or(0.0, |f| f.norm());
         let s = self.settings;
@@ -166,7 +180,13 @@ impl StiffnessEstimator {
             self.estimate = f64::NAN;
         }
         self.gap = 0.0;
-        self.x += direction.dot(&(filtered - previous));
+        let dx = direction.dot(&(filtered - previous));
+        self.x += dx;
+        if dx.abs() < s.min_speed * dt {
+            // standing still: no information on the slope; forgetting now would only let the
+            // old slope information go (the estimate then drifts with the model's errors)
+            return;
+        }
         let phi = Vector2::new(-self.x, 1.0);
         let lambda = s.forgetting;
         let residual = magnitude - phi.dot(&self.theta);
@@ -255,6 +275,7 @@ mod tests {
         let dt = 1e-3;
         let mut trace = Vec::new();
         let x_touch = 0.01; // the spring surface 1 cm ahead
+        let mut last: Option<Vector3<f64>> = None;
         for k in 0..(seconds / dt) as usize {
             let t = k as f64 * dt;
             // approach, then a sinusoidal speed profile (like a minimum-jerk line)
@@ -268,7 +289,9 @@ mod tests {
             } else {
                 Vector3::zeros()
             };
-            est.update(&point, Some(&f_p), dt);
+            let d = last.map_or(Vector3::zeros(), |l| point - l);
+            last = Some(point);
+            est.update(&d, Some(&f_p), dt);
             trace.push((t, f_p.norm(), est.stiffness()));
         }
         (est, trace)
@@ -302,7 +325,7 @@ mod tests {
     #[test]
     fn no_contact_and_no_motion_are_never_valid() {
         let mut est = StiffnessEstimator::new(StiffnessSettings::default(), paper_filter());
-        let p = Vector3::new(0.1, 0.2, 0.3);
+        let p = Vector3::zeros();
         for _ in 0..2000 {
             est.update(&p, None, 1e-3);
         }
@@ -320,7 +343,7 @@ mod tests {
     fn a_valid_estimate_is_kept_after_the_contact_and_reset_by_a_new_one() {
         let (mut est, _) = drive(60.0, 0.1, 3.0);
         let c = est.stiffness().expect("valid");
-        let p = Vector3::new(1.0, 1.0, 1.0);
+        let p = Vector3::zeros();
         for _ in 0..100 {
             est.update(&p, None, 1e-3);
         }

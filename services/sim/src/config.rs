@@ -297,10 +297,26 @@ impl Default for CoverShape {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SceneConfig {
-    /// The elastic band.
+    /// The elastic band (it touches the cover of the sim file's `tactile_module`).
     pub band: BandConfig,
     /// The cover's collision shape.
     #[serde(default)]
+    pub cover: CoverShape,
+    /// Further tactile modules, each with its own cover and band (several contacts at once,
+    /// Sec. IV-F); module ids 1, 2, ... in this order (the first module is 0).
+    #[serde(default)]
+    pub contacts: Vec<ExtraContact>,
+}
+
+/// One `[[contacts]]` entry of a scene: a further tactile module, its cover and its band.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExtraContact {
+    /// The module file (shared with that module's tactile stage), relative to the base.
+    pub module: PathBuf,
+    /// The band that touches this cover.
+    pub band: BandConfig,
+    /// This cover's collision shape (`link` = the module's frame).
     pub cover: CoverShape,
 }
 
@@ -395,13 +411,22 @@ pub struct SimConfig {
     pub chain: touchplan_kinematics::Chain,
     /// The drive table, in bus order.
     pub drives: Vec<DriveEntry>,
-    /// The tactile module.
+    /// The tactile module (module id 0).
     pub module: touchplan_tactile::Module,
+    /// The modules of the scene's `[[contacts]]` (module ids 1, 2, ...).
+    pub extra_modules: Vec<touchplan_tactile::Module>,
     /// The scene.
     pub scene: SceneConfig,
 }
 
 impl SimConfig {
+    /// Every tactile module of the scene, by module id (the sim file's first).
+    pub fn modules(&self) -> Vec<touchplan_tactile::Module> {
+        std::iter::once(self.module.clone())
+            .chain(self.extra_modules.iter().cloned())
+            .collect()
+    }
+
     /// Loads `path`; relative paths inside resolve against the current directory.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
         Self::load_with_base(path, ".")
@@ -533,33 +558,85 @@ impl SimConfig {
 
         let scene_path = at(&file.scene);
         let scene: SceneConfig = parse(&scene_path, &read(&scene_path)?)?;
-        let b = &scene.band;
-        let finite =
-            b.position.iter().all(|v| v.is_finite()) && b.z_min.is_finite() && b.z_max.is_finite();
-        if !finite || b.z_min >= b.z_max {
-            return Err(invalid(
-                &scene_path,
-                "band",
-                "position, z_min, z_max must be finite with z_min < z_max",
-            ));
-        }
-        for (key, v) in [
-            ("band.stiffness_n_per_m", b.stiffness_n_per_m),
-            ("band.damping_n_s_per_m", b.damping_n_s_per_m),
-            ("band.pretension_n", b.pretension_n),
-            ("cover.radius_m", scene.cover.radius_m),
-            ("cover.half_length_m", scene.cover.half_length_m),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(invalid(&scene_path, key, "must be finite and >= 0"));
+        let check = |prefix: &str, b: &BandConfig, cover: &CoverShape| {
+            let finite = b.position.iter().all(|v| v.is_finite())
+                && b.z_min.is_finite()
+                && b.z_max.is_finite();
+            if !finite || b.z_min >= b.z_max {
+                return Err(invalid(
+                    &scene_path,
+                    format!("{prefix}band"),
+                    "position, z_min, z_max must be finite with z_min < z_max",
+                ));
             }
-        }
-        if chain.link(&scene.cover.link).is_none() {
+            for (key, v) in [
+                ("band.stiffness_n_per_m", b.stiffness_n_per_m),
+                ("band.damping_n_s_per_m", b.damping_n_s_per_m),
+                ("band.pretension_n", b.pretension_n),
+                ("cover.radius_m", cover.radius_m),
+                ("cover.half_length_m", cover.half_length_m),
+            ] {
+                if !(v.is_finite() && v >= 0.0) {
+                    return Err(invalid(
+                        &scene_path,
+                        format!("{prefix}{key}"),
+                        "must be finite and >= 0",
+                    ));
+                }
+            }
+            if chain.link(&cover.link).is_none() {
+                return Err(invalid(
+                    &scene_path,
+                    format!("{prefix}cover.link"),
+                    format!("no link {:?} in {}", cover.link, urdf.display()),
+                ));
+            }
+            Ok(())
+        };
+        check("", &scene.band, &scene.cover)?;
+        if scene.contacts.len() + 1 > touchplan_ipc::MAX_CONTACTS {
             return Err(invalid(
                 &scene_path,
-                "cover.link",
-                format!("no link {:?} in {}", scene.cover.link, urdf.display()),
+                "contacts",
+                format!(
+                    "at most {} further contacts (MAX_CONTACTS modules in all)",
+                    touchplan_ipc::MAX_CONTACTS - 1
+                ),
             ));
+        }
+        let mut extra_modules = Vec::with_capacity(scene.contacts.len());
+        let mut ids: Vec<u32> = module.wire_format().ids().to_vec();
+        for (i, c) in scene.contacts.iter().enumerate() {
+            let prefix = format!("contacts[{i}].");
+            check(&prefix, &c.band, &c.cover)?;
+            let m = touchplan_tactile::Module::load(&at(&c.module))
+                .map_err(|e| ConfigError::Tactile(Box::new(e)))?;
+            if m.config().frame != c.cover.link {
+                return Err(invalid(
+                    &scene_path,
+                    format!("{prefix}cover.link"),
+                    format!(
+                        "{:?} is not the frame of {} ({:?})",
+                        c.cover.link,
+                        c.module.display(),
+                        m.config().frame
+                    ),
+                ));
+            }
+            for id in m.wire_format().ids() {
+                if ids.contains(&id) {
+                    return Err(invalid(
+                        &scene_path,
+                        format!("{prefix}module"),
+                        format!(
+                            "{}: CAN id {id:#x} is already used by another module",
+                            c.module.display()
+                        ),
+                    ));
+                }
+                ids.push(id);
+            }
+            extra_modules.push(m);
         }
         Ok(Self {
             file,
@@ -567,6 +644,7 @@ impl SimConfig {
             chain,
             drives,
             module,
+            extra_modules,
             scene,
         })
     }

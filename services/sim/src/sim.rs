@@ -42,12 +42,16 @@ pub enum SimError {
     BadValue(u32),
 }
 
-/// The CAN frames of one exchange: none, or the module's two frames minus dropped ones.
+/// Most CAN frames of one exchange: two per tactile module.
+pub const MAX_BURST: usize = 2 * touchplan_ipc::MAX_CONTACTS;
+
+/// The CAN frames of one exchange: none, or each module's two frames minus dropped ones, module
+/// by module.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct CanBurst {
-    frames: [CanFrame; 2],
+    frames: [CanFrame; MAX_BURST],
     len: usize,
-    /// Both frames of a reading were produced and none was dropped.
+    /// Both frames of the first module's reading were produced and none was dropped.
     complete: bool,
 }
 
@@ -62,13 +66,13 @@ impl CanBurst {
         self.len == 0
     }
 
-    /// Both frames of a reading (none dropped), frame A first.
+    /// Both frames of the first module's reading (none dropped), frame A first.
     pub fn pair(&self) -> Option<[CanFrame; 2]> {
-        self.complete.then_some(self.frames)
+        self.complete.then_some([self.frames[0], self.frames[1]])
     }
 
     fn push(&mut self, f: CanFrame) {
-        if self.len < 2 {
+        if self.len < MAX_BURST {
             self.frames[self.len] = f;
             self.len += 1;
         }
@@ -101,22 +105,29 @@ pub struct CoverForce {
     pub point: Vector3<f64>,
 }
 
-/// The simulator: drives, robot, band, tactile module, relay, fault injection.
+/// One tactile module of the scene: its cover, its band, what it measures.
 #[derive(Clone, Debug)]
-pub struct Sim {
-    chain: Chain,
+struct ModuleSim {
     cover: LinkRef,
-    drives: [Drive; MAX_JOINTS],
-    joint_of: [usize; MAX_JOINTS],
-    count: usize,
-    q: JointVector,
-    relay: Relay,
     band: Band,
     cover_force: Option<CoverForce>,
     load: Load,
     orientation: Rotation3<f64>,
     sensor: SensorModel,
     wire: WireFormat,
+    counter: u8,
+}
+
+/// The simulator: drives, robot, bands, tactile modules, relay, fault injection.
+#[derive(Clone, Debug)]
+pub struct Sim {
+    chain: Chain,
+    drives: [Drive; MAX_JOINTS],
+    joint_of: [usize; MAX_JOINTS],
+    count: usize,
+    q: JointVector,
+    relay: Relay,
+    modules: Vec<ModuleSim>,
     tactile_enabled: bool,
     tactile_period: u64,
     noise_rng: ChaCha8Rng,
@@ -124,7 +135,6 @@ pub struct Sim {
     can_drop: f64,
     can_corrupt: f64,
     can_stall: bool,
-    counter: u8,
     exchanges: u64,
     last_exchange_ns: Option<u64>,
     can_stats: CanStats,
@@ -196,28 +206,43 @@ impl Sim {
                 drives[i].inject_fault();
             }
         }
-        let cover = chain
-            .link(&config.scene.cover.link)
-            .ok_or(SimError::UnknownJoint(usize::MAX))?;
-        let mut sensor = SensorModel::new(&config.module);
-        if let Some(n) = config.file.tactile.noise_std_n {
-            sensor = sensor.with_noise_std(n);
+        let mut modules = Vec::with_capacity(1 + config.scene.contacts.len());
+        let pairs = std::iter::once((&config.module, &config.scene.band, &config.scene.cover))
+            .chain(
+                config
+                    .extra_modules
+                    .iter()
+                    .zip(&config.scene.contacts)
+                    .map(|(m, c)| (m, &c.band, &c.cover)),
+            );
+        for (module, band, shape) in pairs {
+            let cover = chain
+                .link(&shape.link)
+                .ok_or(SimError::UnknownJoint(usize::MAX))?;
+            let mut sensor = SensorModel::new(module);
+            if let Some(n) = config.file.tactile.noise_std_n {
+                sensor = sensor.with_noise_std(n);
+            }
+            modules.push(ModuleSim {
+                cover,
+                band: Band::new(band, shape),
+                cover_force: None,
+                load: Load::none(),
+                orientation: Rotation3::identity(),
+                sensor,
+                wire: module.wire_format(),
+                counter: 0,
+            });
         }
         let mut fault_rng = ChaCha8Rng::seed_from_u64(seed);
         fault_rng.set_stream(1);
         let mut sim = Self {
-            cover,
             drives,
             joint_of,
             count,
             q: q0,
             relay: Relay::new(&config.file.power),
-            band: Band::new(&config.scene.band, &config.scene.cover),
-            cover_force: None,
-            load: Load::none(),
-            orientation: Rotation3::identity(),
-            sensor,
-            wire: config.module.wire_format(),
+            modules,
             tactile_enabled: config.file.tactile.enabled,
             tactile_period: u64::from(config.file.tactile.period_exchanges),
             noise_rng: ChaCha8Rng::seed_from_u64(seed),
@@ -225,7 +250,6 @@ impl Sim {
             can_drop: config.file.faults.can_drop,
             can_corrupt: config.file.faults.can_corrupt,
             can_stall: config.file.faults.can_stall,
-            counter: 0,
             exchanges: 0,
             last_exchange_ns: None,
             can_stats: CanStats::default(),
@@ -268,23 +292,46 @@ impl Sim {
 
     /// The band's force on the cover in the world frame (N); zero without contact.
     pub fn contact_force(&self) -> Vector3<f64> {
-        self.band.contact().force_world
+        self.modules[0].band.contact().force_world
     }
 
     /// The band's contact of the last step.
     pub fn band_contact(&self) -> &BandContact {
-        self.band.contact()
+        self.modules[0].band.contact()
     }
 
     /// The whole external load on the cover (band + COVER_FORCE), module frame, as given to
     /// the sensor model.
     pub fn cover_load(&self) -> &Load {
-        &self.load
+        &self.modules[0].load
     }
 
     /// The module frame's orientation (module -> world) of the last step.
     pub fn module_orientation(&self) -> &Rotation3<f64> {
-        &self.orientation
+        &self.modules[0].orientation
+    }
+
+    /// Number of tactile modules (covers with their bands).
+    pub fn module_count(&self) -> usize {
+        self.modules.len()
+    }
+
+    /// The contact of module `module`'s band in the last step (`None`: no such module).
+    pub fn band_contact_of(&self, module: usize) -> Option<&BandContact> {
+        self.modules.get(module).map(|m| m.band.contact())
+    }
+
+    /// The whole external load on module `module`'s cover, module frame.
+    pub fn cover_load_of(&self, module: usize) -> Option<&Load> {
+        self.modules.get(module).map(|m| &m.load)
+    }
+
+    /// The whole external force on module `module`'s cover (band + COVER_FORCE), world frame
+    /// (N); zero for a module that does not exist.
+    pub fn cover_force_world(&self, module: usize) -> Vector3<f64> {
+        self.modules
+            .get(module)
+            .map_or(Vector3::zeros(), |m| m.orientation * m.load.force)
     }
 
     /// CAN counters.
@@ -322,7 +369,7 @@ impl Sim {
         let finite = c.value.iter().all(|v| v.is_finite());
         match c.op {
             SimControl::COVER_FORCE => {
-                if c.target != 0 {
+                if c.target as usize >= self.modules.len() {
                     return Err(SimError::BadTarget {
                         op: c.op,
                         target: c.target,
@@ -331,12 +378,16 @@ impl Sim {
                 if !finite {
                     return Err(SimError::BadValue(c.op));
                 }
-                self.cover_force = Some(CoverForce {
+                self.modules[c.target as usize].cover_force = Some(CoverForce {
                     force: Vector3::new(c.value[0], c.value[1], c.value[2]),
                     point: Vector3::new(c.value[3], c.value[4], c.value[5]),
                 });
             }
-            SimControl::CLEAR_COVER_FORCE => self.cover_force = None,
+            SimControl::CLEAR_COVER_FORCE => {
+                for m in &mut self.modules {
+                    m.cover_force = None;
+                }
+            }
             SimControl::CAN_DROP | SimControl::CAN_CORRUPT => {
                 let p = c.value[0];
                 if !(0.0..=1.0).contains(&p) {
@@ -389,7 +440,18 @@ impl Sim {
                 }
                 self.drives[i].set_encoder_offset(c.value[0]);
             }
-            SimControl::OBSTACLE => self.band.set_enabled(c.value[0] != 0.0),
+            SimControl::OBSTACLE => {
+                // target: the module whose band; past the last module: every band
+                let on = c.value[0] != 0.0;
+                match self.modules.get_mut(c.target as usize) {
+                    Some(m) => m.band.set_enabled(on),
+                    None => {
+                        for m in &mut self.modules {
+                            m.band.set_enabled(on);
+                        }
+                    }
+                }
+            }
             op => return Err(SimError::UnknownOp(op)),
         }
         Ok(())
@@ -515,42 +577,52 @@ impl Sim {
         (pd, burst)
     }
 
-    /// Kinematics and the band at the current q.
+    /// Kinematics and the bands at the current q.
     fn update_scene(&mut self) {
         let frames = self.chain.forward(&self.q);
-        let pose = frames.isometry(&self.cover);
-        self.orientation = pose.rotation.to_rotation_matrix();
-        let c = *self.band.step(&pose, DT);
-        let mut force = Vector3::zeros();
-        let mut couple = Vector3::zeros();
-        if c.active {
-            force += c.force_module;
-            couple += c.point_module.cross(&c.force_module);
+        for m in &mut self.modules {
+            let pose = frames.isometry(&m.cover);
+            m.orientation = pose.rotation.to_rotation_matrix();
+            let c = *m.band.step(&pose, DT);
+            let mut force = Vector3::zeros();
+            let mut couple = Vector3::zeros();
+            if c.active {
+                force += c.force_module;
+                couple += c.point_module.cross(&c.force_module);
+            }
+            if let Some(f) = m.cover_force {
+                force += f.force;
+                couple += f.point.cross(&f.force);
+            }
+            m.load = Load {
+                force,
+                point: Vector3::zeros(),
+                couple,
+            };
         }
-        if let Some(f) = self.cover_force {
-            force += f.force;
-            couple += f.point.cross(&f.force);
-        }
-        self.load = Load {
-            force,
-            point: Vector3::zeros(),
-            couple,
-        };
     }
 
-    /// One reading of the module: synthesize, encode, inject CAN faults.
+    /// One reading of every module.
     fn tactile(&mut self, out: &ProcessDataOut, burst: &mut CanBurst) {
-        let counter = self.counter;
-        self.counter = self.counter.wrapping_add(1);
+        for i in 0..self.modules.len() {
+            self.module_reading(i, out, burst);
+        }
+    }
+
+    /// One reading of module `i`: synthesize, encode, inject CAN faults.
+    fn module_reading(&mut self, i: usize, out: &ProcessDataOut, burst: &mut CanBurst) {
+        let m = &mut self.modules[i];
+        let counter = m.counter;
+        m.counter = m.counter.wrapping_add(1);
         if self.can_stall {
             self.can_stats.stalled += 1;
             return;
         }
-        let frames = match self
+        let frames = match m
             .sensor
-            .synthesize(&self.load, &self.orientation, counter, &mut self.noise_rng)
+            .synthesize(&m.load, &m.orientation, counter, &mut self.noise_rng)
             .ok()
-            .and_then(|r| self.wire.encode_reading(&r).ok())
+            .and_then(|r| m.wire.encode_reading(&r).ok())
         {
             Some(f) => f,
             None => {
@@ -586,6 +658,8 @@ impl Sim {
             burst.push(f);
             self.can_stats.sent += 1;
         }
-        burst.complete = complete;
+        if i == 0 {
+            burst.complete = complete;
+        }
     }
 }

@@ -21,6 +21,7 @@
 
 pub mod config;
 pub mod launch;
+pub mod lockstep;
 mod run;
 
 pub use config::{ConfigError, ControllerSpec, ExperimentConfig, GoalFile};

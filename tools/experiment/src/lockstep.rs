@@ -1,0 +1,498 @@
+//! An experiment in one process, in lockstep, faster than real time: the stages' libraries wired
+//! exactly as the stage binaries wire them, without IPC, one 1 ms cycle after the other (virtual
+//! time everywhere, so the numbers do not depend on how busy the host is).
+//!
+//! ```text
+//! ethercat Cycle::prepare(k, command k-1) -> ProcessDataOut k
+//!   -> touchplan_sim::Sim::step (drives, bands, tactile sensor models) -> ProcessDataIn k + CAN
+//!   -> ethercat Cycle::finish -> JointState k
+//! CAN frames -> per module (by CAN id) tactile Decoder + WrenchEstimator (orientation from the
+//!   newest joint state) -> TactileSample
+//! filter ContactStage::hold + cycle(JointState k) -> ContactForce k   (eq. (35), Butterworth)
+//! planner Planner::step (as the planner stage) -> JointCommand k -> applied at k+1
+//! ```
+//!
+//! Used for the scenes the stage binaries cannot run yet (several tactile modules: the tactile
+//! stage handles one module per process) and by the tests, which need many short runs.
+
+use crate::config::GoalFile;
+use nalgebra::{Rotation3, Vector3};
+use std::path::Path;
+use touchplan_ethercat::backend::ExchangeStatus;
+use touchplan_ethercat::config::EthercatConfig;
+use touchplan_ethercat::cycle::{Cycle, CycleConfig};
+use touchplan_filter::ContactFilterConfig;
+use touchplan_filter::stage::ContactStage;
+use touchplan_ipc::{
+    CanFrame, Contact, ContactForce, DriveInputs, DriveOutputs, JointCommand, JointState,
+    MAX_CONTACTS, MAX_JOINTS, PowerCommand, ProcessDataOut, SimControl, TactileSample,
+};
+use touchplan_kinematics::{Chain, JointVector, LinkRef};
+use touchplan_planner::trajectory::Timing;
+use touchplan_planner::{
+    ContactState, Planner, PlannerConfig, PlannerInput, PlannerOutput, PlannerStatus,
+};
+use touchplan_report::{Run, Series, run::EePoint, run::Goal};
+use touchplan_sim::{Sim, SimConfig};
+use touchplan_tactile::{Decoder, Module, RawFrame, WrenchEstimator};
+
+/// Errors setting up or running a lockstep run.
+#[derive(Debug, thiserror::Error)]
+pub enum LockstepError {
+    /// A configuration did not load.
+    #[error("{what}: {reason}")]
+    Config {
+        /// Which file or part.
+        what: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+fn cfg_err(what: impl Into<String>, e: impl std::fmt::Display) -> LockstepError {
+    LockstepError::Config {
+        what: what.into(),
+        reason: e.to_string(),
+    }
+}
+
+/// A sim command at a time after the goal (e.g. take the band out: `SimControl::OBSTACLE`).
+#[derive(Clone, Copy, Debug)]
+pub struct Event {
+    /// Seconds after the goal.
+    pub after_goal_s: f64,
+    /// The command.
+    pub control: SimControl,
+}
+
+/// Everything a run needs.
+#[derive(Clone)]
+pub struct Scene {
+    /// The sim (robot, drives, bands, tactile modules, start configuration).
+    pub sim: SimConfig,
+    /// The ethercat stage's configuration.
+    pub ethercat: EthercatConfig,
+    /// The tactile stage's module per contact module id (the sim's modules in the same order).
+    pub modules: Vec<Module>,
+    /// The filter stage's configuration.
+    pub filter: ContactFilterConfig,
+    /// The planner.
+    pub planner: PlannerConfig,
+    /// The goal (published `start_after_s` after the drives are enabled).
+    pub goal: GoalFile,
+    /// Simulated time after the goal (s).
+    pub duration_s: f64,
+    /// Sim commands during the run.
+    pub events: Vec<Event>,
+}
+
+impl Scene {
+    /// A scene from files, paths relative to `root` (the repository root): the sim
+    /// configuration, the planner configuration and the goal; the ethercat
+    /// (`config/ethercat/sim.toml`) and filter (`config/filter/default.toml`) configurations of
+    /// the default launch; the tactile modules the sim loads.
+    pub fn load(
+        root: &Path,
+        sim: &Path,
+        planner: &Path,
+        goal: &Path,
+        duration_s: f64,
+    ) -> Result<Scene, LockstepError> {
+        let sim = SimConfig::load_with_base(root.join(sim), root)
+            .map_err(|e| cfg_err(sim.display().to_string(), e))?;
+        let ecat_path = root.join("config/ethercat/sim.toml");
+        let ethercat = EthercatConfig::load_with_base(&ecat_path, root)
+            .map_err(|e| cfg_err(ecat_path.display().to_string(), e))?;
+        let filter_path = root.join("config/filter/default.toml");
+        let filter = ContactFilterConfig::from_toml_file(&filter_path)
+            .map_err(|e| cfg_err(filter_path.display().to_string(), e))?;
+        let planner_cfg = PlannerConfig::load(&root.join(planner))
+            .map_err(|e| cfg_err(planner.display().to_string(), e))?;
+        let goal = GoalFile::load(&root.join(goal)).map_err(|e| cfg_err("goal", e))?;
+        let modules = sim.modules();
+        Ok(Scene {
+            sim,
+            ethercat,
+            modules,
+            filter,
+            planner: planner_cfg,
+            goal,
+            duration_s,
+            events: Vec::new(),
+        })
+    }
+}
+
+/// One cycle's record (from the goal's cycle on).
+#[derive(Clone, Copy, Debug)]
+pub struct Sample {
+    /// Seconds since the goal.
+    pub t: f64,
+    /// |F_sen| each module estimated (newest reading), N.
+    pub force: [f64; MAX_CONTACTS],
+    /// The sim's true force on each cover, N.
+    pub force_true: [f64; MAX_CONTACTS],
+    /// Measured q_dot^T q_dot.
+    pub q_dot_sq: f64,
+    /// Largest measured |q_dot_i|.
+    pub joint_speed: f64,
+    /// Measured tip w and desired w_d (planner).
+    pub w: [f64; 3],
+    /// Desired tip.
+    pub w_d: [f64; 3],
+    /// Distance of the true tip from the goal's line, m.
+    pub line_deviation: f64,
+    /// The planner's status.
+    pub status: PlannerStatus,
+}
+
+/// A whole run.
+pub struct Trace {
+    /// Per cycle from the goal on.
+    pub samples: Vec<Sample>,
+    /// The line: from the tip when the goal was sent through the goal's way-points.
+    pub line: Vec<[f64; 3]>,
+    /// Number of tactile modules.
+    pub modules: usize,
+}
+
+impl Trace {
+    /// The run as the report's [`Run`] (force of module `module`), so that its figures and
+    /// metrics apply.
+    pub fn to_run(&self, label: &str, module: usize) -> Run {
+        let series = |f: &dyn Fn(&Sample) -> f64| Series {
+            t: self.samples.iter().map(|s| s.t).collect(),
+            v: self.samples.iter().map(f).collect(),
+        };
+        Run {
+            label: label.to_string(),
+            force: series(&|s| s.force[module]),
+            contact_force: series(&|s| s.status.contacts[module].force),
+            q_dot_sq: series(&|s| s.q_dot_sq),
+            joint_speed: series(&|s| s.joint_speed),
+            ee: self
+                .samples
+                .iter()
+                .map(|s| EePoint {
+                    t: s.t,
+                    w: s.w,
+                    w_d: s.w_d,
+                })
+                .collect(),
+            goal: Some(Goal {
+                t: 0.0,
+                waypoints: self.line[1..].to_vec(),
+                durations: Vec::new(),
+            }),
+            ..Default::default()
+        }
+    }
+}
+
+/// The tactile stage's frame path for one module (services/tactile/src/main.rs), no publisher.
+struct TactilePath {
+    decoder: Decoder,
+    estimator: WrenchEstimator,
+    link: LinkRef,
+    ids: [u32; 2],
+    module: u32,
+    seq: u64,
+}
+
+impl TactilePath {
+    fn on_frame(
+        &mut self,
+        f: &CanFrame,
+        chain: &Chain,
+        js: Option<&JointState>,
+        now: u64,
+    ) -> Option<TactileSample> {
+        let mut raw = RawFrame::data_frame(f.id, &[]);
+        raw.len = f.len.min(64);
+        raw.data = f.data;
+        raw.extended = f.flags & CanFrame::EXTENDED != 0;
+        let reading = self.decoder.push(&raw).ok().flatten()?;
+        let js = js?;
+        let mut q = JointVector::zeros();
+        for i in 0..(js.count as usize).min(chain.dof()) {
+            q[i] = js.position[i];
+        }
+        let mut s = TactileSample {
+            module: self.module,
+            reading_counter: u32::from(reading.counter),
+            ..Default::default()
+        };
+        s.header.cycle = js.header.cycle;
+        s.header.t_cycle_ns = js.header.t_cycle_ns;
+        let orientation = chain.forward(&q).isometry(&self.link).rotation;
+        let rot: Rotation3<f64> = orientation.to_rotation_matrix();
+        let w = self.estimator.estimate(&reading, &rot).ok()?;
+        s.flags = TactileSample::VALID | TactileSample::GRAVITY_COMPENSATED;
+        let sat = u32::from(w.saturated_high | w.saturated_low);
+        if sat != 0 {
+            s.flags |= TactileSample::SATURATED;
+        }
+        if w.contact_point_resolved {
+            s.flags |= TactileSample::CONTACT_POINT_VALID;
+        }
+        s.saturated_mask = sat;
+        s.sensor_forces = w.sensor_forces;
+        s.force = w.force.into();
+        s.torque = w.torque.into();
+        s.line_point = w.line_point.map_or([0.0; 3], Into::into);
+        s.contact_point = w.contact_point.into();
+        s.force_world = (orientation * w.force).into();
+        self.seq += 1;
+        s.header.seq = self.seq;
+        s.header.t_produced_ns = now;
+        Some(s)
+    }
+}
+
+/// The planner stage's step (services/planner/src/main.rs) without the publishers.
+fn planner_step(
+    planner: &mut Planner,
+    input: &mut PlannerInput,
+    last_cycle: &mut Option<u64>,
+    js: &JointState,
+    cf: &ContactForce,
+) -> Option<(JointCommand, PlannerOutput)> {
+    if js.flags & JointState::INPUTS_STALE != 0 {
+        return None;
+    }
+    let n = (js.count as usize).min(MAX_JOINTS);
+    let mut q = JointVector::zeros();
+    let mut q_dot = JointVector::zeros();
+    for i in 0..n {
+        q[i] = js.position[i];
+        q_dot[i] = js.velocity[i];
+    }
+    let k = js.header.cycle;
+    if last_cycle.is_none() {
+        planner.start_from(&q, &q_dot);
+    }
+    input.dt = match *last_cycle {
+        Some(prev) if k > prev => (k - prev) as f64 * 1e-3,
+        _ => 1e-3,
+    };
+    *last_cycle = Some(k);
+    input.q = q;
+    input.q_dot = q_dot;
+    for (i, slot) in input.contacts.iter_mut().enumerate() {
+        slot.force = Vector3::zeros();
+        slot.state = ContactState::Absent;
+        slot.sensor_point = None;
+        if i >= cf.count as usize {
+            continue;
+        }
+        let c = &cf.contacts[i];
+        if c.flags & Contact::VALID != 0 {
+            slot.state = ContactState::Fresh;
+            slot.threshold_applied = c.flags & Contact::THRESHOLD_APPLIED != 0;
+            slot.force = if slot.threshold_applied {
+                Vector3::from(c.force_p)
+            } else {
+                Vector3::from(c.force_sen)
+            };
+            slot.sensor_point = Some(Vector3::from(c.contact_point));
+        } else if c.flags & Contact::STALE != 0 {
+            slot.state = ContactState::Stale;
+        }
+    }
+    let out = planner.step(input);
+    let dof = planner.chain().dof();
+    let mut cmd = JointCommand {
+        count: dof as u32,
+        mode: JointCommand::VELOCITY,
+        ..Default::default()
+    };
+    cmd.header.cycle = k;
+    cmd.header.t_cycle_ns = js.header.t_cycle_ns;
+    for i in 0..dof {
+        cmd.velocity[i] = out.q_dot[i];
+        cmd.position[i] = out.q_cmd[i];
+    }
+    Some((cmd, out))
+}
+
+fn distance_to_polyline(p: &Vector3<f64>, line: &[[f64; 3]]) -> f64 {
+    touchplan_report::metrics::polyline_distance([p.x, p.y, p.z], line)
+}
+
+/// Runs `scene`: see the module docs. The goal goes out `start_after_s` after the drives are
+/// enabled; the run ends `duration_s` after it.
+pub fn run(scene: &Scene) -> Result<Trace, LockstepError> {
+    const DT_NS: u64 = 1_000_000;
+    let mut sim = Sim::new(&scene.sim, scene.sim.file.seed).map_err(|e| cfg_err("sim", e))?;
+    let limits = scene
+        .ethercat
+        .joint_limits()
+        .map_err(|e| cfg_err("ethercat", e))?;
+    let mut cycle = Cycle::new(&CycleConfig::from_config(&scene.ethercat, &limits))
+        .map_err(|e| cfg_err("ethercat cycle", e))?;
+    let n = cycle.len();
+    let chain = scene.sim.chain.clone();
+    let tip = chain.tip();
+    let mut tactile = Vec::new();
+    for (i, m) in scene.modules.iter().enumerate() {
+        let link = chain.link(&m.config().frame).ok_or_else(|| {
+            cfg_err(
+                format!("tactile module {i}"),
+                format!("frame {:?} is not in the robot model", m.config().frame),
+            )
+        })?;
+        tactile.push(TactilePath {
+            decoder: Decoder::new(m.wire_format()),
+            estimator: WrenchEstimator::new(m),
+            link,
+            ids: m.wire_format().ids(),
+            module: i as u32,
+            seq: 0,
+        });
+    }
+    let mut filter = ContactStage::new(&scene.filter, scene.modules.len().max(1), 12_000_000)
+        .map_err(|e| cfg_err("filter", e))?;
+    let mut planner =
+        Planner::new(chain.clone(), &scene.planner).map_err(|e| cfg_err("planner", e))?;
+    let mut input = planner.input_template();
+    let mut last_cycle = None;
+
+    let mut outputs = [DriveOutputs::default(); MAX_JOINTS];
+    let mut command: Option<JointCommand> = None;
+    let mut last_js: Option<JointState> = None;
+    let mut newest: [Option<TactileSample>; MAX_CONTACTS] = [None; MAX_CONTACTS];
+    let mut enabled_at: Option<u64> = None;
+    let mut goal_k: Option<u64> = None;
+    let mut line: Vec<[f64; 3]> = Vec::new();
+    let mut pending_events: Vec<Event> = scene.events.clone();
+    pending_events.sort_by(|a, b| a.after_goal_s.total_cmp(&b.after_goal_s));
+    let mut next_event = 0;
+    let mut samples = Vec::with_capacity((scene.duration_s * 1000.0) as usize + 1);
+    let startup_limit = 30_000u64;
+    let mut k = 0u64;
+    loop {
+        k += 1;
+        let now = k * DT_NS;
+        if let Some(g) = goal_k {
+            if (k - g) as f64 * 1e-3 > scene.duration_s {
+                break;
+            }
+        } else if k > startup_limit {
+            return Err(cfg_err(
+                "start-up",
+                "the drives were not enabled within 30 s",
+            ));
+        }
+        // supervisor: the dead-man refresh of the relay
+        if k % 10 == 1 {
+            let mut p = PowerCommand {
+                energize: 1,
+                timeout_ns: 50_000_000,
+                ..Default::default()
+            };
+            p.header.t_produced_ns = now;
+            sim.power_command(&p, now);
+        }
+        if let Some(g) = goal_k {
+            while let Some(e) = pending_events.get(next_event) {
+                if (k - g) as f64 * 1e-3 < e.after_goal_s {
+                    break;
+                }
+                sim.control(&e.control).map_err(|e| cfg_err("event", e))?;
+                next_event += 1;
+            }
+        }
+        cycle.prepare(k, command.as_ref(), &mut outputs);
+        let mut out = ProcessDataOut {
+            count: n as u32,
+            ..Default::default()
+        };
+        out.header.cycle = k;
+        out.header.t_cycle_ns = now;
+        out.drives[..n].copy_from_slice(&outputs[..n]);
+        let (answer, burst) = sim.step(&out, now);
+        for f in burst.frames() {
+            if let Some(path) = tactile.iter_mut().find(|p| p.ids.contains(&f.id))
+                && let Some(s) = path.on_frame(f, &chain, last_js.as_ref(), now)
+            {
+                newest[s.module as usize] = Some(s);
+            }
+        }
+        let mut inputs = [DriveInputs::default(); MAX_JOINTS];
+        inputs[..n].copy_from_slice(&answer.drives[..n]);
+        let status = ExchangeStatus {
+            working_counter_ok: true,
+            powered: answer.flags & touchplan_ipc::ProcessDataIn::POWERED != 0,
+        };
+        let js = cycle.finish(k, now, &inputs[..n], status);
+        last_js = Some(js);
+        for s in newest.iter().flatten() {
+            filter.hold(s);
+        }
+        let (cf, _stale) = filter.cycle(&js, now);
+        let Some((cmd, o)) = planner_step(&mut planner, &mut input, &mut last_cycle, &js, &cf)
+        else {
+            continue;
+        };
+        command = Some(cmd);
+        if enabled_at.is_none() && js.flags & JointState::ENABLED != 0 {
+            enabled_at = Some(k);
+        }
+        if goal_k.is_none()
+            && let Some(e) = enabled_at
+            && (k - e) as f64 * 1e-3 >= scene.goal.start_after_s
+        {
+            let wps: Vec<Vector3<f64>> = scene
+                .goal
+                .waypoints
+                .iter()
+                .map(|w| Vector3::from(*w))
+                .collect();
+            let timing = if scene.goal.durations.is_empty() {
+                Timing::Limits {
+                    max_speed: scene.planner.trajectory.max_speed,
+                    max_accel: scene.planner.trajectory.max_accel,
+                }
+            } else {
+                Timing::Durations(&scene.goal.durations)
+            };
+            planner
+                .set_path(&wps, timing)
+                .map_err(|e| cfg_err("goal", e))?;
+            goal_k = Some(k);
+            line.push(o.w_d.into());
+            line.extend(scene.goal.waypoints.iter().copied());
+        }
+        let Some(g) = goal_k else {
+            continue;
+        };
+        let frames = chain.forward(sim.joint_positions());
+        let w_true = frames.point(&tip, &Vector3::zeros());
+        let mut sample = Sample {
+            t: (k - g) as f64 * 1e-3,
+            force: [0.0; MAX_CONTACTS],
+            force_true: [0.0; MAX_CONTACTS],
+            q_dot_sq: 0.0,
+            joint_speed: 0.0,
+            w: o.w.into(),
+            w_d: o.w_d.into(),
+            line_deviation: distance_to_polyline(&w_true, &line),
+            status: o.status,
+        };
+        for i in 0..n {
+            let v = js.velocity[i];
+            sample.q_dot_sq += v * v;
+            sample.joint_speed = sample.joint_speed.max(v.abs());
+        }
+        for (m, s) in newest.iter().enumerate().take(MAX_CONTACTS) {
+            sample.force[m] = s.map_or(0.0, |s| Vector3::from(s.force_world).norm());
+            sample.force_true[m] = sim.cover_force_world(m).norm();
+        }
+        samples.push(sample);
+    }
+    Ok(Trace {
+        samples,
+        line,
+        modules: scene.modules.len(),
+    })
+}

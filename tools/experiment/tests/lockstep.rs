@@ -1,0 +1,173 @@
+//! The elastic-band scene on the in-process lockstep loop (touchplan_experiment::lockstep: the
+//! stages' libraries wired as the stage binaries wire them, virtual time): the online stiffness
+//! estimate against the sim's band stiffness c_p, and the combined controller.
+
+use std::path::{Path, PathBuf};
+use touchplan_experiment::lockstep::{Event, Scene, Trace, run};
+use touchplan_ipc::SimControl;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .canonicalize()
+        .expect("root")
+}
+
+fn scene(planner: &str, seconds: f64) -> Scene {
+    let dir = "config/experiments/elastic_band";
+    Scene::load(
+        &root(),
+        Path::new(&format!("{dir}/sim.toml")),
+        Path::new(&format!("{dir}/{planner}.toml")),
+        Path::new(&format!("{dir}/goal.toml")),
+        seconds,
+    )
+    .expect("scene")
+}
+
+/// First time the tactile force of module 0 exceeds `level` (s after the goal).
+fn first_above(tr: &Trace, level: f64) -> f64 {
+    tr.samples
+        .iter()
+        .find(|s| s.force[0] > level)
+        .map(|s| s.t)
+        .expect("a contact")
+}
+
+/// The estimate (eq. (28)'s c, RLS) against the sim's band stiffness, three values of c_p: the
+/// baseline run (eq. (8)) pushes into the band, so the contact is excited from its start.
+#[test]
+fn the_stiffness_estimate_finds_the_bands_c_p_within_a_second_of_contact() {
+    for c_p in [60.0, 30.0, 120.0] {
+        let mut s = scene("baseline", 4.0);
+        s.sim.scene.band.stiffness_n_per_m = c_p;
+        let tr = run(&s).expect("run");
+        let f_th = s.planner.contact.force_threshold;
+        let contact = first_above(&tr, f_th);
+        let valid_at = tr
+            .samples
+            .iter()
+            .find(|x| x.status.contacts[0].stiffness.is_some())
+            .map(|x| x.t)
+            .expect("a valid estimate");
+        let mut worst: f64 = 0.0;
+        for x in &tr.samples {
+            let est = x.status.contacts[0].stiffness;
+            if x.t < contact {
+                assert!(
+                    est.is_none(),
+                    "c_p {c_p}: valid before the contact at {} s",
+                    x.t
+                );
+            }
+            if let Some(c) = est
+                && x.t <= contact + 1.0
+            {
+                worst = worst.max((c - c_p).abs() / c_p);
+            }
+        }
+        let end = tr
+            .samples
+            .last()
+            .and_then(|x| x.status.contacts[0].stiffness);
+        println!(
+            "c_p {c_p:5.1} N/m: contact {contact:.3} s, valid {:.3} s later, largest error in the first second {:.1} %, estimate at {:.1} s {:?}",
+            valid_at - contact,
+            worst * 100.0,
+            tr.samples.last().map_or(0.0, |x| x.t),
+            end
+        );
+        assert!(
+            valid_at <= contact + 1.0,
+            "c_p {c_p}: valid only {} s after contact",
+            valid_at - contact
+        );
+        assert!(worst <= 0.10, "c_p {c_p}: {:.1} % off", worst * 100.0);
+    }
+}
+
+/// The band taken out (`SimControl::OBSTACLE` off, every band) at `t` s after the goal.
+fn band_out(t: f64) -> Event {
+    Event {
+        after_goal_s: t,
+        control: SimControl {
+            op: SimControl::OBSTACLE,
+            target: u32::MAX,
+            value: [0.0; 6],
+            ..Default::default()
+        },
+    }
+}
+
+/// The combined controller where the nullspace runs out at the end of the line: the force at
+/// the end of the line below the feedback controller's, never above its bound, the path
+/// deviation within its bound, and back on the line (< 1 mm) after the contact is gone.
+#[test]
+fn the_combined_controller_bounds_the_force_and_returns_to_the_line() {
+    let release = 6.8;
+    let fb = run(&scene("feedback", 8.0)).expect("feedback");
+    let mut s = scene("combined", 8.0);
+    s.events.push(band_out(release));
+    let cfg = s.planner.clone();
+    let co = run(&s).expect("combined");
+    // the force the controller holds: |F_sen| = F_th + F_lim; the bound allows the filter's lag
+    let bound = cfg.contact.force_threshold + cfg.combined.force_limit + 1.0;
+    let window = |tr: &Trace, a: f64, b: f64| {
+        let v: Vec<f64> = tr
+            .samples
+            .iter()
+            .filter(|x| x.t >= a && x.t < b)
+            .map(|x| x.force[0])
+            .collect();
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    let (fb_end, co_end) = (
+        window(&fb, release - 0.2, release),
+        window(&co, release - 0.2, release),
+    );
+    let peak = co.samples.iter().map(|x| x.force[0]).fold(0.0, f64::max);
+    let dev = co
+        .samples
+        .iter()
+        .map(|x| x.line_deviation)
+        .fold(0.0, f64::max);
+    let task = co
+        .samples
+        .iter()
+        .map(|x| x.status.task_error)
+        .fold(0.0, f64::max);
+    let gone = co
+        .samples
+        .iter()
+        .find(|x| x.t >= release && x.force[0] < 0.5)
+        .map(|x| x.t)
+        .expect("the contact ends");
+    let back = co
+        .samples
+        .iter()
+        .rposition(|x| x.line_deviation >= 1e-3)
+        .map(|i| co.samples[i + 1].t)
+        .expect("left the line");
+    println!(
+        "force at the end of the line: feedback {fb_end:.2} N, combined {co_end:.2} N (bound {bound:.1} N, peak {peak:.2} N); \
+         largest deviation {:.1} mm (|w_d - w| {:.1} mm, bound {:.0} mm); back within 1 mm {:.3} s after the contact ended",
+        dev * 1e3,
+        task * 1e3,
+        cfg.combined.max_deviation * 1e3,
+        back - gone
+    );
+    assert!(
+        co_end < fb_end - 2.0,
+        "combined {co_end} N vs feedback {fb_end} N"
+    );
+    assert!(peak <= bound, "peak {peak} N above the bound {bound} N");
+    assert!(task <= cfg.combined.max_deviation, "task error {task} m");
+    assert!(dev > 0.01, "the line is relaxed: {dev} m");
+    assert!(
+        back > gone && back - gone < 1.0,
+        "back on the line {} s after the contact",
+        back - gone
+    );
+    assert!(co.samples.iter().any(|x| x.status.task_relaxed));
+    assert!(!co.samples.last().expect("samples").status.task_relaxed);
+}
