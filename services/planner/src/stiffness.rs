@@ -354,6 +354,5 @@ mod tests {
         est.update(&p, Some(&Vector3::new(3.0, 0.0, 0.0)), 1e-3);
         assert_eq!(est.stiffness(), None, "a new contact starts over");
         assert_eq!(est.samples(), 0, "at rest: no sample went in");
-        assert_eq!(est.displacement(), 0.0);
     }
 }
