@@ -93,6 +93,7 @@ impl Runner {
         for (i, slot) in self.input.contacts.iter_mut().enumerate() {
             slot.force = Vector3::zeros();
             slot.state = ContactState::Absent;
+            slot.sensor_point = None;
             let Some(cf) = contacts else {
                 slot.state = ContactState::Stale;
                 continue;
@@ -109,6 +110,8 @@ impl Runner {
                 } else {
                     Vector3::from(c.force_sen)
                 };
+                // the module's contact point (eq. (7) where it resolves it, else its fixed point)
+                slot.sensor_point = Some(Vector3::from(c.contact_point));
             } else if c.flags & Contact::STALE != 0 {
                 slot.state = ContactState::Stale;
                 stale = true;
@@ -153,6 +156,9 @@ impl Runner {
         if st.trajectory_done {
             s.flags |= touchplan_ipc::PlannerStatus::TRAJECTORY_DONE;
         }
+        if st.task_relaxed {
+            s.flags |= touchplan_ipc::PlannerStatus::TASK_RELAXED;
+        }
         for (i, c) in st
             .contacts
             .iter()
@@ -163,6 +169,10 @@ impl Runner {
             s.u_n[i] = c.u_n;
             s.force[i] = c.force;
             s.t_t[i] = c.t_t;
+            if let Some(k) = c.stiffness {
+                s.stiffness[i] = k;
+                s.stiffness_valid |= 1 << i;
+            }
         }
         s.compute_ns = monotonic_ns().saturating_sub(t0);
         self.status.send(s)?;
