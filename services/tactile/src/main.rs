@@ -133,6 +133,9 @@ impl TactilePath {
         if sat != 0 {
             s.flags |= TactileSample::SATURATED;
         }
+        if w.contact_point_resolved {
+            s.flags |= TactileSample::CONTACT_POINT_VALID;
+        }
         s.saturated_mask = sat;
         s.bad_frames = self.decoder.stats().dropped();
         s.sensor_forces = w.sensor_forces;
