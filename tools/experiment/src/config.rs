@@ -82,6 +82,10 @@ pub struct ControllerSpec {
     pub name: String,
     /// The planner configuration that selects it.
     pub planner_config: PathBuf,
+    /// Take the band out of the scene this long after the goal (`SimControl::OBSTACLE` off,
+    /// every band): the contact is gone, e.g. to see the combined controller return to its line.
+    #[serde(default)]
+    pub obstacle_off_after_s: Option<f64>,
 }
 
 /// The experiment file.
@@ -154,6 +158,15 @@ impl ExperimentConfig {
             }
             if !seen.insert(c.name.as_str()) {
                 return Err(invalid(path, key, format!("{:?} appears twice", c.name)));
+            }
+            if let Some(t) = c.obstacle_off_after_s
+                && !(t.is_finite() && t >= 0.0)
+            {
+                return Err(invalid(
+                    path,
+                    format!("controllers[{i}].obstacle_off_after_s"),
+                    "must be a time >= 0 s",
+                ));
             }
         }
         Ok(())
@@ -308,7 +321,8 @@ planner_config = "f.toml"
         let c = ExperimentConfig::load(&root.join("config/experiments/elastic_band.toml"))
             .expect("config/experiments/elastic_band.toml");
         let names: Vec<&str> = c.controllers.iter().map(|c| c.name.as_str()).collect();
-        assert_eq!(names, ["baseline", "gradient", "feedback"]);
+        assert_eq!(names, ["baseline", "gradient", "feedback", "combined"]);
+        assert!(c.controllers[3].obstacle_off_after_s.is_some());
     }
 
     #[test]

@@ -144,6 +144,8 @@ pub struct Sample {
     pub line_deviation: f64,
     /// The planner's status.
     pub status: PlannerStatus,
+    /// The sim's (true) joint positions, chain order.
+    pub q: JointVector,
 }
 
 /// A whole run.
@@ -478,6 +480,7 @@ pub fn run(scene: &Scene) -> Result<Trace, LockstepError> {
             w_d: o.w_d.into(),
             line_deviation: distance_to_polyline(&w_true, &line),
             status: o.status,
+            q: *sim.joint_positions(),
         };
         for i in 0..n {
             let v = js.velocity[i];

@@ -441,9 +441,17 @@ fn run_one(s: &RunSpec<'_>) -> Result<RunResult, ExperimentError> {
         .subscriber(&node, ns, 16)
         .map_err(ipc)?;
     let mut goals = topics::TASK_GOAL.publisher(&node, ns).map_err(ipc)?;
+    let mut sim_control = match s.controller.obstacle_off_after_s {
+        Some(_) => Some(topics::SIM_CONTROL.publisher(&node, ns).map_err(ipc)?),
+        None => None,
+    };
 
     let goal_at = Instant::now() + Duration::from_secs_f64(s.goal.start_after_s);
     let end = goal_at + Duration::from_secs_f64(s.duration);
+    let obstacle_off_at = s
+        .controller
+        .obstacle_off_after_s
+        .map(|t| goal_at + Duration::from_secs_f64(t));
     let mut goal_sent = false;
     let mut next_print = Instant::now() + Duration::from_secs(1);
     let (mut force, mut qsq) = (f64::NAN, f64::NAN);
@@ -462,6 +470,22 @@ fn run_one(s: &RunSpec<'_>) -> Result<RunResult, ExperimentError> {
                 .send(s.goal.task_goal(1))
                 .map_err(|e| ExperimentError::Ipc(e.to_string()))?;
             goal_sent = true;
+        }
+        if let (Some(at), Some(p)) = (obstacle_off_at, sim_control.as_mut())
+            && now >= at
+        {
+            // every band out of the scene: the contact is gone
+            p.send(touchplan_ipc::SimControl {
+                op: touchplan_ipc::SimControl::OBSTACLE,
+                target: u32::MAX,
+                value: [0.0; 6],
+                ..Default::default()
+            })
+            .map_err(|e| ExperimentError::Ipc(e.to_string()))?;
+            sim_control = None;
+            if s.opts.progress {
+                eprintln!("{name:>9}: band taken out of the scene");
+            }
         }
         if now >= end {
             break;
@@ -483,7 +507,7 @@ fn run_one(s: &RunSpec<'_>) -> Result<RunResult, ExperimentError> {
         }
         std::thread::sleep(Duration::from_millis(10));
     }
-    drop((tactile, status, goals, beats));
+    drop((tactile, status, goals, beats, sim_control));
     drop(node);
     // The recording ends while the pipeline is still running: the tail is not a shutdown.
     let summary = recorder.stop()?;

@@ -1,9 +1,15 @@
-//! The elastic-band experiment end to end: `touchplan-experiment elastic-band` for all three
-//! controllers into a temporary directory (run once, shared by both tests), then
+//! The elastic-band experiment end to end: `touchplan-experiment elastic-band` for all four
+//! controllers into a temporary directory (run once, shared by the tests), then
 //!
-//! - the plumbing: three recordings, the figures, report.md with one row per controller, the
+//! - the plumbing: four recordings, the figures, report.md with one row per controller, the
 //!   launch files;
-//! - the paper's findings (Sec. V, Fig. 6 and 7) as assertions over the recorded runs.
+//! - the paper's findings (Sec. V, Fig. 6 and 7) as assertions over the recorded runs of the
+//!   paper's three controllers;
+//! - beyond the paper, over the same recordings: the combined controller (its force at the end
+//!   of the line below the feedback controller's, never above its bound, the path deviation
+//!   within its bound and back on the line after the band is taken out), and the online
+//!   stiffness estimate in the planner's status (c_p = 60 N/m within 10 % within 1 s of contact,
+//!   invalid before).
 //!
 //! The scene is the physics set-up under `config/experiments/elastic_band/` when all of its files
 //! exist; until then a scratch copy of the default sim and planner configurations (only the
@@ -15,15 +21,19 @@ use std::process::Command;
 use std::sync::OnceLock;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
-use touchplan_report::{Metrics, load_run};
+use touchplan_report::relax::PathMetrics;
+use touchplan_report::{Metrics, Run, load_run};
 
-const CONTROLLERS: [&str; 3] = ["baseline", "gradient", "feedback"];
-const SCENE_FILES: [&str; 5] = [
+const CONTROLLERS: [&str; 4] = ["baseline", "gradient", "feedback", "combined"];
+/// The tests sharing the one run (the last to pass removes the output).
+const TESTS: usize = 4;
+const SCENE_FILES: [&str; 6] = [
     "sim.toml",
     "goal.toml",
     "baseline.toml",
     "gradient.toml",
     "feedback.toml",
+    "combined.toml",
 ];
 
 fn repo_root() -> PathBuf {
@@ -38,6 +48,8 @@ struct Shared {
     stdout: String,
     scratch: bool,
     metrics: Vec<Metrics>,
+    runs: Vec<Run>,
+    threshold: f64,
     seconds: f64,
 }
 
@@ -58,6 +70,7 @@ fn scratch_experiment(root: &Path, dir: &Path) -> PathBuf {
         ("baseline", "baseline"),
         ("gradient", "gradient"),
         ("feedback", "nullspace"),
+        ("combined", "combined"),
     ] {
         let text = planner.replace(
             "controller = \"nullspace\"",
@@ -107,7 +120,7 @@ fn experiment() -> &'static Shared {
             .arg(&out)
             .arg("--experiment")
             .arg(&exp)
-            .args(["--controllers", "baseline,gradient,feedback"])
+            .args(["--controllers", "baseline,gradient,feedback,combined"])
             .output()
             .expect("run touchplan-experiment");
         let seconds = t0.elapsed().as_secs_f64();
@@ -117,18 +130,21 @@ fn experiment() -> &'static Shared {
         println!("{stdout}");
         println!("experiment took {seconds:.1} s");
         let cfg = touchplan_experiment::ExperimentConfig::load(&exp).expect("experiment file");
-        let metrics = CONTROLLERS
+        let runs: Vec<Run> = CONTROLLERS
             .iter()
-            .map(|c| {
-                let run = load_run(out.join(format!("{c}.mcap")), c).expect("recording");
-                Metrics::of(&run, cfg.threshold_n)
-            })
+            .map(|c| load_run(out.join(format!("{c}.mcap")), c).expect("recording"))
+            .collect();
+        let metrics = runs
+            .iter()
+            .map(|run| Metrics::of(run, cfg.threshold_n))
             .collect();
         Shared {
             out,
             stdout,
             scratch,
             metrics,
+            runs,
+            threshold: cfg.threshold_n,
             seconds,
         }
     })
@@ -137,13 +153,13 @@ fn experiment() -> &'static Shared {
 /// The last of the two tests to pass removes the output (a failure leaves it for inspection).
 fn passed(s: &Shared) {
     static PASSED: AtomicUsize = AtomicUsize::new(0);
-    if PASSED.fetch_add(1, Ordering::SeqCst) + 1 == 2 {
+    if PASSED.fetch_add(1, Ordering::SeqCst) + 1 == TESTS {
         let _ = std::fs::remove_dir_all(&s.out);
     }
 }
 
 #[test]
-fn three_recordings_figures_and_a_report_with_a_row_per_controller() {
+fn four_recordings_figures_and_a_report_with_a_row_per_controller() {
     let s = experiment();
     for c in CONTROLLERS {
         let mcap = s.out.join(format!("{c}.mcap"));
@@ -171,7 +187,7 @@ fn three_recordings_figures_and_a_report_with_a_row_per_controller() {
                     .any(|c| l.starts_with(&format!("| {c} |")))
             })
             .collect();
-        assert_eq!(rows.len(), 3, "{what}:\n{text}");
+        assert_eq!(rows.len(), CONTROLLERS.len(), "{what}:\n{text}");
     }
     // Every run recorded the channels the figures need.
     for m in &s.metrics {
@@ -255,6 +271,169 @@ fn the_papers_findings_hold() {
     assert!(
         failed.is_empty(),
         "findings not reproduced (output kept in {}):\n{}",
+        s.out.display(),
+        failed.join("\n")
+    );
+    passed(s);
+}
+
+/// The planner's status of a recording: (seconds since the run's time zero, stiffness of
+/// contact 0 if its valid bit is set).
+fn stiffness_series(run: &Run) -> Vec<(f64, Option<f64>)> {
+    let bytes = std::fs::read(&run.path).expect("recording");
+    let mut out = Vec::new();
+    for msg in mcap::MessageStream::new(&bytes).expect("mcap") {
+        let msg = msg.expect("message");
+        if !msg.channel.topic.ends_with("planner/status") {
+            continue;
+        }
+        let v: serde_json::Value = serde_json::from_slice(&msg.data).expect("json");
+        let t_ns = v["header"]["t_produced_ns"]
+            .as_u64()
+            .expect("t_produced_ns");
+        let valid = v["stiffness_valid"].as_u64().expect("stiffness_valid") & 1 != 0;
+        let c = v["stiffness"][0].as_f64();
+        let t = (t_ns as i128 - run.t0_ns as i128) as f64 * 1e-9;
+        out.push((t, if valid { c } else { None }));
+    }
+    out.sort_by(|a, b| a.0.total_cmp(&b.0));
+    out
+}
+
+/// Beyond the paper: the online stiffness estimate (RLS, planner/status `stiffness`) in the
+/// baseline's recording finds the band's c_p = 60 N/m (config/scenes/elastic_band.toml) within
+/// 10 % within 1 s of the first contact, and is flagged invalid before it.
+#[test]
+fn the_stiffness_estimate_in_the_recording_finds_c_p() {
+    let s = experiment();
+    if s.scratch {
+        println!("scratch scene: its band is not the experiment's; skipped");
+        passed(s);
+        return;
+    }
+    let c_p = 60.0;
+    let base = &s.runs[0];
+    let contact = Metrics::of(base, s.threshold)
+        .first_contact
+        .expect("the baseline touches the band");
+    let series = stiffness_series(base);
+    let first_valid = series
+        .iter()
+        .find(|(_, c)| c.is_some())
+        .map(|(t, _)| *t)
+        .expect("a valid estimate");
+    let early: Vec<f64> = series
+        .iter()
+        .filter(|(t, _)| *t <= contact + 1.0)
+        .filter_map(|(_, c)| *c)
+        .collect();
+    let worst = early
+        .iter()
+        .map(|c| (c - c_p).abs() / c_p)
+        .fold(0.0, f64::max);
+    let at_end = series.last().and_then(|(_, c)| *c);
+    println!(
+        "baseline: contact {contact:.3} s, estimate valid from {first_valid:.3} s ({:.3} s after), \
+         largest error within 1 s of contact {:.1} %, at the end {at_end:?} N/m",
+        first_valid - contact,
+        worst * 100.0
+    );
+    assert!(first_valid >= contact, "valid before the contact");
+    assert!(
+        first_valid <= contact + 1.0,
+        "valid only {} s after contact",
+        first_valid - contact
+    );
+    assert!(worst <= 0.10, "{:.1} % off c_p", worst * 100.0);
+    passed(s);
+}
+
+/// Beyond the paper: the combined controller against the feedback controller, where the
+/// nullspace runs out at the end of the line.
+#[test]
+fn the_combined_controller_bounds_force_and_path_and_returns_to_the_line() {
+    let s = experiment();
+    let root = repo_root();
+    let dir = if s.scratch {
+        s.out.join("scratch")
+    } else {
+        root.join("config/experiments/elastic_band")
+    };
+    let cfg =
+        touchplan_planner::PlannerConfig::load(&dir.join("combined.toml")).expect("combined.toml");
+    let path = |name: &str| {
+        let i = CONTROLLERS
+            .iter()
+            .position(|c| *c == name)
+            .expect("controller");
+        PathMetrics::of(&s.runs[i], s.threshold)
+    };
+    let (fb, co) = (path("feedback"), path("combined"));
+    let co_m = s
+        .metrics
+        .iter()
+        .find(|m| m.label == "combined")
+        .expect("combined");
+    // the force the task space holds is |F_sen| = F_th + F_lim; the bound (6.5 N with
+    // config/experiments/elastic_band/combined.toml) adds 1.5 N for the filter's ~82 ms lag and,
+    // in the pipeline, missed deadlines
+    let bound = cfg.contact.force_threshold + cfg.combined.force_limit + 1.5;
+    let (f_fb, f_co) = (
+        fb.force_line_end.expect("feedback force at the line's end"),
+        co.force_line_end.expect("combined force at the line's end"),
+    );
+    println!(
+        "end of the line: feedback {f_fb:.2} N, combined {f_co:.2} N; combined peak {:.2} N (bound {bound:.1} N); \
+         largest path deviation {:.1} mm (bound {:.0} mm); contact ends {:?} s; back within 1 mm {:?} s later",
+        co_m.peak_force,
+        co.max_deviation * 1e3,
+        cfg.combined.max_deviation * 1e3,
+        co.contact_end,
+        co.back_on_line
+    );
+    let mut failed = Vec::new();
+    let mut check = |ok: bool, what: String| {
+        println!("{} {what}", if ok { "ok  " } else { "FAIL" });
+        if !ok {
+            failed.push(what);
+        }
+    };
+    check(
+        f_co < f_fb - 2.0,
+        format!("combined {f_co:.2} N at the end of the line < feedback {f_fb:.2} N - 2 N"),
+    );
+    check(
+        co_m.peak_force <= bound,
+        format!(
+            "combined peak {:.2} N <= bound {bound:.1} N",
+            co_m.peak_force
+        ),
+    );
+    check(
+        co.max_deviation <= cfg.combined.max_deviation,
+        format!(
+            "combined path deviation {:.1} mm <= {:.0} mm",
+            co.max_deviation * 1e3,
+            cfg.combined.max_deviation * 1e3
+        ),
+    );
+    check(
+        co.max_deviation > 0.01,
+        format!(
+            "combined relaxes the line: {:.1} mm",
+            co.max_deviation * 1e3
+        ),
+    );
+    check(
+        co.back_on_line.is_some_and(|t| t < 1.5),
+        format!(
+            "combined back within 1 mm of the line {:?} s after the contact",
+            co.back_on_line
+        ),
+    );
+    assert!(
+        failed.is_empty(),
+        "combined controller (output kept in {}):\n{}",
         s.out.display(),
         failed.join("\n")
     );

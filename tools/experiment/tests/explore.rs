@@ -41,7 +41,25 @@ fn explore() {
                 },
             });
         }
+        if std::env::var("LOCKSTEP_DRY").is_ok() {
+            scene.sim.scene.band.enabled = false;
+        }
         let tr = run(&scene).expect("run");
+        if let Ok(links) = std::env::var("LOCKSTEP_LINKS") {
+            let chain = &scene.sim.chain;
+            for name in links.split(',') {
+                let l = chain.link(name).expect("link");
+                for x in tr.samples.iter().step_by(500) {
+                    let f = chain.forward(&x.q);
+                    let p = f.isometry(&l);
+                    let a = p.rotation * nalgebra::Vector3::x();
+                    println!(
+                        "  {name} t {:4.1} centre ({:.3}, {:.3}, {:.3}) axis ({:.2}, {:.2}, {:.2})",
+                        x.t, p.translation.x, p.translation.y, p.translation.z, a.x, a.y, a.z
+                    );
+                }
+            }
+        }
         let peak = tr.samples.iter().map(|s| s.force[0]).fold(0.0, f64::max);
         let peak1 = tr.samples.iter().map(|s| s.force[1]).fold(0.0, f64::max);
         let dev = tr

@@ -110,8 +110,9 @@ fn the_combined_controller_bounds_the_force_and_returns_to_the_line() {
     s.events.push(band_out(release));
     let cfg = s.planner.clone();
     let co = run(&s).expect("combined");
-    // the force the controller holds: |F_sen| = F_th + F_lim; the bound allows the filter's lag
-    let bound = cfg.contact.force_threshold + cfg.combined.force_limit + 1.0;
+    // the force the controller holds: |F_sen| = F_th + F_lim; the bound (6.5 N) adds 1.5 N for the
+    // filter's ~82 ms lag
+    let bound = cfg.contact.force_threshold + cfg.combined.force_limit + 1.5;
     let window = |tr: &Trace, a: f64, b: f64| {
         let v: Vec<f64> = tr
             .samples

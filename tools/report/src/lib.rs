@@ -24,6 +24,7 @@
 
 pub mod metrics;
 pub mod plot;
+pub mod relax;
 mod report;
 pub mod run;
 

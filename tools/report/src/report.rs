@@ -111,6 +111,22 @@ pub fn write_report_with(runs: &[Run], dir: &Path, threshold: f64) -> Result<Rep
          *peak joint speed*: max |q_dot_i| of the measured joint velocities \
          (`ethercat/joint_state`; m/s for the lift).\n"
     );
+    let paths: Vec<crate::relax::PathMetrics> = runs
+        .iter()
+        .map(|r| crate::relax::PathMetrics::of(r, threshold))
+        .collect();
+    let _ = writeln!(
+        md,
+        "## The path\n\n{}\n*force at end of line*: mean force {:.1}-{:.1} s after the goal's \
+         line ends (its durations summed). *largest path deviation*: as above, in mm. *contact \
+         ends*: the force falls below {threshold} N for good (-: it does not). *back within \
+         {:.0} mm after*: from then until the end effector stays within {:.0} mm of the line.\n",
+        crate::relax::path_table(&paths),
+        crate::relax::LINE_END_WINDOW_S.0,
+        crate::relax::LINE_END_WINDOW_S.1,
+        crate::relax::ON_LINE_M * 1e3,
+        crate::relax::ON_LINE_M * 1e3,
+    );
     let _ = writeln!(
         md,
         "![Fig. 6](fig6.png)\n\n*Fig. 6: resulting force on the tactile module over time per \
