@@ -153,6 +153,15 @@
     </collision>
   </link>
 
+  <!-- tactile_link6: centre of link 6, the frame of a second tactile module (the two-contact
+       scene of config/experiments/elastic_band/two_contacts/; axes = link6 axes). -->
+  <joint name="tactile_joint6" type="fixed">
+    <parent link="link6"/>
+    <child link="tactile_link6"/>
+    <origin xyz="0.125 0 0" rpy="0 0 0"/>
+  </joint>
+  <link name="tactile_link6"/>
+
   <!-- joint7: roll. -->
   <joint name="joint7" type="revolute">
     <parent link="link6"/>

@@ -109,6 +109,9 @@ pub struct ExperimentConfig {
     pub threshold_n: f64,
     /// The controllers, in the report's order.
     pub controllers: Vec<ControllerSpec>,
+    /// Beyond the paper: the two-contact scene ([`crate::two_contacts`]).
+    #[serde(default)]
+    pub two_contacts: Option<crate::two_contacts::TwoContactsConfig>,
 }
 
 impl ExperimentConfig {
@@ -166,6 +169,22 @@ impl ExperimentConfig {
                     path,
                     format!("controllers[{i}].obstacle_off_after_s"),
                     "must be a time >= 0 s",
+                ));
+            }
+        }
+        if let Some(t) = &self.two_contacts {
+            if !(t.duration_s.is_finite() && t.duration_s > 0.0) {
+                return Err(invalid(
+                    path,
+                    "two_contacts.duration_s",
+                    "must be a finite time > 0 s",
+                ));
+            }
+            if t.controllers.is_empty() {
+                return Err(invalid(
+                    path,
+                    "two_contacts.controllers",
+                    "at least one controller",
                 ));
             }
         }
@@ -323,6 +342,8 @@ planner_config = "f.toml"
         let names: Vec<&str> = c.controllers.iter().map(|c| c.name.as_str()).collect();
         assert_eq!(names, ["baseline", "gradient", "feedback", "combined"]);
         assert!(c.controllers[3].obstacle_off_after_s.is_some());
+        let two = c.two_contacts.expect("the two-contact scene");
+        assert_eq!(two.controllers.len(), 3);
     }
 
     #[test]

@@ -23,6 +23,7 @@ pub mod config;
 pub mod launch;
 pub mod lockstep;
 mod run;
+pub mod two_contacts;
 
 pub use config::{ConfigError, ControllerSpec, ExperimentConfig, GoalFile};
 pub use run::{ExperimentError, Options, Outcome, RunResult, resolve_touchplan, run};

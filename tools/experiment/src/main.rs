@@ -46,6 +46,9 @@ enum Cmd {
         /// No progress lines.
         #[arg(long)]
         quiet: bool,
+        /// Skip the experiment file's two-contact scene (run in process after the pipeline runs).
+        #[arg(long)]
+        no_two_contacts: bool,
     },
 }
 
@@ -60,6 +63,7 @@ fn main() -> anyhow::Result<()> {
         duration,
         pipeline_log,
         quiet,
+        no_two_contacts,
     } = args.command;
     let cancel = Arc::new(AtomicBool::new(false));
     let sigfd = signals::termination_signalfd().context("signalfd")?;
@@ -82,10 +86,15 @@ fn main() -> anyhow::Result<()> {
     opts.progress = !quiet;
     opts.pipeline_log = pipeline_log;
     opts.cancel = cancel;
+    opts.two_contacts = !no_two_contacts;
     let t0 = Instant::now();
     let outcome = run(&opts)
         .with_context(|| format!("elastic-band experiment ({})", experiment.display()))?;
     print!("{}", outcome.report.table);
+    if let Some(t) = &outcome.two_contacts {
+        println!();
+        print!("{}", t.markdown);
+    }
     for r in &outcome.runs {
         eprintln!(
             "{}: {:.1} s, {} messages, {} lost, {}",

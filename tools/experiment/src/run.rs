@@ -57,6 +57,9 @@ pub enum ExperimentError {
     /// The report could not be written.
     #[error(transparent)]
     Report(#[from] ReportError),
+    /// The two-contact scene failed.
+    #[error(transparent)]
+    TwoContacts(#[from] crate::two_contacts::TwoContactsError),
     /// Stopped by a signal.
     #[error("interrupted")]
     Interrupted,
@@ -87,6 +90,8 @@ pub struct Options {
     pub pipeline_log: String,
     /// Set from outside (a signal) to stop early.
     pub cancel: Arc<AtomicBool>,
+    /// Run the experiment file's two-contact scene (in process) after the pipeline runs.
+    pub two_contacts: bool,
 }
 
 impl Options {
@@ -102,6 +107,7 @@ impl Options {
             progress: true,
             pipeline_log: "warn".into(),
             cancel: Arc::new(AtomicBool::new(false)),
+            two_contacts: true,
         }
     }
 }
@@ -134,6 +140,8 @@ pub struct Outcome {
     pub report: Report,
     /// The loaded recordings.
     pub loaded: Vec<Run>,
+    /// The two-contact scene, if it ran.
+    pub two_contacts: Option<crate::two_contacts::TwoContactsOutcome>,
 }
 
 /// The `touchplan` binary: beside the current executable if it is there, else from `PATH`
@@ -228,10 +236,27 @@ pub fn run(opts: &Options) -> Result<Outcome, ExperimentError> {
         .map(|r| load_run(&r.mcap, &r.controller))
         .collect::<Result<_, _>>()?;
     let report = write_report_with(&loaded, &out, cfg.threshold_n)?;
+    let mut two = None;
+    if let Some(t) = cfg.two_contacts.as_ref().filter(|_| opts.two_contacts) {
+        if opts.progress {
+            eprintln!(
+                "two contacts: {} controllers, in process",
+                t.controllers.len()
+            );
+        }
+        let o = crate::two_contacts::run_two_contacts(t, &cfg.goal, wd, &out, cfg.threshold_n)?;
+        let md = out.join("report.md");
+        let mut text = std::fs::read_to_string(&md).map_err(io_err(&md))?;
+        text.push('\n');
+        text.push_str(&o.markdown);
+        std::fs::write(&md, text).map_err(io_err(&md))?;
+        two = Some(o);
+    }
     Ok(Outcome {
         runs: results,
         report,
         loaded,
+        two_contacts: two,
     })
 }
 

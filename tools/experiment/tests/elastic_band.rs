@@ -171,7 +171,14 @@ fn four_recordings_figures_and_a_report_with_a_row_per_controller() {
         let launch = std::fs::read_to_string(s.out.join(c).join("launch.toml")).expect("launch");
         assert!(launch.contains(&format!("{c}.toml")), "{launch}");
     }
-    for f in ["fig6.png", "fig7.png", "fig6.svg", "fig7.svg"] {
+    for f in [
+        "fig6.png",
+        "fig7.png",
+        "fig6.svg",
+        "fig7.svg",
+        "fig_two_contacts.png",
+        "fig_two_contacts.svg",
+    ] {
         assert!(
             std::fs::metadata(s.out.join(f)).is_ok_and(|m| m.len() > 5_000),
             "{f}"
@@ -189,6 +196,10 @@ fn four_recordings_figures_and_a_report_with_a_row_per_controller() {
             .collect();
         assert_eq!(rows.len(), CONTROLLERS.len(), "{what}:\n{text}");
     }
+    assert!(
+        md.contains("two contacts at once") && md.contains("| peak force link 6 (N) |"),
+        "the two-contact section:\n{md}"
+    );
     // Every run recorded the channels the figures need.
     for m in &s.metrics {
         assert!(m.peak_force.is_finite() && m.peak_q_dot_sq > 0.0, "{m:?}");

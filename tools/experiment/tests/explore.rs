@@ -25,7 +25,10 @@ fn explore() {
         let mut scene = Scene::load(
             &root,
             Path::new(&sim),
-            Path::new(&format!("config/experiments/elastic_band/{c}.toml")),
+            Path::new(&format!(
+                "config/experiments/elastic_band/{}{c}.toml",
+                std::env::var("LOCKSTEP_DIR").unwrap_or_default()
+            )),
             Path::new("config/experiments/elastic_band/goal.toml"),
             t,
         )
@@ -49,7 +52,9 @@ fn explore() {
             let chain = &scene.sim.chain;
             for name in links.split(',') {
                 let l = chain.link(name).expect("link");
-                for x in tr.samples.iter().step_by(500) {
+                for x in tr.samples.iter().step_by(
+                    std::env::var("LOCKSTEP_STEP").map_or(500, |v| v.parse().expect("step")),
+                ) {
                     let f = chain.forward(&x.q);
                     let p = f.isometry(&l);
                     let a = p.rotation * nalgebra::Vector3::x();

@@ -172,3 +172,69 @@ fn the_combined_controller_bounds_the_force_and_returns_to_the_line() {
     assert!(co.samples.iter().any(|x| x.status.task_relaxed));
     assert!(!co.samples.last().expect("samples").status.task_relaxed);
 }
+
+/// Two contacts at once (Sec. IV-F): bands on link 4 and link 6, one controller per contact.
+/// Both forces are reduced against the baseline, both contacts happen at the same time, and
+/// each slot's controller acts on its own contact.
+#[test]
+fn two_contacts_at_once_both_forces_reduced() {
+    let root = root();
+    let cfg = touchplan_experiment::ExperimentConfig::load(
+        &root.join("config/experiments/elastic_band.toml"),
+    )
+    .expect("experiment file");
+    let two = cfg.two_contacts.expect("the two-contact scene");
+    let f_th = cfg.threshold_n;
+    let mut results = Vec::new();
+    for c in &two.controllers {
+        let s = Scene::load(
+            &root,
+            &two.sim_config,
+            &c.planner_config,
+            &cfg.goal,
+            two.duration_s,
+        )
+        .expect("scene");
+        assert_eq!(s.modules.len(), 2);
+        let tr = run(&s).expect("run");
+        let m = touchplan_experiment::two_contacts::TwoContactsMetrics::of(&c.name, &tr, f_th);
+        let second_active = tr
+            .samples
+            .iter()
+            .any(|x| x.status.contacts[1].force > 0.0 && x.status.contacts[1].k_n > 0.0);
+        println!(
+            "{:>9}: peak link 4 {:6.2} N, link 6 {:6.2} N; end {:6.2} / {:6.2} N; both in contact {:.2} s; deviation {:.1} mm; second controller active {second_active}",
+            m.label,
+            m.peak[0],
+            m.peak[1],
+            m.end[0],
+            m.end[1],
+            m.both_in_contact,
+            m.max_deviation * 1e3
+        );
+        results.push((m, second_active));
+    }
+    let base = &results[0].0;
+    assert_eq!(base.label, "baseline");
+    assert!(base.peak[0] > 20.0 && base.peak[1] > 20.0, "{base:?}");
+    assert!(base.both_in_contact > 3.0, "{base:?}");
+    for (m, active) in &results[1..] {
+        assert!(
+            m.both_in_contact > 0.05,
+            "{}: the two contacts at once",
+            m.label
+        );
+        assert!(*active, "{}: the second slot's controller acts", m.label);
+        for k in 0..2 {
+            assert!(
+                m.peak[k] < 0.5 * base.peak[k] && m.end[k] < 0.5 * base.end[k],
+                "{}: module {k}: peak {:.2} N end {:.2} N vs baseline {:.2} N / {:.2} N",
+                m.label,
+                m.peak[k],
+                m.end[k],
+                base.peak[k],
+                base.end[k]
+            );
+        }
+    }
+}
