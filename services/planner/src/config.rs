@@ -257,6 +257,8 @@ pub struct StiffnessConfig {
     pub reset_gap_s: f64,
     /// Samples with the contact point slower than this along the force do not go in, m/s.
     pub min_speed: f64,
+    /// The first samples of a contact, this long, do not go in (the low-pass settles), s.
+    pub settle_s: f64,
     /// Use a valid estimate as `c` in the controllers' gains (eq. (31)) instead of
     /// `contact.stiffness`.
     pub use_for_gains: bool,
@@ -283,6 +285,7 @@ impl Default for StiffnessConfig {
             c_max: s.c_max,
             reset_gap_s: s.reset_gap_s,
             min_speed: s.min_speed,
+            settle_s: s.settle_s,
             use_for_gains: false,
             filter: f.kind,
             filter_order: f.order,
@@ -304,6 +307,7 @@ impl StiffnessConfig {
             c_max: self.c_max,
             reset_gap_s: self.reset_gap_s,
             min_speed: self.min_speed,
+            settle_s: self.settle_s,
         }
     }
 
@@ -662,6 +666,7 @@ impl PlannerConfig {
         }
         non_negative("stiffness.reset_gap_s", e.reset_gap_s)?;
         non_negative("stiffness.min_speed", e.min_speed)?;
+        non_negative("stiffness.settle_s", e.settle_s)?;
         if let Err(err) = e.filter_spec().validate() {
             return Err((
                 format!("stiffness.filter_{}", err.parameter())

@@ -30,7 +30,9 @@
 //! K = P phi / (lambda + phi^T P phi),  theta += K (F - phi^T theta),  P = (P - K phi^T P) / lambda
 //! ```
 //!
-//! only while in contact (`F_p > min_force`) and moving (`|x_dot| >= min_speed`: a contact point
+//! only while in contact (`F_p > min_force`), after the first `settle_s` of the contact (the
+//! low-pass still remembers the time before it, when the raw force was 0 and not `a - c x`),
+//! and moving (`|x_dot| >= min_speed`: a contact point
 //! at rest carries no information on the slope, and forgetting then would only let it go);
 //! reset at a new contact after a gap longer than
 //! `reset_gap_s`. The estimate is *valid* (enough excitation) when, with the forgetting
@@ -65,6 +67,10 @@ pub struct StiffnessSettings {
     /// Samples with the (filtered) contact point slower than this along the force (m/s) do not
     /// go in (no excitation).
     pub min_speed: f64,
+    /// The first samples of a contact, this long (s), do not go in: the low-pass still holds
+    /// the time before the contact, when the raw force was zero, not `a - c x` (the filter's
+    /// settling time: ~0.26 s to 2 % for the paper's Butterworth).
+    pub settle_s: f64,
 }
 
 impl Default for StiffnessSettings {
@@ -79,6 +85,7 @@ impl Default for StiffnessSettings {
             c_max: 1.0e4,
             reset_gap_s: 0.2,
             min_speed: 0.002,
+            settle_s: 0.25,
         }
     }
 }
@@ -104,6 +111,8 @@ pub struct StiffnessEstimator {
     wee: f64,
     /// Time since the last sample in contact (s); infinite before the first.
     gap: f64,
+    /// Time in the current contact (s).
+    in_contact: f64,
     valid: bool,
     estimate: f64,
 }
@@ -125,6 +134,7 @@ impl StiffnessEstimator {
             wxx: 0.0,
             wee: 0.0,
             gap: f64::INFINITY,
+            in_contact: 0.0,
             valid: false,
             estimate: f64::NAN,
         }
@@ -150,6 +160,7 @@ impl StiffnessEstimator {
         self.wx = 0.0;
         self.wxx = 0.0;
         self.wee = 0.0;
+        self.in_contact = 0.0;
     }
 
     /// One cycle: `displacement` is how far the contact point moved since the last cycle,
@@ -180,9 +191,10 @@ impl StiffnessEstimator {
             self.estimate = f64::NAN;
         }
         self.gap = 0.0;
+        self.in_contact += dt;
         let dx = direction.dot(&(filtered - previous));
         self.x += dx;
-        if dx.abs() < s.min_speed * dt {
+        if self.in_contact < s.settle_s || dx.abs() < s.min_speed * dt {
             // standing still: no information on the slope; forgetting now would only let the
             // old slope information go (the estimate then drifts with the model's errors)
             return;

@@ -493,3 +493,38 @@ fn config_names_are_checked_against_the_model() {
         qa[0]
     );
 }
+
+#[test]
+fn the_sensor_contact_point_replaces_the_configured_one_only_where_configured() {
+    let q = q_test();
+    let (n, ..) = nullspace_geometry(&chain(), &q);
+    let p = Vector3::new(0.04, 0.05, 0.0); // a point on the cover, link frame
+    let step = |cfg: &PlannerConfig, point: Vector3<f64>, sensor: Option<Vector3<f64>>| {
+        let mut pl = planner(cfg);
+        let mut input = with_force(input_at(&pl, &q), n * 6.0, false);
+        input.contacts[0].point = point;
+        input.contacts[0].sensor_point = sensor;
+        pl.step(&input)
+    };
+    let plain = clean_config("nullspace");
+    let mut from_sensor = plain.clone();
+    from_sensor.contacts[0].point_from_sensor = true;
+    // the sensor's point in place of r_p: the same as configuring that point
+    let a = step(&from_sensor, Vector3::zeros(), Some(p));
+    let b = step(&plain, p, None);
+    assert!((a.q_dot - b.q_dot).amax() < 1e-15);
+    assert_eq!(a.status.contacts[0].k_n, b.status.contacts[0].k_n);
+    // not configured: the sensor's point is ignored (the paper: the centre of link 4)
+    let c = step(&plain, Vector3::zeros(), Some(p));
+    let d = step(&plain, Vector3::zeros(), None);
+    assert!((c.q_dot - d.q_dot).amax() < 1e-15);
+    assert!((a.q_dot - d.q_dot).amax() > 1e-6, "the point matters");
+    // configured, but nothing reported (or not finite): the configured point
+    let e = step(&from_sensor, Vector3::zeros(), None);
+    let f = step(
+        &from_sensor,
+        Vector3::zeros(),
+        Some(Vector3::new(f64::NAN, 0.0, 0.0)),
+    );
+    assert!((e.q_dot - d.q_dot).amax() < 1e-15 && (f.q_dot - d.q_dot).amax() < 1e-15);
+}

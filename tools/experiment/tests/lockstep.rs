@@ -238,3 +238,57 @@ fn two_contacts_at_once_both_forces_reduced() {
         }
     }
 }
+
+/// `[stiffness] use_for_gains`: the feedback controller on a band twice as stiff as its design
+/// value c = 60 N/m takes the valid estimate (once the contact at the end of the line excites
+/// it) as c of eq. (31), and the run is no worse than with the design value (the
+/// force at the end of the line is the nullspace's limit either way).
+#[test]
+fn a_valid_estimate_can_replace_the_design_stiffness_in_the_gains() {
+    let mut s = scene("feedback", 8.0);
+    s.sim.scene.band.stiffness_n_per_m = 120.0;
+    s.planner.stiffness.use_for_gains = true;
+    let tr = run(&s).expect("run");
+    let used: Vec<f64> = tr
+        .samples
+        .iter()
+        .filter(|x| x.status.contacts[0].stiffness.is_some())
+        .map(|x| x.status.contacts[0].stiffness_used)
+        .collect();
+    let before = tr
+        .samples
+        .iter()
+        .find(|x| x.status.contacts[0].stiffness.is_none() && x.status.contacts[0].force > 0.0)
+        .map(|x| x.status.contacts[0].stiffness_used);
+    let peak = tr.samples.iter().map(|x| x.force[0]).fold(0.0, f64::max);
+    println!(
+        "c_p 120 N/m: design c used before the estimate {before:?}, estimate used {:?} .. {:?}, peak {peak:.2} N",
+        used.first(),
+        used.last()
+    );
+    assert_eq!(before, Some(60.0));
+    if std::env::var("LOCKSTEP_TRACE").is_ok() {
+        for x in tr.samples.iter().step_by(100) {
+            let c = &x.status.contacts[0];
+            println!(
+                "  t {:.2} F {:.2} est {:?} raw {:.1} qd2 {:.3}",
+                x.t, x.force[0], c.stiffness, c.stiffness_used, x.q_dot_sq
+            );
+        }
+    }
+    assert!(used.len() > 1, "a valid estimate");
+    // taken from the cycle after the estimate became valid
+    for c in &used[1..] {
+        assert!((c - 120.0).abs() < 12.0, "used {c}");
+    }
+    let mut plain = scene("feedback", 8.0);
+    plain.sim.scene.band.stiffness_n_per_m = 120.0;
+    let peak_plain = run(&plain)
+        .expect("run")
+        .samples
+        .iter()
+        .map(|x| x.force[0])
+        .fold(0.0, f64::max);
+    println!("peak with the design c: {peak_plain:.2} N");
+    assert!(peak < peak_plain + 1.0, "{peak} N vs {peak_plain} N");
+}
