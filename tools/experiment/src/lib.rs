@@ -23,6 +23,7 @@ pub mod config;
 pub mod launch;
 pub mod lockstep;
 mod run;
+pub mod stiffness;
 pub mod two_contacts;
 
 pub use config::{ConfigError, ControllerSpec, ExperimentConfig, GoalFile};

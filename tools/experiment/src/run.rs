@@ -236,6 +236,28 @@ pub fn run(opts: &Options) -> Result<Outcome, ExperimentError> {
         .map(|r| load_run(&r.mcap, &r.controller))
         .collect::<Result<_, _>>()?;
     let report = write_report_with(&loaded, &out, cfg.threshold_n)?;
+    let md = out.join("report.md");
+    {
+        // the online stiffness estimate of every run (planner/status), against the scene's c_p
+        let traces = loaded
+            .iter()
+            .map(crate::stiffness::read)
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| ExperimentError::Options(e.to_string()))?;
+        let contacts: Vec<Option<f64>> = report.metrics.iter().map(|m| m.first_contact).collect();
+        let scene = touchplan_sim::SimConfig::load_with_base(wd.join(&cfg.sim_config), wd)
+            .map_err(|e| ExperimentError::Options(e.to_string()))?;
+        let section = crate::stiffness::section(
+            &traces,
+            &contacts,
+            scene.scene.band.stiffness_n_per_m,
+            &scene.file.scene,
+        );
+        let mut text = std::fs::read_to_string(&md).map_err(io_err(&md))?;
+        text.push('\n');
+        text.push_str(&section);
+        std::fs::write(&md, text).map_err(io_err(&md))?;
+    }
     let mut two = None;
     if let Some(t) = cfg.two_contacts.as_ref().filter(|_| opts.two_contacts) {
         if opts.progress {
@@ -245,7 +267,6 @@ pub fn run(opts: &Options) -> Result<Outcome, ExperimentError> {
             );
         }
         let o = crate::two_contacts::run_two_contacts(t, &cfg.goal, wd, &out, cfg.threshold_n)?;
-        let md = out.join("report.md");
         let mut text = std::fs::read_to_string(&md).map_err(io_err(&md))?;
         text.push('\n');
         text.push_str(&o.markdown);

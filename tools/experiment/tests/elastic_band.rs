@@ -200,6 +200,11 @@ fn four_recordings_figures_and_a_report_with_a_row_per_controller() {
         md.contains("two contacts at once") && md.contains("| peak force link 6 (N) |"),
         "the two-contact section:\n{md}"
     );
+    assert!(
+        md.contains("the online stiffness estimate")
+            && md.contains("| estimate 1 s after the first contact (N/m) |"),
+        "the stiffness section:\n{md}"
+    );
     // Every run recorded the channels the figures need.
     for m in &s.metrics {
         assert!(m.peak_force.is_finite() && m.peak_q_dot_sq > 0.0, "{m:?}");
@@ -288,29 +293,6 @@ fn the_papers_findings_hold() {
     passed(s);
 }
 
-/// The planner's status of a recording: (seconds since the run's time zero, stiffness of
-/// contact 0 if its valid bit is set).
-fn stiffness_series(run: &Run) -> Vec<(f64, Option<f64>)> {
-    let bytes = std::fs::read(&run.path).expect("recording");
-    let mut out = Vec::new();
-    for msg in mcap::MessageStream::new(&bytes).expect("mcap") {
-        let msg = msg.expect("message");
-        if !msg.channel.topic.ends_with("planner/status") {
-            continue;
-        }
-        let v: serde_json::Value = serde_json::from_slice(&msg.data).expect("json");
-        let t_ns = v["header"]["t_produced_ns"]
-            .as_u64()
-            .expect("t_produced_ns");
-        let valid = v["stiffness_valid"].as_u64().expect("stiffness_valid") & 1 != 0;
-        let c = v["stiffness"][0].as_f64();
-        let t = (t_ns as i128 - run.t0_ns as i128) as f64 * 1e-9;
-        out.push((t, if valid { c } else { None }));
-    }
-    out.sort_by(|a, b| a.0.total_cmp(&b.0));
-    out
-}
-
 /// Beyond the paper: the online stiffness estimate (RLS, planner/status `stiffness`) in the
 /// baseline's recording finds the band's c_p = 60 N/m (config/scenes/elastic_band.toml) within
 /// 10 % within 1 s of the first contact, and is flagged invalid before it.
@@ -327,7 +309,9 @@ fn the_stiffness_estimate_in_the_recording_finds_c_p() {
     let contact = Metrics::of(base, s.threshold)
         .first_contact
         .expect("the baseline touches the band");
-    let series = stiffness_series(base);
+    let series = touchplan_experiment::stiffness::read(base)
+        .expect("planner/status in the recording")
+        .samples;
     let first_valid = series
         .iter()
         .find(|(_, c)| c.is_some())

@@ -117,7 +117,7 @@ pub fn write_report_with(runs: &[Run], dir: &Path, threshold: f64) -> Result<Rep
         .collect();
     let _ = writeln!(
         md,
-        "## The path\n\n{}\n*force at end of line*: mean force {:.1}-{:.1} s after the goal's \
+        "## Beyond the paper: the path (the combined controller relaxes it)\n\n{}\n*force at end of line*: mean force {:.1}-{:.1} s after the goal's \
          line ends (its durations summed). *largest path deviation*: as above, in mm. *contact \
          ends*: the force falls below {threshold} N for good (-: it does not). *back within \
          {:.0} mm after*: from then until the end effector stays within {:.0} mm of the line.\n",
