@@ -311,6 +311,9 @@ pub struct Planner {
     /// Per slot, the cover point the stiffness estimate follows (link, point in its frame).
     estimate_point: [Option<(LinkRef, Vector3<f64>)>; MAX_CONTACTS],
     last_q: Option<JointVector>,
+    /// Per slot, the combined controller's task-space input of the last cycle (held while the
+    /// slot's data are stale).
+    relax_hold: [Vector3<f64>; MAX_CONTACTS],
     trajectory: Trajectory,
     waypoints: [Vector3<f64>; crate::trajectory::MAX_SEGMENTS],
     durations: [f64; crate::trajectory::MAX_SEGMENTS],
@@ -447,6 +450,7 @@ impl Planner {
             last_link: [None; MAX_CONTACTS],
             estimate_point: [None; MAX_CONTACTS],
             last_q: None,
+            relax_hold: [Vector3::zeros(); MAX_CONTACTS],
             trajectory: Trajectory::hold(start),
             waypoints,
             durations,
@@ -513,6 +517,7 @@ impl Planner {
         self.last_link = [None; MAX_CONTACTS];
         self.estimate_point = [None; MAX_CONTACTS];
         self.last_q = None;
+        self.relax_hold = [Vector3::zeros(); MAX_CONTACTS];
         self.q_cmd = q;
         self.last_q_dot = q_dot;
         self.started = true;
@@ -776,23 +781,30 @@ impl Planner {
         }
         // the combined controller (crate::combined): the task space holds the force at the
         // limit where the (limited, guarded) nullspace input cannot, within the deviation bound
+        // A slot without fresh data holds its last input: letting go of the relaxation for a
+        // stale sample would push the cover back into the obstacle.
         let (mut task_relaxed, mut relax_scale) = (false, 1.0);
+        let mut relax = [Vector3::zeros(); MAX_CONTACTS];
         if s.kind == ControllerKind::Combined {
             let mut u_t_w = Vector3::zeros();
-            for (report, p) in reports.iter_mut().zip(pending.iter()) {
-                if let Some(p) = p {
+            for (i, (report, p)) in reports.iter_mut().zip(pending.iter()).enumerate() {
+                if report.state == ContactState::Stale {
+                    relax[i] = self.relax_hold[i];
+                } else if let Some(p) = p {
                     let delivered = p.projection.k_n * p.u_n * scale; // k_n u_n, eq. (23)
                     let x_rest = p.projection.x_dot_d_eff - delivered;
                     let r_t = s.relax.demand(report.force, p.c, x_rest);
                     let u_t = r_t * guarded_reciprocal(p.projection.k_t, s.k_min);
-                    u_t_w += p.projection.jw_g * u_t; // eqs. (20), (22)
+                    relax[i] = p.projection.jw_g * u_t; // eqs. (20), (22)
                     report.u_t = u_t;
                 }
+                u_t_w += relax[i];
             }
             let (bounded, k) = s.relax.bound(&u_t_w, s.beta);
             if k < 1.0 {
-                for report in &mut reports {
+                for (report, r) in reports.iter_mut().zip(relax.iter_mut()) {
                     report.u_t *= k;
+                    *r *= k;
                 }
             }
             relax_scale = k;
@@ -821,6 +833,7 @@ impl Planner {
         }
         self.q_cmd += q_dot * dt;
         self.last_q_dot = q_dot;
+        self.relax_hold = relax;
         // the online stiffness estimate (crate::stiffness): the displacement of the cover point
         // in contact (the module's, eq. (7), where reported) since the last cycle
         let previous = self

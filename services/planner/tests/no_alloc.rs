@@ -32,8 +32,13 @@ fn planner_step_does_not_allocate() {
             "t",
         )
         .unwrap();
+        let mut cfg = cfg;
+        // the stiffness estimate in the gains and the sensor's contact point (eq. (7)) too
+        cfg.stiffness.use_for_gains = true;
+        cfg.contacts[0].point_from_sensor = true;
         let q = q_test();
         let mut sim = Sim::new(&cfg, q);
+        sim.input.contacts[0].sensor_point = Some(Vector3::new(0.02, 0.0, 0.05));
         sim.threshold_applied = false;
         let (n, _, d, _) = nullspace_geometry(&sim.chain, &q);
         let link = link4(&sim.chain);

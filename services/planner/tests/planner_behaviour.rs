@@ -339,6 +339,57 @@ fn combined_controller_relaxes_the_path_only_where_the_nullspace_runs_out() {
 }
 
 #[test]
+fn combined_controller_holds_its_relaxation_through_stale_data() {
+    let q = q_test();
+    let c = chain();
+    let f = c.forward(&q);
+    let jw = f.jacobian(&c.tip(), &Vector3::zeros());
+    let jp = f.jacobian(&link4(&c), &Vector3::zeros());
+    let r = touchplan_planner::rmrc::Resolved::new(
+        &jw,
+        &touchplan_planner::active_mask(9),
+        &Default::default(),
+    )
+    .unwrap();
+    let e = (jp * r.nullspace() * jp.transpose()).symmetric_eigen();
+    let n_weak = e.eigenvectors.column(e.eigenvalues.imin()).into_owned();
+    let mut sim = Sim::new(&clean_config("combined"), q);
+    let rp = sim.contact_point(&sim.link.clone());
+    let link = sim.link;
+    sim.add_plane(
+        0,
+        link,
+        Plane {
+            p0: rp + n_weak * (10.0 / 60.0),
+            n: n_weak,
+            c: 60.0,
+        },
+    );
+    let held = sim.run(1.5).last().unwrap().out;
+    assert!(held.status.task_relaxed);
+    // 30 cycles of stale contact data: the relaxation is held, the tip does not spring back
+    sim.planes.clear();
+    sim.input.contacts[0].state = ContactState::Stale;
+    let mut last = held;
+    for _ in 0..30 {
+        sim.input.dt = 1e-3;
+        sim.input.q = sim.q;
+        sim.input.q_dot = sim.q_dot;
+        last = sim.planner.step(&sim.input);
+        sim.q += last.q_dot * 1e-3;
+        sim.q_dot = last.q_dot;
+        assert!(last.status.task_relaxed, "held while stale");
+    }
+    let (e0, e1) = (held.status.task_error, last.status.task_error);
+    assert!((e1 - e0).abs() < 0.1 * e0, "task error {e0} -> {e1}");
+    // fresh data without contact: it lets go
+    sim.input.contacts[0].state = ContactState::Fresh;
+    sim.input.contacts[0].force = Vector3::zeros();
+    let free = sim.planner.step(&sim.input);
+    assert!(!free.status.task_relaxed);
+}
+
+#[test]
 fn combined_controller_keeps_the_deviation_bound_and_returns_to_the_path() {
     let q = q_test();
     let c = chain();

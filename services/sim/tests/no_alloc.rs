@@ -13,7 +13,23 @@ static ALLOC: CyclicAlloc = CyclicAlloc;
 
 #[test]
 fn ten_thousand_steps_allocate_nothing() {
-    let mut cfg = always_on();
+    // one module (the default scene), then two modules with their bands (the two-contact scene)
+    let two = {
+        let mut c = touchplan_sim::SimConfig::load_with_base(
+            std::path::Path::new(ROOT)
+                .join("config/experiments/elastic_band/two_contacts/sim.toml"),
+            ROOT,
+        )
+        .expect("two-contact config");
+        c.file.power.mode = touchplan_sim::PowerMode::AlwaysOn;
+        c
+    };
+    for (cfg, min_frames) in [(always_on(), 4000), (two, 8000)] {
+        steps_allocate_nothing(cfg, min_frames);
+    }
+}
+
+fn steps_allocate_nothing(mut cfg: touchplan_sim::SimConfig, min_frames: usize) {
     cfg.file.faults.can_drop = 0.1;
     cfg.file.faults.can_corrupt = 0.1;
     let mut sim = Sim::new(&cfg, 1).expect("sim");
@@ -49,5 +65,5 @@ fn ten_thousand_steps_allocate_nothing() {
     }
     let after = CyclicAlloc::thread_allocations();
     assert_eq!(before, after, "allocations in the step");
-    assert!(frames > 4000);
+    assert!(frames > min_frames, "{frames} frames");
 }

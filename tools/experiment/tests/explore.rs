@@ -100,3 +100,35 @@ fn explore() {
         }
     }
 }
+
+/// A recording's force around its peak (not a check): `LOCKSTEP_MCAP=file.mcap`.
+#[test]
+#[ignore = "exploration tool: LOCKSTEP_MCAP"]
+fn peak_of_a_recording() {
+    let path = std::env::var("LOCKSTEP_MCAP").expect("LOCKSTEP_MCAP");
+    let run = touchplan_report::load_run(&path, "x").expect("recording");
+    let (i, peak) = run
+        .force
+        .v
+        .iter()
+        .enumerate()
+        .fold((0, 0.0), |a, (i, v)| if *v > a.1 { (i, *v) } else { a });
+    let t = run.force.t[i];
+    println!("peak {peak:.2} N at {t:.3} s");
+    for (tt, v) in run.force.t.iter().zip(&run.force.v) {
+        if (tt - t).abs() < 0.3 {
+            println!("  {tt:.3} {v:.2}");
+        }
+    }
+    for (tt, v) in run
+        .contact_force
+        .t
+        .iter()
+        .zip(&run.contact_force.v)
+        .step_by(10)
+    {
+        if (tt - t).abs() < 0.3 {
+            println!("  filtered {tt:.3} {v:.2}");
+        }
+    }
+}
