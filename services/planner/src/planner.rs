@@ -33,13 +33,15 @@
 use nalgebra::{Isometry3, Vector3};
 use touchplan_kinematics::{Chain, JointKind, LinkRef};
 
+use crate::combined::Relaxation;
 use crate::config::{ControllerKind, PlannerConfig};
 use crate::costs::{Capsule, CollisionCost, CostError, JointLimitCost, RobotBody};
-use crate::extensions::{blend_weight, force_threshold, nullspace_scale};
+use crate::extensions::{force_threshold, nullspace_scale};
 use crate::feedback::{ContactController, Phase, guarded_reciprocal};
 use crate::framework::{ContactProjection, SystemInputs, joint_velocity};
 use crate::gradient::add_elastic_gradient;
 use crate::rmrc::{Damping, Resolved, drift_compensated};
+use crate::stiffness::StiffnessEstimator;
 use crate::trajectory::{Sample, Timing, Trajectory, TrajectoryError};
 use crate::types::{JointVector, MAX_CONTACTS, active_mask};
 
@@ -68,6 +70,10 @@ pub struct ContactInput {
     pub force: Vector3<f64>,
     /// Whether the filter stage already applied the threshold (35).
     pub threshold_applied: bool,
+    /// The contact point the tactile module reports this cycle, in the link frame (eq. (7) on
+    /// the cover where it resolves it, else its fixed point); `None`: not reported. Used by the
+    /// stiffness estimate, and instead of `point` where `[[contacts]] point_from_sensor`.
+    pub sensor_point: Option<Vector3<f64>>,
     /// Freshness.
     pub state: ContactState,
 }
@@ -79,6 +85,7 @@ impl Default for ContactInput {
             point: Vector3::zeros(),
             force: Vector3::zeros(),
             threshold_applied: false,
+            sensor_point: None,
             state: ContactState::Absent,
         }
     }
@@ -149,6 +156,13 @@ pub struct ContactReport {
     pub f_int: f64,
     /// `T_t` chosen at the last release, s.
     pub t_t: f64,
+    /// `k_n / k_j`: the share of the contact point's mobility along the force that the
+    /// nullspace has (0: none, eqs. (25), (27); feedback controllers).
+    pub nullspace_authority: f64,
+    /// The online stiffness estimate of this contact, N/m, when valid ([`crate::stiffness`]).
+    pub stiffness: Option<f64>,
+    /// The stiffness `c` the controller used this cycle (eq. (31)), N/m.
+    pub stiffness_used: f64,
 }
 
 impl Default for ContactReport {
@@ -166,6 +180,9 @@ impl Default for ContactReport {
             u_j: 0.0,
             f_int: 0.0,
             t_t: 0.0,
+            nullspace_authority: 0.0,
+            stiffness: None,
+            stiffness_used: 0.0,
         }
     }
 }
@@ -189,6 +206,11 @@ pub struct PlannerStatus {
     pub limiter_scale: f64,
     /// The factor applied to the whole command for the joint velocity limits (1 = none).
     pub velocity_scale: f64,
+    /// The combined controller relaxes the path this cycle (a task-space input is applied).
+    pub task_relaxed: bool,
+    /// The factor the combined controller's task-space input was scaled by for the deviation
+    /// bound (1 = not scaled).
+    pub relax_scale: f64,
     /// Manipulability `sqrt(det(J W^-1 J^T))` of the tip (cheap; the smallest singular value
     /// is in [`Resolved::sigma_min`]).
     pub manipulability: f64,
@@ -252,8 +274,9 @@ struct Settings {
     k_min: f64,
     limiter: bool,
     limits_n: JointVector,
-    force_limit: f64,
-    blend_width: f64,
+    relax: Relaxation,
+    design_c: f64,
+    stiffness_for_gains: bool,
     scale_velocity: bool,
     max_velocity: JointVector,
     max_dt: f64,
@@ -265,8 +288,9 @@ struct Settings {
 #[derive(Clone, Copy)]
 struct Pending {
     projection: ContactProjection,
-    demand: f64,
     u_n: f64,
+    /// The stiffness `c` used this cycle.
+    c: f64,
 }
 
 /// The planner (see the module docs).
@@ -280,8 +304,16 @@ pub struct Planner {
     joint_limits: JointLimitCost,
     collision: CollisionCost,
     controllers: [ContactController; MAX_CONTACTS],
+    estimators: [StiffnessEstimator; MAX_CONTACTS],
     slots: [Option<(LinkRef, Vector3<f64>)>; MAX_CONTACTS],
+    sensor_point: [bool; MAX_CONTACTS],
     last_link: [Option<(LinkRef, Vector3<f64>)>; MAX_CONTACTS],
+    /// Per slot, the cover point the stiffness estimate follows (link, point in its frame).
+    estimate_point: [Option<(LinkRef, Vector3<f64>)>; MAX_CONTACTS],
+    last_q: Option<JointVector>,
+    /// Per slot, the combined controller's task-space input of the last cycle (held while the
+    /// slot's data are stale).
+    relax_hold: [Vector3<f64>; MAX_CONTACTS],
     trajectory: Trajectory,
     waypoints: [Vector3<f64>; crate::trajectory::MAX_SEGMENTS],
     durations: [f64; crate::trajectory::MAX_SEGMENTS],
@@ -343,7 +375,9 @@ impl Planner {
         }
         let collision = CollisionCost::new(&bodies, &obstacles, config.costs.activation_distance)?;
         let mut slots = [None; MAX_CONTACTS];
+        let mut sensor_point = [false; MAX_CONTACTS];
         for (i, c) in config.contacts.iter().enumerate() {
+            sensor_point[i] = c.point_from_sensor;
             slots[i] = Some((
                 link(format!("contacts[{i}].link"), &c.link)?,
                 Vector3::from(c.point),
@@ -385,14 +419,19 @@ impl Planner {
             k_min: config.contact.k_min,
             limiter: config.limiter.enabled,
             limits_n,
-            force_limit: config.combined.force_limit,
-            blend_width: config.combined.blend_width,
+            relax: config.combined.relaxation(),
+            design_c: config.contact.stiffness,
+            stiffness_for_gains: config.stiffness.use_for_gains,
             scale_velocity: config.safety.scale_to_velocity_limits,
             max_velocity,
             max_dt: config.safety.max_dt,
             max_speed: tr.max_speed,
             max_accel: tr.max_accel,
         };
+        let position_filter = config.stiffness.filter_spec().design().map_err(|e| {
+            PlannerError::Invalid(format!("stiffness.filter_{}", e.parameter()), e.to_string())
+        })?;
+        let estimator = StiffnessEstimator::new(config.stiffness.settings(), position_filter);
         let start = chain
             .forward(&chain.mid_configuration())
             .point(&chain.tip(), &Vector3::zeros());
@@ -405,8 +444,13 @@ impl Planner {
             joint_limits,
             collision,
             controllers: [ContactController::new(config.controller_settings()); MAX_CONTACTS],
+            estimators: std::array::from_fn(|_| estimator.clone()),
             slots,
+            sensor_point,
             last_link: [None; MAX_CONTACTS],
+            estimate_point: [None; MAX_CONTACTS],
+            last_q: None,
+            relax_hold: [Vector3::zeros(); MAX_CONTACTS],
             trajectory: Trajectory::hold(start),
             waypoints,
             durations,
@@ -467,7 +511,13 @@ impl Planner {
         for c in &mut self.controllers {
             c.reset();
         }
+        for e in &mut self.estimators {
+            e.reset();
+        }
         self.last_link = [None; MAX_CONTACTS];
+        self.estimate_point = [None; MAX_CONTACTS];
+        self.last_q = None;
+        self.relax_hold = [Vector3::zeros(); MAX_CONTACTS];
         self.q_cmd = q;
         self.last_q_dot = q_dot;
         self.started = true;
@@ -529,6 +579,18 @@ impl Planner {
         &self.last_q_dot
     }
 
+    /// Whether slot `slot` takes the contact point the tactile module reports
+    /// (`ContactInput::sensor_point`) instead of `ContactInput::point`
+    /// (`[[contacts]] point_from_sensor`).
+    pub fn point_from_sensor(&self, slot: usize) -> bool {
+        self.sensor_point.get(slot).copied().unwrap_or(false)
+    }
+
+    /// The online stiffness estimator of a slot (diagnostics).
+    pub fn estimator(&self, slot: usize) -> Option<&StiffnessEstimator> {
+        self.estimators.get(slot)
+    }
+
     /// The contact controller of a slot (diagnostics).
     pub fn controller(&self, slot: usize) -> Option<&ContactController> {
         self.controllers.get(slot)
@@ -549,6 +611,8 @@ impl Planner {
                 limiter_active: false,
                 limiter_scale: 1.0,
                 velocity_scale: 0.0,
+                task_relaxed: false,
+                relax_scale: 1.0,
                 manipulability: f64::NAN,
                 damping: f64::NAN,
                 trajectory_done: self.trajectory.is_done(),
@@ -602,6 +666,7 @@ impl Planner {
         let feedback = !matches!(s.kind, ControllerKind::Baseline | ControllerKind::Gradient);
         let mut reports = [ContactReport::default(); MAX_CONTACTS];
         let mut pending: [Option<Pending>; MAX_CONTACTS] = [None; MAX_CONTACTS];
+        let mut contact_forces: [Option<Vector3<f64>>; MAX_CONTACTS] = [None; MAX_CONTACTS];
         let mut inputs = SystemInputs::default();
         let (mut active, mut stale) = (0u8, 0u8);
 
@@ -609,9 +674,15 @@ impl Planner {
             let c = &input.contacts[i];
             let report = &mut reports[i];
             report.state = c.state;
+            let point = match c.sensor_point {
+                Some(p) if self.sensor_point[i] && p.iter().all(|v| v.is_finite()) => p,
+                _ => c.point,
+            };
             let f_p = match c.state {
                 ContactState::Fresh => {
-                    self.last_link[i] = Some((c.link, c.point));
+                    self.last_link[i] = Some((c.link, point));
+                    let sensed = c.sensor_point.filter(|p| p.iter().all(|v| v.is_finite()));
+                    self.estimate_point[i] = Some((c.link, sensed.unwrap_or(c.point)));
                     let f = if c.threshold_applied {
                         c.force
                     } else {
@@ -624,7 +695,7 @@ impl Planner {
                     }
                 }
                 ContactState::Stale => {
-                    self.last_link[i] = Some((c.link, c.point));
+                    self.last_link[i] = Some((c.link, point));
                     stale += 1;
                     None
                 }
@@ -634,6 +705,7 @@ impl Planner {
             report.force = force;
             if force > 0.0 {
                 active += 1;
+                contact_forces[i] = f_p;
             }
             let Some((link, point)) = self.last_link[i] else {
                 continue;
@@ -648,7 +720,14 @@ impl Planner {
             if !feedback {
                 continue;
             }
+            let c_used = if s.stiffness_for_gains {
+                self.estimators[i].stiffness().unwrap_or(s.design_c)
+            } else {
+                s.design_c
+            };
+            report.stiffness_used = c_used;
             let ctl = &mut self.controllers[i];
+            ctl.set_stiffness(c_used);
             report.phase = ctl.observe(f_p.as_ref());
             let Some(dir) = ctl.direction() else {
                 continue;
@@ -661,6 +740,7 @@ impl Planner {
             report.k_n = p.k_n;
             report.k_t = p.k_t;
             report.k_j = p.k_j;
+            report.nullspace_authority = if p.k_j > 0.0 { p.k_n / p.k_j } else { 0.0 };
             report.f_int = ctl.integral();
             report.t_t = ctl.transition_time();
             let mut u_n = 0.0;
@@ -683,8 +763,8 @@ impl Planner {
             }
             pending[i] = Some(Pending {
                 projection: p,
-                demand,
                 u_n,
+                c: c_used,
             });
         }
 
@@ -699,20 +779,37 @@ impl Planner {
                 report.u_n = p.u_n * scale;
             }
         }
+        // the combined controller (crate::combined): the task space holds the force at the
+        // limit where the (limited, guarded) nullspace input cannot, within the deviation bound
+        // A slot without fresh data holds its last input: letting go of the relaxation for a
+        // stale sample would push the cover back into the obstacle.
+        let (mut task_relaxed, mut relax_scale) = (false, 1.0);
+        let mut relax = [Vector3::zeros(); MAX_CONTACTS];
         if s.kind == ControllerKind::Combined {
-            // the task space delivers, blended in above the force limit, what the (limited,
-            // guarded) nullspace input leaves of the demand
-            for (report, p) in reports.iter_mut().zip(pending.iter()) {
-                if let Some(p) = p {
-                    let delivered = p.projection.k_n * p.u_n * scale;
-                    let sigma = blend_weight(report.force, s.force_limit, s.blend_width);
-                    let u_t = sigma
-                        * (p.demand - delivered)
-                        * guarded_reciprocal(p.projection.k_t, s.k_min);
-                    inputs.u_t_w += p.projection.jw_g * u_t;
+            let mut u_t_w = Vector3::zeros();
+            for (i, (report, p)) in reports.iter_mut().zip(pending.iter()).enumerate() {
+                if report.state == ContactState::Stale {
+                    relax[i] = self.relax_hold[i];
+                } else if let Some(p) = p {
+                    let delivered = p.projection.k_n * p.u_n * scale; // k_n u_n, eq. (23)
+                    let x_rest = p.projection.x_dot_d_eff - delivered;
+                    let r_t = s.relax.demand(report.force, p.c, x_rest);
+                    let u_t = r_t * guarded_reciprocal(p.projection.k_t, s.k_min);
+                    relax[i] = p.projection.jw_g * u_t; // eqs. (20), (22)
                     report.u_t = u_t;
                 }
+                u_t_w += relax[i];
             }
+            let (bounded, k) = s.relax.bound(&u_t_w, s.beta);
+            if k < 1.0 {
+                for (report, r) in reports.iter_mut().zip(relax.iter_mut()) {
+                    report.u_t *= k;
+                    *r *= k;
+                }
+            }
+            relax_scale = k;
+            task_relaxed = bounded.norm_squared() > 0.0;
+            inputs.u_t_w += bounded;
         }
         inputs.alpha_grad_h = grad * s.alpha;
 
@@ -736,6 +833,23 @@ impl Planner {
         }
         self.q_cmd += q_dot * dt;
         self.last_q_dot = q_dot;
+        self.relax_hold = relax;
+        // the online stiffness estimate (crate::stiffness): the displacement of the cover point
+        // in contact (the module's, eq. (7), where reported) since the last cycle
+        let previous = self
+            .last_q
+            .filter(|_| self.estimate_point.iter().any(Option::is_some))
+            .map(|q0| self.chain.forward(&q0));
+        for (i, report) in reports.iter_mut().enumerate() {
+            let (Some((link, point)), Some(prev)) = (self.estimate_point[i], previous.as_ref())
+            else {
+                continue;
+            };
+            let d = frames.point(&link, &point) - prev.point(&link, &point);
+            self.estimators[i].update(&d, contact_forces[i].as_ref(), dt);
+            report.stiffness = self.estimators[i].stiffness();
+        }
+        self.last_q = Some(q);
         PlannerOutput {
             q_dot,
             q_cmd: self.q_cmd,
@@ -750,6 +864,8 @@ impl Planner {
                 limiter_active: scale < 1.0,
                 limiter_scale: scale,
                 velocity_scale,
+                task_relaxed,
+                relax_scale,
                 manipulability: resolved.manipulability(),
                 damping: resolved.lambda_sq(),
                 trajectory_done: self.trajectory.is_done(),

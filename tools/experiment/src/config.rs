@@ -82,6 +82,10 @@ pub struct ControllerSpec {
     pub name: String,
     /// The planner configuration that selects it.
     pub planner_config: PathBuf,
+    /// Take the band out of the scene this long after the goal (`SimControl::OBSTACLE` off,
+    /// every band): the contact is gone, e.g. to see the combined controller return to its line.
+    #[serde(default)]
+    pub obstacle_off_after_s: Option<f64>,
 }
 
 /// The experiment file.
@@ -105,6 +109,9 @@ pub struct ExperimentConfig {
     pub threshold_n: f64,
     /// The controllers, in the report's order.
     pub controllers: Vec<ControllerSpec>,
+    /// Beyond the paper: the two-contact scene ([`crate::two_contacts`]).
+    #[serde(default)]
+    pub two_contacts: Option<crate::two_contacts::TwoContactsConfig>,
 }
 
 impl ExperimentConfig {
@@ -154,6 +161,31 @@ impl ExperimentConfig {
             }
             if !seen.insert(c.name.as_str()) {
                 return Err(invalid(path, key, format!("{:?} appears twice", c.name)));
+            }
+            if let Some(t) = c.obstacle_off_after_s
+                && !(t.is_finite() && t >= 0.0)
+            {
+                return Err(invalid(
+                    path,
+                    format!("controllers[{i}].obstacle_off_after_s"),
+                    "must be a time >= 0 s",
+                ));
+            }
+        }
+        if let Some(t) = &self.two_contacts {
+            if !(t.duration_s.is_finite() && t.duration_s > 0.0) {
+                return Err(invalid(
+                    path,
+                    "two_contacts.duration_s",
+                    "must be a finite time > 0 s",
+                ));
+            }
+            if t.controllers.is_empty() {
+                return Err(invalid(
+                    path,
+                    "two_contacts.controllers",
+                    "at least one controller",
+                ));
             }
         }
         Ok(())
@@ -308,7 +340,10 @@ planner_config = "f.toml"
         let c = ExperimentConfig::load(&root.join("config/experiments/elastic_band.toml"))
             .expect("config/experiments/elastic_band.toml");
         let names: Vec<&str> = c.controllers.iter().map(|c| c.name.as_str()).collect();
-        assert_eq!(names, ["baseline", "gradient", "feedback"]);
+        assert_eq!(names, ["baseline", "gradient", "feedback", "combined"]);
+        assert!(c.controllers[3].obstacle_off_after_s.is_some());
+        let two = c.two_contacts.expect("the two-contact scene");
+        assert_eq!(two.controllers.len(), 3);
     }
 
     #[test]

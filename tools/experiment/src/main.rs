@@ -52,6 +52,9 @@ enum Cmd {
         /// No progress lines.
         #[arg(long)]
         quiet: bool,
+        /// Skip the experiment file's two-contact scene (run in process after the pipeline runs).
+        #[arg(long)]
+        no_two_contacts: bool,
     },
 }
 
@@ -66,6 +69,7 @@ fn main() -> anyhow::Result<()> {
         duration,
         pipeline_log,
         quiet,
+        no_two_contacts,
     } = args.command;
     let cancel = Arc::new(AtomicBool::new(false));
     let sigfd = signals::termination_signalfd().context("signalfd")?;
@@ -98,6 +102,7 @@ fn main() -> anyhow::Result<()> {
     opts.progress = !quiet;
     opts.pipeline_log = pipeline_log;
     opts.cancel = cancel;
+    opts.two_contacts = !no_two_contacts;
     let t0 = Instant::now();
     let outcome = run(&opts)
         .with_context(|| format!("elastic-band experiment ({})", experiment.display()))?;
@@ -109,6 +114,12 @@ fn main() -> anyhow::Result<()> {
             && e.kind() != std::io::ErrorKind::BrokenPipe
         {
             return Err(e).context("writing the table");
+        }
+        if let Some(t) = &outcome.two_contacts
+            && let Err(e) = write!(stdout, "\n{}", t.markdown).and_then(|()| stdout.flush())
+            && e.kind() != std::io::ErrorKind::BrokenPipe
+        {
+            return Err(e).context("writing the two-contact table");
         }
     }
     for r in &outcome.runs {

@@ -57,6 +57,9 @@ pub enum ExperimentError {
     /// The report could not be written.
     #[error(transparent)]
     Report(#[from] ReportError),
+    /// The two-contact scene failed.
+    #[error(transparent)]
+    TwoContacts(#[from] crate::two_contacts::TwoContactsError),
     /// Stopped by a signal.
     #[error("interrupted")]
     Interrupted,
@@ -87,6 +90,8 @@ pub struct Options {
     pub pipeline_log: String,
     /// Set from outside (a signal) to stop early.
     pub cancel: Arc<AtomicBool>,
+    /// Run the experiment file's two-contact scene (in process) after the pipeline runs.
+    pub two_contacts: bool,
 }
 
 impl Options {
@@ -102,6 +107,7 @@ impl Options {
             progress: true,
             pipeline_log: "warn".into(),
             cancel: Arc::new(AtomicBool::new(false)),
+            two_contacts: true,
         }
     }
 }
@@ -134,6 +140,8 @@ pub struct Outcome {
     pub report: Report,
     /// The loaded recordings.
     pub loaded: Vec<Run>,
+    /// The two-contact scene, if it ran.
+    pub two_contacts: Option<crate::two_contacts::TwoContactsOutcome>,
 }
 
 /// The `touchplan` binary: beside the current executable if it is there, else from `PATH`
@@ -228,10 +236,48 @@ pub fn run(opts: &Options) -> Result<Outcome, ExperimentError> {
         .map(|r| load_run(&r.mcap, &r.controller))
         .collect::<Result<_, _>>()?;
     let report = write_report_with(&loaded, &out, cfg.threshold_n)?;
+    let md = out.join("report.md");
+    {
+        // the online stiffness estimate of every run (planner/status), against the scene's c_p
+        let traces = loaded
+            .iter()
+            .map(crate::stiffness::read)
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| ExperimentError::Options(e.to_string()))?;
+        let contacts: Vec<Option<f64>> = report.metrics.iter().map(|m| m.first_contact).collect();
+        let scene = touchplan_sim::SimConfig::load_with_base(wd.join(&cfg.sim_config), wd)
+            .map_err(|e| ExperimentError::Options(e.to_string()))?;
+        let section = crate::stiffness::section(
+            &traces,
+            &contacts,
+            scene.scene.band.stiffness_n_per_m,
+            &scene.file.scene,
+        );
+        let mut text = std::fs::read_to_string(&md).map_err(io_err(&md))?;
+        text.push('\n');
+        text.push_str(&section);
+        std::fs::write(&md, text).map_err(io_err(&md))?;
+    }
+    let mut two = None;
+    if let Some(t) = cfg.two_contacts.as_ref().filter(|_| opts.two_contacts) {
+        if opts.progress {
+            eprintln!(
+                "two contacts: {} controllers, in process",
+                t.controllers.len()
+            );
+        }
+        let o = crate::two_contacts::run_two_contacts(t, &cfg.goal, wd, &out, cfg.threshold_n)?;
+        let mut text = std::fs::read_to_string(&md).map_err(io_err(&md))?;
+        text.push('\n');
+        text.push_str(&o.markdown);
+        std::fs::write(&md, text).map_err(io_err(&md))?;
+        two = Some(o);
+    }
     Ok(Outcome {
         runs: results,
         report,
         loaded,
+        two_contacts: two,
     })
 }
 
@@ -441,9 +487,17 @@ fn run_one(s: &RunSpec<'_>) -> Result<RunResult, ExperimentError> {
         .subscriber(&node, ns, 16)
         .map_err(ipc)?;
     let mut goals = topics::TASK_GOAL.publisher(&node, ns).map_err(ipc)?;
+    let mut sim_control = match s.controller.obstacle_off_after_s {
+        Some(_) => Some(topics::SIM_CONTROL.publisher(&node, ns).map_err(ipc)?),
+        None => None,
+    };
 
     let goal_at = Instant::now() + Duration::from_secs_f64(s.goal.start_after_s);
     let end = goal_at + Duration::from_secs_f64(s.duration);
+    let obstacle_off_at = s
+        .controller
+        .obstacle_off_after_s
+        .map(|t| goal_at + Duration::from_secs_f64(t));
     let mut goal_sent = false;
     let mut next_print = Instant::now() + Duration::from_secs(1);
     let (mut force, mut qsq) = (f64::NAN, f64::NAN);
@@ -462,6 +516,22 @@ fn run_one(s: &RunSpec<'_>) -> Result<RunResult, ExperimentError> {
                 .send(s.goal.task_goal(1))
                 .map_err(|e| ExperimentError::Ipc(e.to_string()))?;
             goal_sent = true;
+        }
+        if let (Some(at), Some(p)) = (obstacle_off_at, sim_control.as_mut())
+            && now >= at
+        {
+            // every band out of the scene: the contact is gone
+            p.send(touchplan_ipc::SimControl {
+                op: touchplan_ipc::SimControl::OBSTACLE,
+                target: u32::MAX,
+                value: [0.0; 6],
+                ..Default::default()
+            })
+            .map_err(|e| ExperimentError::Ipc(e.to_string()))?;
+            sim_control = None;
+            if s.opts.progress {
+                eprintln!("{name:>9}: band taken out of the scene");
+            }
         }
         if now >= end {
             break;
@@ -483,7 +553,7 @@ fn run_one(s: &RunSpec<'_>) -> Result<RunResult, ExperimentError> {
         }
         std::thread::sleep(Duration::from_millis(10));
     }
-    drop((tactile, status, goals, beats));
+    drop((tactile, status, goals, beats, sim_control));
     drop(node);
     // The recording ends while the pipeline is still running: the tail is not a shutdown.
     let summary = recorder.stop()?;
