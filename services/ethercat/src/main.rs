@@ -118,6 +118,11 @@ fn run() -> anyhow::Result<()> {
     let mut last_state = StageState::Starting;
     let mut last_logged_fault = 0u64;
     let mut watch = PowerWatch::default();
+    let mut trust = touchplan_ipc::trust::Trust::open(stage.node(), &ns)?;
+    // State changes and deadline misses in words, once per episode (a busy host must not flood
+    // the log with a line per change).
+    let mut state_log = touchplan_ipc::episodes::StateLog::new();
+    let mut miss_log = touchplan_ipc::episodes::MissLog::new();
     loop {
         match stage.wait(None)? {
             Wake::Terminate(sig) => {
@@ -154,7 +159,12 @@ fn run() -> anyhow::Result<()> {
                 }
                 let inhibited = cycle.enable_inhibited();
                 let mut permit = false;
-                power.for_each(|p| permit |= watch.feed(p.energize != 0, inhibited))?;
+                trust.refresh()?;
+                // Only the supervisor's instance commands power, only the planner's instance
+                // commands the joints (others are counted as forged and skipped).
+                power.for_each_trusted(&trust, |p| {
+                    permit |= watch.feed(p.energize != 0, inhibited)
+                })?;
                 if permit {
                     tracing::info!(
                         cycle = k,
@@ -162,7 +172,7 @@ fn run() -> anyhow::Result<()> {
                     );
                     cycle.permit_enable();
                 }
-                let cmd = commands.latest()?;
+                let cmd = commands.latest_trusted(&trust)?;
                 let misses_before = cycle.counters().deadline_misses;
                 cycle.prepare(k, cmd.as_ref(), &mut outputs);
                 let status = backend
@@ -194,9 +204,24 @@ fn run() -> anyhow::Result<()> {
                     backend.error_code()
                 };
                 stage.set_error_code(code);
+                miss_log.misses(
+                    u64::from(missed),
+                    if status.working_counter_ok {
+                        "this stage's cycle"
+                    } else {
+                        "the bus exchange"
+                    },
+                    tick.scheduled_ns,
+                );
                 let state = cycle.stage_state();
+                state_log.end_if_quiet(tick.scheduled_ns);
                 if state != last_state {
-                    tracing::info!(from = %last_state, to = %state, cycle = k, error_code = format!("{code:#x}"), "stage state");
+                    state_log.change(
+                        last_state,
+                        state,
+                        why_state(state_msg.flags, code),
+                        tick.scheduled_ns,
+                    );
                     if state == StageState::Fault && k > last_logged_fault + 1000 {
                         last_logged_fault = k;
                         for i in 0..n {
@@ -232,6 +257,27 @@ fn run() -> anyhow::Result<()> {
     );
     stage.shutdown();
     Ok(())
+}
+
+/// Why the stage is in its state, in words (for the state log), from the joint state's flags
+/// and the error code.
+fn why_state(flags: u32, code: u32) -> &'static str {
+    use touchplan_ipc::JointState as J;
+    if flags & J::BUS_LOST != 0 {
+        "the bus is lost"
+    } else if flags & J::ENABLE_INHIBITED != 0 {
+        "drives held disabled after a bus loss until power is commanded on"
+    } else if flags & J::FAULT != 0 {
+        "a drive reports a fault"
+    } else if flags & J::INPUTS_STALE != 0 {
+        "the bus exchange failed (inputs stale)"
+    } else if flags & J::HOLDING != 0 {
+        "joint commands late: holding"
+    } else if code != 0 {
+        "error code set"
+    } else {
+        ""
+    }
 }
 
 #[cfg(test)]

@@ -78,6 +78,7 @@ fn run() -> anyhow::Result<()> {
     let power = topics::POWER_COMMAND.subscriber(node, &ns, 16)?;
     let mut relay = topics::RELAY_STATE.publisher(node, &ns)?;
     let control = topics::SIM_CONTROL.subscriber(node, &ns, 32)?;
+    let mut trust = touchplan_ipc::trust::Trust::open(node, &ns)?;
     let mut guard = topics::DRIVE_GUARD.publisher(node, &ns)?;
     let timer = PeriodicTimer::new(Duration::from_millis(1))?;
     stage.attach(&pd_out_event)?;
@@ -103,7 +104,10 @@ fn run() -> anyhow::Result<()> {
         };
         let now = monotonic_ns();
         let mut relay_changed = false;
-        power.for_each(|cmd| relay_changed |= sim.power_command(cmd, now))?;
+        // The relay listens to the supervisor's instance only: a forged energize (a process of
+        // the same user filling in power/command after the supervisor died) keeps nothing on.
+        trust.refresh()?;
+        power.for_each_trusted(&trust, |cmd| relay_changed |= sim.power_command(cmd, now))?;
         relay_changed |= sim.poll_relay(now);
         control.for_each(|c| {
             if sim.control(c).is_err() {
