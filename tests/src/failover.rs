@@ -150,16 +150,36 @@ pub fn with_stage_lines(text: &str, extra: impl Fn(&str) -> String) -> String {
 
 /// The default launch with a restart budget for repeated kills and the given dead-man timing
 /// (`power_ms`: timeout, refresh) and per-stage real-time settings (`rt`: FIFO priority, CPU).
+///
+/// `supervisor_rt`: the supervisor's dead-man thread at SCHED_FIFO 85 and its watch at 60 (as in
+/// `target.toml`), on the CPU the stages do not use (CPU 0 unless the stages' `rt` names it).
+/// A dead-man whose timeout is tighter than the host's scheduling outliers needs it: that is
+/// the deployment such a timeout is for.
 pub fn failover_launch(
     sb: &Sandbox,
     power_ms: Option<(u64, u64)>,
     rt: Option<(u8, usize)>,
+    supervisor_rt: bool,
 ) -> std::path::PathBuf {
     let mut text = crate::shipped_launch("config/launch/sim.toml");
     if let Some((timeout, refresh)) = power_ms {
         text = text
             .replace("timeout_ms = 100", &format!("timeout_ms = {timeout}"))
             .replace("refresh_ms = 10", &format!("refresh_ms = {refresh}"));
+    }
+    if supervisor_rt {
+        let other = match rt {
+            Some((_, 0)) => 1,
+            _ => 0,
+        };
+        text = text.replacen(
+            "\n[power]",
+            &format!(
+                "\nrt = {{ fifo_priority = 85, cpu_affinity = [{other}] }}\n\
+                 watch_rt = {{ fifo_priority = 60, cpu_affinity = [{other}] }}\n\n[power]"
+            ),
+            1,
+        );
     }
     // A failover never waits for the cold-start backoff: make waiting for it obvious (1 s).
     let text = with_stage_lines(&text, |_| {

@@ -8,7 +8,8 @@
 //! the long version in tools/faults/run uses 20).
 //!
 //! A second run does the same with a tight dead-man (`power.timeout_ms = 25`, `refresh_ms = 5`):
-//! the relay's refresh runs on a thread of its own, so restarts do not delay it.
+//! the relay's refresh runs on a thread of its own, so restarts do not delay it; with it, the
+//! supervisor runs as on the robot (`target.toml`: its threads under SCHED_FIFO, as root).
 
 use std::time::Duration;
 use touchplan_tests::failover::{Failovers, failover_launch};
@@ -64,7 +65,7 @@ fn check(label: &str, r: &touchplan_tests::failover::FailoverReport, n: usize) {
 #[test]
 fn failovers_keep_the_goal_and_the_power() {
     let sb = Sandbox::new("failover");
-    let launch = failover_launch(&sb, None, None);
+    let launch = failover_launch(&sb, None, None, false);
     let mut p = Pipeline::launch(sb, &launch, &STAGES);
     let n = rounds(5);
     let r = Failovers {
@@ -81,7 +82,13 @@ fn failovers_keep_the_goal_and_the_power() {
 #[test]
 fn a_tight_dead_man_survives_repeated_failovers() {
     let sb = Sandbox::new("failover-tight");
-    let launch = failover_launch(&sb, Some((25, 5)), None);
+    // A 25 ms dead-man is a robot's setting: the supervisor under SCHED_FIFO where we may
+    // (root); without it, a busy host's scheduling outliers exceed 25 ms.
+    let sup_rt = touchplan_tests::failover::can_use_fifo();
+    if !sup_rt {
+        eprintln!("NOTICE: not root: the supervisor runs without real-time priority");
+    }
+    let launch = failover_launch(&sb, Some((25, 5)), None, sup_rt);
     let mut p = Pipeline::launch(sb, &launch, &STAGES);
     let n = rounds(5);
     let r = Failovers {

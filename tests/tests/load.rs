@@ -30,7 +30,8 @@ fn run(label: &str, rt: Option<(u8, usize)>, load: bool) {
         None
     };
     let sb = Sandbox::new("load");
-    let launch = failover_launch(&sb, None, rt);
+    // With real-time stages, the supervisor too (as target.toml sets it).
+    let launch = failover_launch(&sb, None, rt, rt.is_some());
     let mut p = Pipeline::launch(sb, &launch, &STAGES);
     let r = Failovers {
         rounds: n,

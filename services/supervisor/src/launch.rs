@@ -50,6 +50,14 @@ pub struct Launch {
     /// never inherit it (each gets its own `rt` or the normal scheduler).
     #[serde(default)]
     pub rt: touchplan_ipc::rt::RtSettings,
+    /// The real-time settings of the supervisor's watch thread (reaping, promoting a standby,
+    /// cleaning up a dead instance's resources, starting, control requests): on a busy host a
+    /// failover waits for this thread, so on the robot give it SCHED_FIFO below the dead-man
+    /// thread and the stages' hot path (e.g. `{ fifo_priority = 60, cpu_affinity = [0] }`).
+    /// Default: the normal scheduler. Stages never inherit it: each is set to its own `rt` or
+    /// the normal scheduler and, without a `cpu_affinity` of its own, every CPU.
+    #[serde(default)]
+    pub watch_rt: touchplan_ipc::rt::RtSettings,
     /// The directory every relative path of the stages (commands, arguments, `logs.dir`) is
     /// relative to, and the stages' working directory. Relative to the launch file's directory;
     /// default: that directory. The shipped launch files use `"../.."` (the repository or

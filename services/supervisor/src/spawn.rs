@@ -240,14 +240,19 @@ pub fn spawn_as(
             if libc::sched_setscheduler(0, policy, &param) != 0 {
                 return Err(std::io::Error::last_os_error());
             }
-            if !cpus.is_empty() {
-                let mut set: libc::cpu_set_t = std::mem::zeroed();
+            // The stage's own CPUs, or every CPU (not the watch thread's `watch_rt` ones).
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            if cpus.is_empty() {
+                for c in 0..libc::CPU_SETSIZE as usize {
+                    libc::CPU_SET(c, &mut set);
+                }
+            } else {
                 for &c in &cpus {
                     libc::CPU_SET(c, &mut set);
                 }
-                if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
-                    return Err(std::io::Error::last_os_error());
-                }
+            }
+            if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
+                return Err(std::io::Error::last_os_error());
             }
             Ok(())
         });

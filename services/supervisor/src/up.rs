@@ -117,6 +117,20 @@ pub fn up(common: &CommonArgs, path: &Path, duration: f64) -> anyhow::Result<()>
     }
     let mut deadman = DeadMan::start(&launch.power, &launch.rt, sup.iox_settings(), &ns)
         .with_context(|| format!("{}: opening the power relay", path.display()))?;
+    // The watch thread's own real-time settings (after the dead-man thread took its own).
+    let _watch_rt = if launch.watch_rt.fifo_priority.is_some()
+        || !launch.watch_rt.cpu_affinity.is_empty()
+    {
+        match launch.watch_rt.apply() {
+            Ok(g) => Some(g),
+            Err(e) => {
+                tracing::warn!(error = %e, "watch_rt not applied; the watch runs under the normal scheduler");
+                None
+            }
+        }
+    } else {
+        None
+    };
     // Our own shared memory gets its pages now: a full /dev/shm is an error here, not a SIGBUS
     // of the supervisor later.
     sup.ready()
