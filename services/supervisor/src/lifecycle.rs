@@ -548,14 +548,19 @@ impl Lifecycle {
 
     /// The earliest time [`Lifecycle::tick`] has something to do for a timer (a backoff, a kill
     /// deadline, a standby).
-    pub fn next_due(&self) -> Option<Instant> {
+    ///
+    /// A standby that is due counts only where [`Lifecycle::tick`] would start it (the pipeline
+    /// `running` and this instance Up): a due time in the past that `check` does not act on
+    /// would make the watch loop spin (found under SCHED_FIFO: a spinning watch thread starved
+    /// the other stages on its CPU for a second).
+    pub fn next_due(&self, running: bool) -> Option<Instant> {
         let phase = match self.phase {
             Phase::BackingOff { at } => Some(at),
             Phase::Stopping { kill_at } => Some(kill_at),
             _ => None,
         };
         let standby = match self.standby {
-            Standby::Due(at) => Some(at),
+            Standby::Due(at) if running && self.phase == Phase::Up => Some(at),
             _ => None,
         };
         phase.into_iter().chain(standby).min()
@@ -625,6 +630,42 @@ mod tests {
             l.beat_from_instance(&beat(StageState::Running, 5), t);
             t = with_ready_standby(&mut l, t);
         }
+    }
+
+    /// A due time the tick does not act on would make the watch loop spin.
+    fn assert_due_means_work(l: &mut Lifecycle, now: Instant, running: bool, what: &str) {
+        if let Some(due) = l.next_due(running)
+            && due <= now
+        {
+            let a = l.tick(now, running);
+            assert!(
+                !a.is_empty(),
+                "{what}: due {due:?} <= now, but tick does nothing"
+            );
+        }
+    }
+
+    #[test]
+    fn a_due_time_in_the_past_always_has_work_behind_it() {
+        let t0 = Instant::now();
+        let mut l = Lifecycle::new(
+            &spec(
+                "standby = true
+max_restarts = 10",
+            ),
+            t0,
+        );
+        up(&mut l, t0);
+        let t = with_ready_standby(&mut l, t0);
+        assert_eq!(l.exited(Exit::Signal(9), "k", t), vec![Action::Promote(11)]);
+        // The promoted instance has not reported Ready yet; its standby is due later.
+        let late = t + STANDBY_DELAY * 3;
+        assert_due_means_work(&mut l, late, true, "promoted, not yet Ready");
+        assert_due_means_work(&mut l, late, false, "pipeline not running");
+        l.beat_from_instance(&beat(StageState::Ready, 0), late);
+        assert_due_means_work(&mut l, late, false, "Up, pipeline not running");
+        assert_eq!(l.next_due(true).map(|d| d <= late), Some(true));
+        assert_eq!(l.tick(late, true), vec![Action::SpawnStandby]);
     }
 
     #[test]

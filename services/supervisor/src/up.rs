@@ -173,7 +173,7 @@ pub fn up(common: &CommonArgs, path: &Path, duration: f64) -> anyhow::Result<()>
         }
         deadman.set(watch.energize());
         // Wait for an exit, the tick, or the earliest due restart.
-        let deadline = watch.next_due().map(|t| {
+        let deadline = watch.next_due(running && stop_reason.is_none()).map(|t| {
             monotonic_ns() + t.saturating_duration_since(Instant::now()).as_nanos() as u64
         });
         match sup.wait(deadline)? {

@@ -428,8 +428,11 @@ impl Watch {
     }
 
     /// The earliest time [`Watch::check`] has a timer due.
-    pub fn next_due(&self) -> Option<Instant> {
-        self.slots.iter().filter_map(|s| s.life.next_due()).min()
+    pub fn next_due(&self, running: bool) -> Option<Instant> {
+        self.slots
+            .iter()
+            .filter_map(|s| s.life.next_due(running))
+            .min()
     }
 
     /// `touchplan restart STAGE`.
