@@ -8,10 +8,14 @@
 //! ([`watch`]), restarts stages by their policy ([`policy`]), cuts power when a critical stage
 //! fails or a stage is given up, answers `touchplan status | stop | restart` over iceoryx2
 //! request-response ([`touchplan_ipc::control`]; the client side of those commands is
-//! [`client`]) and tells systemd how it is ([`notify`]).
+//! [`client`]) and tells systemd how it is ([`notify`]). [`goal`] is the client side of task
+//! goals (`touchplan goal`, `touchplan up --demo`); [`iox2_config`] writes the iceoryx2
+//! configuration file for iceoryx2's own tools.
 
 pub mod client;
 pub mod deadman;
+pub mod goal;
+pub mod iox2_config;
 pub mod launch;
 pub mod lifecycle;
 pub mod notify;

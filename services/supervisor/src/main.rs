@@ -6,6 +6,11 @@
 //!   and stops everything in reverse order.
 //! - `touchplan status [--watch]`, `touchplan stop`, `touchplan restart STAGE`: asked of the
 //!   running supervisor over its control service (`<ns>/supervisor/control`).
+//! - `touchplan goal X Y Z [--via X,Y,Z ...] [--speed V] [--wait]`: a task-space goal and the
+//!   planner's answer (`touchplan_supervisor::goal`).
+//! - `touchplan view ...`: runs `touchplan-view` (the live Foxglove view).
+//! - `touchplan iox2-config [PATH]`: the iceoryx2 configuration file for `iox2` and other
+//!   clients (`touchplan_supervisor::iox2_config`).
 //! - `touchplan experiment ...`: runs `touchplan-experiment` (the paper's experiments).
 
 use anyhow::Context;
@@ -13,7 +18,7 @@ use clap::{Parser, Subcommand};
 use std::os::unix::process::CommandExt;
 use std::path::PathBuf;
 use touchplan_ipc::cli::CommonArgs;
-use touchplan_supervisor::client;
+use touchplan_supervisor::{client, goal};
 
 mod topic;
 
@@ -39,6 +44,14 @@ enum Cmd {
         /// Stop after this many seconds (0 = run until stopped).
         #[arg(long, default_value_t = 0.0)]
         duration: f64,
+        /// Once the planner runs, send the demo goal (a small loop near the start pose) and
+        /// repeat it until stopped.
+        #[arg(long)]
+        demo: bool,
+        /// The demo goal file (default: demo-goal.toml beside the launch file, else
+        /// config/launch/demo-goal.toml of the installation).
+        #[arg(long, requires = "demo")]
+        demo_goal: Option<PathBuf>,
     },
     /// The running supervisor's table of stages.
     Status {
@@ -71,6 +84,45 @@ enum Cmd {
         #[command(subcommand)]
         cmd: topic::TopicCmd,
     },
+    /// Send a task-space goal to the planner and print its answer (exit 0 accepted, 1 refused,
+    /// 2 no answer); with --wait, the progress until it is done.
+    #[command(allow_negative_numbers = true)]
+    Goal {
+        /// The end point X Y Z (m, world frame).
+        #[arg(num_args = 3, value_names = ["X", "Y", "Z"], required = true)]
+        point: Vec<f64>,
+        /// A way-point X,Y,Z before the end point (repeatable, in order).
+        #[arg(long, value_parser = goal::parse_point, allow_hyphen_values = true)]
+        via: Vec<[f64; 3]>,
+        /// Tip speed along the path (m/s; 0: the planner's default).
+        #[arg(long, default_value_t = 0.0)]
+        speed: f64,
+        /// Print the progress and return when the goal is done.
+        #[arg(long)]
+        wait: bool,
+        /// Seconds to wait for the acknowledgement.
+        #[arg(long, default_value_t = goal::ACK_TIMEOUT.as_secs_f64())]
+        timeout: f64,
+    },
+    /// The live view: serve the pipeline to Foxglove (`touchplan-view`, e.g. `--port 8765`).
+    #[command(disable_help_flag = true)]
+    View {
+        /// Arguments of `touchplan-view`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
+    /// Write the iceoryx2 configuration file with touchplan's root and prefix, for `iox2` and
+    /// other iceoryx2 clients (iox2 reads only ./config/iceoryx2.toml,
+    /// ~/.config/iceoryx2/iceoryx2.toml or /etc/iceoryx2/iceoryx2.toml).
+    #[command(name = "iox2-config")]
+    Iox2Config {
+        /// Where to write it.
+        #[arg(default_value = touchplan_supervisor::iox2_config::DEFAULT_PATH)]
+        path: PathBuf,
+        /// Replace an existing file.
+        #[arg(long)]
+        force: bool,
+    },
     /// Run one of the paper's experiments (`touchplan-experiment`, e.g. `elastic-band --out DIR`).
     #[command(disable_help_flag = true)]
     Experiment {
@@ -90,11 +142,20 @@ fn run() -> anyhow::Result<()> {
     args.common.init_logging("touchplan");
     let out = &mut std::io::stdout();
     let result = match &args.command {
-        Cmd::Up { launch, duration } => {
+        Cmd::Up {
+            launch,
+            duration,
+            demo,
+            demo_goal,
+        } => {
             let launch = launch
                 .clone()
                 .unwrap_or_else(|| touchplan_ipc::cli::default_config("config/launch/sim.toml"));
-            touchplan_supervisor::up::up(&args.common, &launch, *duration)
+            if *demo {
+                up_with_demo(&args.common, &launch, *duration, demo_goal.as_deref())
+            } else {
+                touchplan_supervisor::up::up(&args.common, &launch, *duration)
+            }
         }
         Cmd::Status {
             watch,
@@ -110,15 +171,56 @@ fn run() -> anyhow::Result<()> {
             client::restart(&args.common, stage, *timeout, out).map_err(Into::into)
         }
         Cmd::Topic { cmd } => topic::run(&args.common, cmd),
+        Cmd::Goal {
+            point,
+            via,
+            speed,
+            wait,
+            timeout,
+        } => {
+            let mut points = via.clone();
+            points.push([point[0], point[1], point[2]]);
+            let timeout = std::time::Duration::from_secs_f64(timeout.clamp(0.0, 3600.0));
+            match goal::run(&args.common, &points, *speed, *wait, timeout, out) {
+                Ok(()) => Ok(()),
+                // The refusal was printed as the answer; the code says it.
+                Err(e @ goal::GoalError::Refused { .. }) => {
+                    std::process::exit(e.exit_code().into())
+                }
+                Err(e) => {
+                    let code = e.exit_code();
+                    if code != 0 {
+                        let e = anyhow::Error::from(e);
+                        if !touchplan_ipc::cli::log_final_error(args.common.log_format, &e) {
+                            eprintln!("Error: {e:#}");
+                        }
+                    }
+                    std::process::exit(code.into());
+                }
+            }
+        }
+        Cmd::View { args: rest } => run_tool("touchplan-view", "touchplan view", rest),
+        Cmd::Iox2Config { path, force } => {
+            let settings = touchplan_ipc::IoxSettings::from_env();
+            let written = touchplan_supervisor::iox2_config::write(&settings, Some(path), *force)?;
+            println!(
+                "wrote {} (root-path {}, prefix {}); iox2 reads it when started from {}",
+                written.display(),
+                settings.root.display(),
+                settings.prefix,
+                if written == std::path::Path::new(touchplan_supervisor::iox2_config::DEFAULT_PATH)
+                {
+                    "this directory".to_string()
+                } else {
+                    "a directory whose config/iceoryx2.toml it is, or as \
+                     ~/.config/iceoryx2/iceoryx2.toml or /etc/iceoryx2/iceoryx2.toml"
+                        .to_string()
+                }
+            );
+            Ok(())
+        }
         Cmd::Experiment { args: rest } => {
-            let exe = touchplan_supervisor::spawn::resolve("touchplan-experiment");
-            // argv[0] names the command in its usage lines: `touchplan experiment`.
-            let st = std::process::Command::new(&exe)
-                .arg0("touchplan experiment")
-                .args(rest)
-                .status()
-                .with_context(|| format!("running {}", exe.display()))?;
-            std::process::exit(st.code().unwrap_or(1));
+            run_tool("touchplan-experiment", "touchplan experiment", rest)
         }
     };
     match result {
@@ -130,4 +232,52 @@ fn run() -> anyhow::Result<()> {
         }
         r => r,
     }
+}
+
+/// Runs a touchplan tool found beside `touchplan` with `rest` and exits with its code; argv[0]
+/// names the command in its usage lines (`touchplan experiment`).
+fn run_tool(tool: &str, argv0: &str, rest: &[String]) -> anyhow::Result<()> {
+    let exe = touchplan_supervisor::spawn::resolve(tool);
+    let st = std::process::Command::new(&exe)
+        .arg0(argv0)
+        .args(rest)
+        .status()
+        .with_context(|| format!("running {}", exe.display()))?;
+    std::process::exit(st.code().unwrap_or(1));
+}
+
+/// `touchplan up --demo`: the pipeline, and the demo goal from a thread of its own
+/// ([`goal::demo`]); the thread ends before the supervisor returns.
+fn up_with_demo(
+    common: &CommonArgs,
+    launch: &std::path::Path,
+    duration: f64,
+    demo_goal: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let file = demo_goal.map_or_else(
+        || goal::default_demo_file(launch),
+        std::path::Path::to_path_buf,
+    );
+    let demo = {
+        use touchplan_ipc::exit::ConfigContext;
+        goal::DemoGoal::load(&file).config_error()?
+    };
+    let ns = common.namespace()?;
+    // Before the thread exists: it must never take a termination signal (the supervisor's).
+    touchplan_ipc::signals::block_termination_signals().context("blocking SIGTERM/SIGINT")?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let thread = {
+        let stop = stop.clone();
+        let settings = touchplan_ipc::IoxSettings::from_env();
+        std::thread::Builder::new()
+            .name("demo-goal".into())
+            .spawn(move || goal::demo(ns, settings, demo, stop))
+            .context("starting the demo goal thread")?
+    };
+    let result = touchplan_supervisor::up::up(common, launch, duration);
+    stop.store(true, Ordering::Release);
+    let _ = thread.join();
+    result
 }
