@@ -9,6 +9,8 @@
 //! - [`Chain::forward`] returns [`LinkFrames`] (world = base link frame), a `Copy` value;
 //!   [`Chain::forward_into`] updates one kept by the control loop (cheapest).
 //! - [`LinkFrames::point`] / [`LinkFrames::jacobian`] for any frame from [`Chain::link`].
+//! - [`tree::FrameTree`]: the same frames as the URDF's parent -> child transforms (`/tf` of the
+//!   recorder and the live view).
 //!
 //! The hot path allocates nothing (an integration test proves it with a counting allocator).
 //!
@@ -35,6 +37,7 @@ mod frames;
 pub mod geometry;
 mod joint;
 mod load;
+pub mod tree;
 
 pub use chain::Chain;
 pub use error::ModelError;
