@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use touchplan_kinematics::Chain;
+use touchplan_kinematics::tree::FrameTree;
 
 /// The default robot model, relative to the working directory (the repository's root).
 pub const DEFAULT_URDF: &str = "config/robot/crops9.urdf";
@@ -60,8 +61,38 @@ pub struct FileAttachment {
 pub struct Robot {
     /// The chain base_link -> tool0.
     pub chain: Chain,
+    /// The URDF's parent -> child transforms of the chain's links (`/tf`).
+    pub tree: FrameTree,
     /// Its actuated joints' names, in joint-state order.
     pub joint_names: Vec<String>,
+    /// The URDF text.
+    pub urdf: String,
+}
+
+impl Robot {
+    /// The robot of URDF text `xml` (`path` names it in errors): the chain
+    /// [`BASE_LINK`] -> [`TIP_LINK`] and its frame tree.
+    pub fn from_urdf_str(path: &Path, xml: &str) -> Result<Self, ContextError> {
+        let bad = |e: touchplan_kinematics::ModelError| ContextError::Urdf {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        };
+        let chain = Chain::from_urdf_str(xml, BASE_LINK, TIP_LINK).map_err(bad)?;
+        let tree = FrameTree::from_urdf_str(xml, &chain).map_err(bad)?;
+        let joint_names = chain.joints().iter().map(|j| j.name.clone()).collect();
+        Ok(Self {
+            chain,
+            tree,
+            joint_names,
+            urdf: xml.to_string(),
+        })
+    }
+
+    /// The robot of a URDF file.
+    pub fn from_urdf_file(path: &Path) -> Result<Self, ContextError> {
+        let data = read(path)?;
+        Self::from_urdf_str(path, &String::from_utf8_lossy(&data))
+    }
 }
 
 /// Everything a recording carries besides its samples.
@@ -204,23 +235,16 @@ impl ContextBuilder {
         };
         if let Some(path) = &urdf {
             let data = attach(&mut ctx, path)?;
-            let xml = String::from_utf8_lossy(&data);
-            let chain = Chain::from_urdf_str(&xml, BASE_LINK, TIP_LINK).map_err(|e| {
-                ContextError::Urdf {
-                    path: path.clone(),
-                    reason: e.to_string(),
-                }
-            })?;
-            let joint_names: Vec<String> = chain.joints().iter().map(|j| j.name.clone()).collect();
+            let robot = Robot::from_urdf_str(path, &String::from_utf8_lossy(&data))?;
             ctx.metadata
                 .insert("urdf".into(), path.display().to_string());
             ctx.metadata.insert(
                 "joint_names".into(),
-                serde_json::to_string(&joint_names).unwrap_or_default(),
+                serde_json::to_string(&robot.joint_names).unwrap_or_default(),
             );
             ctx.metadata
-                .insert("link_names".into(), link_names(&chain).join(","));
-            ctx.robot = Some(Robot { chain, joint_names });
+                .insert("link_names".into(), link_names(&robot.chain).join(","));
+            ctx.robot = Some(robot);
         }
         if let Some(path) = &self.launch {
             let data = attach(&mut ctx, path)?;

@@ -1,14 +1,16 @@
 //! The arm's link frames as Foxglove `foxglove.FrameTransforms` messages (JSON encoding), so a
-//! recording replays in 3D: for a joint state, forward kinematics of the recording's URDF gives
-//! every link's pose in the base frame; each becomes one transform `base_link -> link`.
+//! recording replays in 3D and the live view (`touchplan-view`) shows the arm: for a joint state,
+//! forward kinematics of the URDF gives one transform per URDF joint, `parent link -> child
+//! link` ([`touchplan_kinematics::tree::FrameTree`]), the same tree as the URDF Foxglove loads
+//! (so its URDF layer and `/tf` never disagree about a link's parent).
 //!
-//! Computed in the recorder's writer thread, never on a stage's path.
+//! Computed in the recorder's writer thread and the view's receiving thread, never on a
+//! stage's path.
 
 use crate::context::Robot;
 use nalgebra::{Isometry3, UnitQuaternion};
 use serde_json::{Value, json};
 use touchplan_ipc::JointState;
-use touchplan_kinematics::JointVector;
 
 /// The MCAP topic of the transforms.
 pub const TOPIC: &str = "/tf";
@@ -70,42 +72,31 @@ pub fn schema() -> Value {
 /// Turns joint states into frame transforms.
 pub struct Transforms {
     robot: Robot,
-    links: Vec<(String, touchplan_kinematics::LinkRef)>,
 }
 
 impl Transforms {
-    /// For the robot of a recording.
+    /// For a robot model.
     pub fn new(robot: Robot) -> Self {
-        let links = robot
-            .chain
-            .link_names()
-            .filter(|n| *n != robot.chain.base_name())
-            .filter_map(|n| robot.chain.link(n).map(|l| (n.to_string(), l)))
-            .collect();
-        Self { robot, links }
+        Self { robot }
+    }
+
+    /// The robot model.
+    pub fn robot(&self) -> &Robot {
+        &self.robot
     }
 
     /// The transforms of `js` at wall-clock time `wall_ns`; `None` if the joint state does not
     /// fit the chain or holds a non-finite position.
     pub fn of(&self, js: &JointState, wall_ns: u64) -> Option<Value> {
-        let dof = self.robot.chain.dof();
-        if js.count as usize != dof {
-            return None;
-        }
-        let mut q = JointVector::zeros();
-        for (i, p) in js.position[..dof].iter().enumerate() {
-            if !p.is_finite() {
-                return None;
-            }
-            q[i] = *p;
-        }
+        let n = (js.count as usize).min(js.position.len());
+        let q = self.robot.chain.joint_vector(&js.position[..n])?;
         let frames = self.robot.chain.forward(&q);
         let stamp = json!({"sec": wall_ns / 1_000_000_000, "nsec": wall_ns % 1_000_000_000});
-        let base = self.robot.chain.base_name();
         let transforms: Vec<Value> = self
-            .links
-            .iter()
-            .map(|(name, link)| transform(base, name, &frames.isometry(link), &stamp))
+            .robot
+            .tree
+            .transforms(&frames)
+            .map(|(edge, iso)| transform(&edge.parent, &edge.child, &iso, &stamp))
             .collect();
         Some(json!({ "transforms": transforms }))
     }
