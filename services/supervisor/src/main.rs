@@ -234,16 +234,16 @@ fn run() -> anyhow::Result<()> {
     }
 }
 
-/// Runs a touchplan tool found beside `touchplan` with `rest` and exits with its code; argv[0]
-/// names the command in its usage lines (`touchplan experiment`).
+/// Becomes a touchplan tool found beside `touchplan` with `rest` (exec: same pid, so a signal
+/// to `touchplan view` reaches the tool and nothing is left behind); argv[0] names the command
+/// in its usage lines (`touchplan experiment`). Returns only when the exec failed.
 fn run_tool(tool: &str, argv0: &str, rest: &[String]) -> anyhow::Result<()> {
     let exe = touchplan_supervisor::spawn::resolve(tool);
-    let st = std::process::Command::new(&exe)
+    let err = std::process::Command::new(&exe)
         .arg0(argv0)
         .args(rest)
-        .status()
-        .with_context(|| format!("running {}", exe.display()))?;
-    std::process::exit(st.code().unwrap_or(1));
+        .exec();
+    Err(err).with_context(|| format!("running {}", exe.display()))
 }
 
 /// `touchplan up --demo`: the pipeline, and the demo goal from a thread of its own
