@@ -6,7 +6,8 @@
 //! - `/tf`: `foxglove.FrameTransforms` from forward kinematics of each joint state forwarded
 //!   (the recorder's [`touchplan_record::tf`], one transform per URDF joint);
 //! - `/joint_states`: positions and velocities with the joint names;
-//! - `/robot_description`: the URDF text (`{"data": ...}`), sent to every new subscriber.
+//! - `/robot_description`: the URDF text (`{"data": ...}`), sent to every new subscriber;
+//! - `/scene`: contact force arrows, task line, goal and status text ([`crate::scene`]).
 //!
 //! Channel ids are fixed: registry topic `i` is `i + 1`, the derived ones follow.
 
@@ -38,6 +39,8 @@ pub struct ChannelTable {
     pub joint_states: Option<u32>,
     /// `/robot_description` (with a robot model).
     pub robot_description: Option<u32>,
+    /// `/scene` (with a robot model).
+    pub scene: Option<u32>,
 }
 
 /// The channel id of registry topic `t`.
@@ -79,6 +82,7 @@ impl ChannelTable {
             tf: None,
             joint_states: None,
             robot_description: None,
+            scene: None,
         };
         if robot.is_some() {
             let mut next = channels.len() as u32 + 1;
@@ -105,6 +109,11 @@ impl ChannelTable {
                     "type": "object",
                     "properties": {"data": {"type": "string", "description": "The URDF (XML)"}}
                 }),
+            ));
+            table.scene = Some(add(
+                crate::scene::TOPIC,
+                crate::scene::SCHEMA_NAME,
+                crate::scene::schema(),
             ));
         }
         table.channels = channels;
@@ -184,7 +193,7 @@ mod tests {
     fn every_registry_topic_and_the_robot_channels_are_advertised_once() {
         let r = robot();
         let t = ChannelTable::new(Some(&r));
-        assert_eq!(t.len(), TOPICS.len() + 3);
+        assert_eq!(t.len(), TOPICS.len() + 4);
         for (i, c) in t.channels.iter().enumerate() {
             assert_eq!(c.id as usize, i + 1, "ids are positions");
             let _: Value = serde_json::from_str(&c.schema).expect("schema is JSON");

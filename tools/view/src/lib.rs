@@ -13,7 +13,9 @@
 //! `rate` messages per second per publisher; with a robot model, `/tf`
 //! (`foxglove.FrameTransforms`, one transform per URDF joint from forward kinematics),
 //! `/joint_states` (with the joint names) and `/robot_description` (the URDF, also the
-//! `/robot_description` parameter) so the 3D panel shows the moving arm.
+//! `/robot_description` parameter) so the 3D panel shows the moving arm, and `/scene`
+//! (`foxglove.SceneUpdate`: the contact force as an arrow at the contact point, the task line,
+//! the goal's way-points, the planner's state and the power as text, [`scene`]).
 //!
 //! ```no_run
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -29,6 +31,7 @@ pub mod channels;
 mod client;
 pub mod hub;
 pub mod protocol;
+pub mod scene;
 mod server;
 pub mod tap;
 

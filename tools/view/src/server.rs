@@ -6,6 +6,7 @@ use crate::channels::ChannelTable;
 use crate::client::{self, Shared};
 use crate::hub::{Frame, Hub, HubStats};
 use crate::protocol;
+use crate::scene::Scene;
 use crate::tap::{self, TapConfig, TapStats};
 use std::fmt;
 use std::net::{SocketAddr, TcpListener};
@@ -54,6 +55,7 @@ pub struct ViewBuilder {
     rate_hz: f64,
     queue: usize,
     max_clients: usize,
+    contact_frames: Vec<String>,
 }
 
 impl ViewBuilder {
@@ -80,6 +82,12 @@ impl ViewBuilder {
     /// At most this many messages per second of one publisher on one topic (default 30).
     pub fn rate(mut self, hz: f64) -> Self {
         self.rate_hz = hz;
+        self
+    }
+    /// The frame of each contact module, by module id (default: `tactile_link4`, the module
+    /// of config/tactile/link4.toml), for the contact arrows of `/scene`.
+    pub fn contact_frames(mut self, frames: Vec<String>) -> Self {
+        self.contact_frames = frames;
         self
     }
     /// Frames queued per client (default 1024).
@@ -146,10 +154,15 @@ impl ViewBuilder {
         };
         let rx_thread = {
             let (table, hub, stop) = (table.clone(), hub.clone(), stop.clone());
+            let scene = robot
+                .as_ref()
+                .map(|r| Scene::new(r.chain.clone(), &self.contact_frames));
             let transforms = robot.map(Transforms::new);
             std::thread::Builder::new()
                 .name("view-rx".into())
-                .spawn(move || tap::receive_loop(cfg, table, transforms, hub, stop, ready_tx))?
+                .spawn(move || {
+                    tap::receive_loop(cfg, table, transforms, scene, hub, stop, ready_tx)
+                })?
         };
         match ready_rx.recv() {
             Ok(Ok(())) => {}
@@ -259,6 +272,7 @@ impl View {
             rate_hz: 30.0,
             queue: 1024,
             max_clients: 8,
+            contact_frames: vec!["tactile_link4".to_string()],
         }
     }
 

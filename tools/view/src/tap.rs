@@ -3,17 +3,22 @@
 //! until it does; every sample taken without waiting (iceoryx2's safe overflow: a slow view
 //! only loses its own samples, a stage never waits for it). Of each publisher's samples at most
 //! one per `period` becomes a frame (the registry's JSON form, stamped with the wall clock of
-//! `header.t_produced_ns`); a joint state that does also gives `/tf` and `/joint_states`.
+//! `header.t_produced_ns`); a joint state that does also gives `/tf` and `/joint_states`, a
+//! planner status `/scene` (from the newest joint state, contact force, goal and relay state).
 
 use crate::channels::{self, ChannelTable, topic_channel};
 use crate::hub::{Frame, Hub};
+use crate::scene::Scene;
 use std::collections::HashMap;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::SyncSender;
 use std::time::{Duration, Instant};
 use touchplan_ipc::registry::{DynSubscriber, Open, RawSample, TOPICS, TopicInfo};
-use touchplan_ipc::{IoxNode, IoxSettings, JointState, Namespace, create_node, monotonic_ns};
+use touchplan_ipc::{
+    ActiveGoal, ContactForce, IoxNode, IoxSettings, JointState, Namespace, PlannerStatus,
+    RelayState, create_node, monotonic_ns,
+};
 use touchplan_record::tf::Transforms;
 
 /// What the receiving thread counted for one topic.
@@ -55,6 +60,7 @@ struct Forward<'a> {
     hub: &'a Hub,
     table: &'a ChannelTable,
     transforms: Option<&'a Transforms>,
+    scene: Option<Scene>,
     offset_ns: i128,
     period_ns: u64,
     buf: Vec<u8>,
@@ -95,6 +101,7 @@ impl Forward<'_> {
         }
         tap.stats.forwarded += 1;
         self.emit(topic_channel(tap.stats.topic), wall, &self.buf);
+        self.scene(sample, wall);
         let Some(js) = sample.get::<JointState>() else {
             return;
         };
@@ -106,6 +113,30 @@ impl Forward<'_> {
         if let (Some(id), Some(tf)) = (self.table.joint_states, self.transforms)
             && let Some(v) = channels::joint_states(&js, &tf.robot().joint_names, wall)
         {
+            self.emit(id, wall, v.to_string().as_bytes());
+        }
+    }
+}
+
+impl Forward<'_> {
+    /// Keeps the scene's inputs; a planner status draws it.
+    fn scene(&mut self, sample: &RawSample, wall: u64) {
+        let Some(scene) = &mut self.scene else {
+            return;
+        };
+        if let Some(js) = sample.get::<JointState>() {
+            scene.joints(js);
+        } else if let Some(c) = sample.get::<ContactForce>() {
+            scene.contact(c);
+        } else if let Some(r) = sample.get::<RelayState>() {
+            scene.relay(r);
+        } else if let (Some(g), true) = (
+            sample.get::<ActiveGoal>(),
+            sample.topic().suffix == touchplan_ipc::topics::ACTIVE_GOAL.suffix,
+        ) {
+            scene.goal(g);
+        } else if let (Some(s), Some(id)) = (sample.get::<PlannerStatus>(), self.table.scene) {
+            let v = scene.update(&s, wall);
             self.emit(id, wall, v.to_string().as_bytes());
         }
     }
@@ -160,6 +191,7 @@ pub(crate) fn receive_loop(
     cfg: TapConfig,
     table: Arc<ChannelTable>,
     transforms: Option<Transforms>,
+    scene: Option<Scene>,
     hub: Arc<Hub>,
     stop: Arc<AtomicBool>,
     ready: SyncSender<Result<(), String>>,
@@ -194,6 +226,7 @@ pub(crate) fn receive_loop(
         hub: &hub,
         table: &table,
         transforms: transforms.as_ref(),
+        scene,
         offset_ns: touchplan_record::context::wall_clock_offset_ns(),
         period_ns: u64::try_from(cfg.period.as_nanos()).unwrap_or(u64::MAX),
         buf: Vec::with_capacity(4096),
