@@ -44,6 +44,11 @@ fn connect(port: u16, subprotocol: Option<&str>) -> Result<Ws, String> {
     Ok(ws)
 }
 
+fn is_timeout(e: &tungstenite::Error) -> bool {
+    matches!(e, tungstenite::Error::Io(io)
+        if matches!(io.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut))
+}
+
 /// The next text message (skipping nothing else: the server sends text first).
 fn next_text(ws: &mut Ws) -> Value {
     let t0 = Instant::now();
@@ -52,11 +57,7 @@ fn next_text(ws: &mut Ws) -> Value {
         match ws.read() {
             Ok(Message::Text(t)) => return serde_json::from_str(t.as_str()).expect("text is JSON"),
             Ok(_) => {}
-            Err(tungstenite::Error::Io(e))
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                ) => {}
+            Err(e) if is_timeout(&e) => {}
             Err(e) => panic!("read: {e}"),
         }
     }
@@ -143,6 +144,7 @@ fn foxglove_client_sees_the_channels_and_receives_the_arm() {
             .expect("schema is JSON");
     }
     assert_eq!(channels["/tf"]["schemaName"], "foxglove.FrameTransforms");
+    assert_eq!(channels["/scene"]["schemaName"], "foxglove.SceneUpdate");
     for extra in ["/joint_states", "/robot_description"] {
         assert!(channels.contains_key(extra), "{extra} not advertised");
     }
@@ -154,6 +156,7 @@ fn foxglove_client_sees_the_channels_and_receives_the_arm() {
         "/tf",
         "/joint_states",
         "/robot_description",
+        "/scene",
     ];
     let subs: Vec<Value> = want
         .iter()
@@ -199,11 +202,7 @@ fn foxglove_client_sees_the_channels_and_receives_the_arm() {
                 params = Some(v);
             }
             Ok(_) => {}
-            Err(tungstenite::Error::Io(e))
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                ) => {}
+            Err(e) if is_timeout(&e) => {}
             Err(e) => panic!("read: {e}"),
         }
     }
