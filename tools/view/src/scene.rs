@@ -111,9 +111,13 @@ impl Scene {
     pub fn relay(&mut self, r: RelayState) {
         self.relay = Some(r);
     }
-    /// Keeps the newest active goal.
+    /// Keeps the newest active goal (by `handled_t_ns`, then `reached`: the planner's and the
+    /// supervisor's copies of one goal may come in either order).
     pub fn goal(&mut self, g: ActiveGoal) {
-        self.goal = Some(g);
+        let key = |g: &ActiveGoal| (g.handled_t_ns, g.reached, g.state);
+        if self.goal.as_ref().is_none_or(|old| key(&g) >= key(old)) {
+            self.goal = Some(g);
+        }
     }
 
     /// Where module `i`'s contact point is (world) with the newest joint state.
@@ -379,5 +383,21 @@ mod tests {
         );
         assert_eq!(by_id("status")["timestamp"]["nsec"], 1);
         assert_eq!(by_id("status")["frame_id"], "base_link");
+    }
+
+    #[test]
+    fn an_older_copy_of_the_goal_does_not_replace_a_newer_one() {
+        let mut scene = Scene::new(chain(), &[]);
+        let g = |t: u64, reached: u32| ActiveGoal {
+            state: GoalState::Active as u32,
+            handled_t_ns: t,
+            reached,
+            ..Default::default()
+        };
+        scene.goal(g(10, 1));
+        scene.goal(g(10, 0)); // the supervisor's copy from before the way-point
+        assert_eq!(scene.goal.as_ref().map(|g| g.reached), Some(1));
+        scene.goal(g(20, 0)); // a new goal
+        assert_eq!(scene.goal.as_ref().map(|g| g.handled_t_ns), Some(20));
     }
 }

@@ -130,10 +130,9 @@ impl Forward<'_> {
             scene.contact(c);
         } else if let Some(r) = sample.get::<RelayState>() {
             scene.relay(r);
-        } else if let (Some(g), true) = (
-            sample.get::<ActiveGoal>(),
-            sample.topic().suffix == touchplan_ipc::topics::ACTIVE_GOAL.suffix,
-        ) {
+        } else if let Some(g) = sample.get::<ActiveGoal>() {
+            // The planner's planner/active_goal, or the supervisor's copy (supervisor/
+            // active_goal), which a view started after the goal gets at once.
             scene.goal(g);
         } else if let (Some(s), Some(id)) = (sample.get::<PlannerStatus>(), self.table.scene) {
             let v = scene.update(&s, wall);

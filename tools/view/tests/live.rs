@@ -222,6 +222,7 @@ fn foxglove_client_sees_the_channels_and_receives_the_arm() {
     // (the newest one on subscription comes on top).
     for t in [
         "ethercat/joint_state",
+        "filter/contact_force",
         "planner/status",
         "/tf",
         "/joint_states",
@@ -268,6 +269,58 @@ fn foxglove_client_sees_the_channels_and_receives_the_arm() {
         (tip - w).norm() < 1e-3,
         "/tf puts the tip at {tip:?}, the planner at {w:?}"
     );
+
+    // A goal sent now is drawn: its way-point in /scene, at the point sent.
+    let target = [w.x, w.y + 0.02, w.z];
+    let out =
+        p.sb.command("touchplan")
+            .args(["goal", "--speed", "0.05"])
+            .args(target.map(|v| format!("{v:.4}")))
+            .output()
+            .expect("touchplan goal");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let scene_sub = sub_topic
+        .iter()
+        .find(|(_, t)| **t == "/scene")
+        .map(|(s, _)| *s)
+        .expect("scene subscription");
+    let t1 = Instant::now();
+    let mut drawn = None;
+    while drawn.is_none() && t1.elapsed() < Duration::from_secs(10) {
+        match ws.read() {
+            Ok(Message::Binary(b)) => {
+                let (sub, _, payload) = parse_message_data(&b).expect("frame");
+                if sub != scene_sub {
+                    continue;
+                }
+                let v: Value = serde_json::from_slice(payload).expect("scene JSON");
+                drawn = v["entities"]
+                    .as_array()
+                    .and_then(|e| e.iter().find(|e| e["id"] == "goal").cloned());
+            }
+            Ok(_) => {}
+            Err(e) if is_timeout(&e) => {}
+            Err(e) => panic!("read: {e}"),
+        }
+    }
+    let goal = drawn.expect("the goal never appeared in /scene");
+    let sphere = &goal["spheres"][0]["pose"]["position"];
+    let at = [
+        sphere["x"].as_f64(),
+        sphere["y"].as_f64(),
+        sphere["z"].as_f64(),
+    ]
+    .map(|v| v.expect("position"));
+    for i in 0..3 {
+        assert!(
+            (at[i] - target[i]).abs() < 1e-3,
+            "way-point {at:?}, sent {target:?}"
+        );
+    }
 
     drop(ws);
     let st =
