@@ -16,6 +16,25 @@ pub const BASE_LINK: &str = "base_link";
 /// The chain's tip link.
 pub const TIP_LINK: &str = "tool0";
 
+/// The topic carrying the URDF text (one message; Foxglove's 3D panel loads a URDF from it).
+pub const URDF_TOPIC: &str = "/robot_description";
+/// Its schema name (ROS's string message: one field `data`).
+pub const URDF_SCHEMA_NAME: &str = "std_msgs/msg/String";
+
+/// The JSON schema of [`URDF_TOPIC`].
+pub fn urdf_schema() -> serde_json::Value {
+    serde_json::json!({
+        "title": URDF_SCHEMA_NAME,
+        "type": "object",
+        "properties": {"data": {"type": "string", "description": "The URDF (XML)"}}
+    })
+}
+
+/// The message of [`URDF_TOPIC`] for `urdf`.
+pub fn urdf_message(urdf: &str) -> serde_json::Value {
+    serde_json::json!({ "data": urdf })
+}
+
 /// Errors gathering the context.
 #[derive(Debug, thiserror::Error)]
 pub enum ContextError {

@@ -5,7 +5,7 @@
 //! (CLOCK_MONOTONIC, kept as it is in the payload) moved by the wall-clock offset measured at
 //! the start (metadata `clock_offset_ns`); `publish_time` is the receive time, moved the same.
 
-use crate::context::Context;
+use crate::context::{self, Context};
 use crate::recorder::RecordError;
 use crate::tf::{self, Transforms};
 use mcap::records::MessageHeader;
@@ -96,10 +96,11 @@ pub(crate) fn write_context(
     .map_err(mcap_err(path))
 }
 
-/// The MCAP channel ids: per registry topic (by index), and the transforms channel.
+/// The MCAP channel ids: per registry topic (by index), the transforms and the URDF channel.
 pub(crate) struct ChannelIds {
     pub topics: Vec<Option<u16>>,
     pub tf: Option<u16>,
+    pub urdf: Option<u16>,
 }
 
 /// Adds schema and channel of every recorded topic (and the transforms channel with a robot).
@@ -113,6 +114,7 @@ pub(crate) fn add_channels(
     let mut ids = ChannelIds {
         topics: vec![None; TOPICS.len()],
         tf: None,
+        urdf: None,
     };
     let bad = |what: String| RecordError::Mcap {
         path: path.to_path_buf(),
@@ -158,6 +160,15 @@ pub(crate) fn add_channels(
             w.add_channel(sid, tf::TOPIC, "json", &BTreeMap::new())
                 .map_err(mcap_err(path))?,
         );
+        let schema =
+            serde_json::to_vec(&context::urdf_schema()).map_err(|e| bad(format!("urdf: {e}")))?;
+        let sid = w
+            .add_schema(context::URDF_SCHEMA_NAME, "jsonschema", &schema)
+            .map_err(mcap_err(path))?;
+        ids.urdf = Some(
+            w.add_channel(sid, context::URDF_TOPIC, "json", &BTreeMap::new())
+                .map_err(mcap_err(path))?,
+        );
     }
     Ok(ids)
 }
@@ -178,6 +189,8 @@ pub(crate) struct Written {
     pub per_topic: Vec<u64>,
     /// Frame-transform messages.
     pub transforms: u64,
+    /// URDF messages (one with a robot model).
+    pub urdf: u64,
 }
 
 /// The writer thread: every queued sample becomes a message; every `tf_every`-th joint state
@@ -190,7 +203,9 @@ pub(crate) fn write_loop(
     let mut written = Written {
         per_topic: vec![0; TOPICS.len()],
         transforms: 0,
+        urdf: 0,
     };
+    let mut urdf_pending = job.ids.urdf;
     let mut buf = Vec::with_capacity(4096);
     let mut joint_states = 0u64;
     let bad = |t: &TopicInfo, e: serde_json::Error| RecordError::Mcap {
@@ -212,6 +227,24 @@ pub(crate) fn write_loop(
         };
         let log_time = job.clock.of(stamp);
         let publish_time = job.clock.of(env.recv_ns).max(log_time);
+        // The URDF once, at the time of the first message: the recording opens in 3D with the
+        // same layout as the live view (its URDF layer reads this topic).
+        if let (Some(id), Some(tfs)) = (urdf_pending.take(), &job.transforms) {
+            let msg = serde_json::to_vec(&context::urdf_message(&tfs.robot().urdf))
+                .map_err(|e| bad(t, e))?;
+            job.writer
+                .write_to_known_channel(
+                    &MessageHeader {
+                        channel_id: id,
+                        sequence: 0,
+                        log_time,
+                        publish_time: log_time,
+                    },
+                    &msg,
+                )
+                .map_err(mcap_err(path))?;
+            written.urdf += 1;
+        }
         job.writer
             .write_to_known_channel(
                 &MessageHeader {

@@ -15,8 +15,9 @@
 //! sample's `header.t_produced_ns` (the payload keeps the CLOCK_MONOTONIC stamps, metadata
 //! `clock_offset_ns` converts), `publish_time` the receive time. With a robot model (the URDF,
 //! default `config/robot/crops9.urdf`) the joint names are in the metadata and the joint state
-//! channel, and `/tf` carries every link's pose as `foxglove.FrameTransforms` ([`tf`]) so the arm
-//! replays in 3D. The URDF, the launch file and the configurations it names are attachments;
+//! channel, `/tf` carries the URDF joints' transforms as `foxglove.FrameTransforms` ([`tf`]) and
+//! `/robot_description` the URDF (one message, at the first sample), so the arm replays in 3D
+//! (with the layout of the live view, `config/foxglove/touchplan.json`). The URDF, the launch file and the configurations it names are attachments;
 //! the `touchplan` metadata record holds the commit, the namespace, joint and link names
 //! ([`context`]). zstd chunks and a summary section (Foxglove and PlotJuggler open it).
 //!

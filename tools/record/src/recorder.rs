@@ -337,6 +337,7 @@ impl RecorderHandle {
             start_wall_ns: self.start_wall_ns,
             channels,
             transforms: written.as_ref().map_or(0, |w| w.transforms),
+            urdf: written.as_ref().map_or(0, |w| w.urdf),
         })
     }
 }

@@ -39,6 +39,8 @@ pub struct Summary {
     pub channels: Vec<ChannelStats>,
     /// Frame-transform messages written (`/tf`).
     pub transforms: u64,
+    /// URDF messages written (`/robot_description`: one with a robot model and any sample).
+    pub urdf: u64,
 }
 
 impl Summary {

@@ -95,6 +95,7 @@ fn records_the_pipeline_and_independent_readers_agree() {
         .parse()
         .expect("offset");
     let mut transforms = 0u64;
+    let mut urdf = 0u64;
     for m in mcap::MessageStream::new(&bytes).expect("message stream") {
         let m = m.expect("message");
         let v: serde_json::Value = serde_json::from_slice(&m.data).expect("message is JSON");
@@ -106,6 +107,14 @@ fn records_the_pipeline_and_independent_readers_agree() {
             m.log_time
         );
         assert!(m.publish_time >= m.log_time, "received before produced?");
+        if m.channel.topic == "/robot_description" {
+            urdf += 1;
+            assert!(
+                v["data"].as_str().is_some_and(|d| d.contains("<robot")),
+                "URDF"
+            );
+            continue;
+        }
         if m.channel.topic == "/tf" {
             transforms += 1;
             let tr = &v["transforms"];
@@ -135,7 +144,8 @@ fn records_the_pipeline_and_independent_readers_agree() {
         e.last_log = e.last_log.max(m.log_time);
     }
     let total: u64 = counts.values().map(|c| c.count).sum();
-    assert_eq!(total + transforms, stats.message_count);
+    assert_eq!(total + transforms + urdf, stats.message_count);
+    assert_eq!((urdf, summary.urdf), (1, 1), "the URDF once");
     assert_eq!(total, summary.total_written());
     assert_eq!(transforms, summary.transforms);
     assert!(transforms > 100, "only {transforms} frame transforms");

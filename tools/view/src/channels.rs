@@ -21,12 +21,12 @@ use touchplan_record::context::Robot;
 pub const TF_TOPIC: &str = touchplan_record::tf::TOPIC;
 /// The named joint states topic.
 pub const JOINT_STATES_TOPIC: &str = "/joint_states";
-/// The URDF topic.
-pub const ROBOT_DESCRIPTION_TOPIC: &str = "/robot_description";
+/// The URDF topic (as in a recording).
+pub const ROBOT_DESCRIPTION_TOPIC: &str = touchplan_record::context::URDF_TOPIC;
 /// The schema name of `/joint_states`.
 pub const JOINT_STATES_SCHEMA: &str = "touchplan.NamedJointState";
 /// The schema name of `/robot_description` (ROS's string message: `data`).
-pub const ROBOT_DESCRIPTION_SCHEMA: &str = "std_msgs/msg/String";
+pub const ROBOT_DESCRIPTION_SCHEMA: &str = touchplan_record::context::URDF_SCHEMA_NAME;
 
 /// Every advertised channel and the derived channels' ids.
 #[derive(Debug, Clone)]
@@ -104,11 +104,7 @@ impl ChannelTable {
             table.robot_description = Some(add(
                 ROBOT_DESCRIPTION_TOPIC,
                 ROBOT_DESCRIPTION_SCHEMA,
-                json!({
-                    "title": ROBOT_DESCRIPTION_SCHEMA,
-                    "type": "object",
-                    "properties": {"data": {"type": "string", "description": "The URDF (XML)"}}
-                }),
+                touchplan_record::context::urdf_schema(),
             ));
             table.scene = Some(add(
                 crate::scene::TOPIC,

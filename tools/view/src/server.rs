@@ -118,7 +118,7 @@ impl ViewBuilder {
         let table = Arc::new(ChannelTable::new(robot.as_ref()));
         let hub = Arc::new(Hub::new(table.len(), self.queue));
         if let (Some(id), Some(r)) = (table.robot_description, &robot) {
-            let msg = serde_json::json!({"data": r.urdf}).to_string();
+            let msg = touchplan_record::context::urdf_message(&r.urdf).to_string();
             hub.publish(Frame {
                 channel: id,
                 time_ns: wall_now_ns(),
