@@ -1,7 +1,8 @@
 //! `touchplan goal` against the running pipeline: a good goal prints `accepted` with its id
 //! (exit 0), a refused one prints the reason (exit 1), `--wait` prints the progress and returns
 //! once the goal is done (exit 0, the tip at the end point), and without a planner it fails at
-//! once naming what to check (exit 2). `touchplan up --demo` moves the arm by itself.
+//! once naming what to check (exit 2). `touchplan up --demo` moves the arm by itself, and with
+//! `--view` serves the live view until it stops.
 
 use std::process::Output;
 use std::time::{Duration, Instant};
@@ -148,15 +149,53 @@ fn goal_without_a_planner_fails_at_once_naming_what_to_check() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("speed -1"));
 }
 
+/// The port of the `ws://host:PORT` the live view printed into `log`.
+fn view_port(log: &std::path::Path) -> Option<u16> {
+    let text = std::fs::read_to_string(log).ok()?;
+    let rest = &text[text.find("ws://")? + 5..];
+    rest.split_whitespace()
+        .next()?
+        .rsplit(':')
+        .next()?
+        .parse()
+        .ok()
+}
+
+/// Whether a WebSocket handshake with the Foxglove subprotocol succeeds on `port`.
+fn foxglove_handshake(port: u16) -> bool {
+    use std::io::{Read, Write};
+    let Ok(mut s) = std::net::TcpStream::connect(("127.0.0.1", port)) else {
+        return false;
+    };
+    let _ = s.set_read_timeout(Some(Duration::from_secs(5)));
+    let req = "GET / HTTP/1.1\r\nHost: localhost\r\nUpgrade: websocket\r\n\
+               Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n\
+               Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: foxglove.websocket.v1\r\n\r\n";
+    if s.write_all(req.as_bytes()).is_err() {
+        return false;
+    }
+    let mut buf = [0u8; 512];
+    let n = s.read(&mut buf).unwrap_or(0);
+    let head = String::from_utf8_lossy(&buf[..n]).to_lowercase();
+    head.starts_with("http/1.1 101")
+        && head.contains("sec-websocket-protocol: foxglove.websocket.v1")
+}
+
 #[test]
 fn up_with_demo_moves_the_arm() {
-    let p = Pipeline::launch_with(
-        Sandbox::new("goal-demo"),
-        "config/launch/sim.toml",
-        &STAGES,
-        |c| {
-            c.arg("--demo");
-        },
+    // With --view too: the live view runs beside the pipeline and ends with it.
+    let sb = Sandbox::new("goal-demo");
+    let out = sb.dir.join("up.out");
+    let file = std::fs::File::create(&out).expect("stdout file");
+    let p = Pipeline::launch_with(sb, "config/launch/sim.toml", &STAGES, |c| {
+        c.args(["--demo", "--view", "--view-port", "0"])
+            .stdout(file);
+    });
+    let port =
+        until(Duration::from_secs(20), || view_port(&out)).expect("the view printed no port");
+    assert!(
+        foxglove_handshake(port),
+        "no Foxglove WebSocket on port {port}"
     );
     let status = topics::PLANNER_STATUS
         .subscriber(&p.node, &p.sb.namespace, 16)
@@ -180,4 +219,10 @@ fn up_with_demo_moves_the_arm() {
     );
     drop(status);
     p.stop().assert_clean();
+    let closed = until(Duration::from_secs(5), || {
+        std::net::TcpStream::connect(("127.0.0.1", port))
+            .is_err()
+            .then_some(())
+    });
+    assert!(closed.is_some(), "the live view outlived touchplan up");
 }

@@ -8,7 +8,8 @@
 //!   running supervisor over its control service (`<ns>/supervisor/control`).
 //! - `touchplan goal X Y Z [--via X,Y,Z ...] [--speed V] [--wait]`: a task-space goal and the
 //!   planner's answer (`touchplan_supervisor::goal`).
-//! - `touchplan view ...`: runs `touchplan-view` (the live Foxglove view).
+//! - `touchplan view ...`: becomes `touchplan-view` (the live Foxglove view); `touchplan up
+//!   --view` runs it beside the pipeline.
 //! - `touchplan iox2-config [PATH]`: the iceoryx2 configuration file for `iox2` and other
 //!   clients (`touchplan_supervisor::iox2_config`).
 //! - `touchplan experiment ...`: runs `touchplan-experiment` (the paper's experiments).
@@ -52,6 +53,12 @@ enum Cmd {
         /// config/launch/demo-goal.toml of the installation).
         #[arg(long, requires = "demo")]
         demo_goal: Option<PathBuf>,
+        /// Also serve the live view (`touchplan view`) while the pipeline runs.
+        #[arg(long)]
+        view: bool,
+        /// The live view's port (with --view; 0: any free one, printed).
+        #[arg(long, default_value_t = 8765, requires = "view")]
+        view_port: u16,
     },
     /// The running supervisor's table of stages.
     Status {
@@ -147,15 +154,26 @@ fn run() -> anyhow::Result<()> {
             duration,
             demo,
             demo_goal,
+            view,
+            view_port,
         } => {
             let launch = launch
                 .clone()
                 .unwrap_or_else(|| touchplan_ipc::cli::default_config("config/launch/sim.toml"));
-            if *demo {
+            let viewer = if *view {
+                Some(start_view(&args.common, *view_port)?)
+            } else {
+                None
+            };
+            let result = if *demo {
                 up_with_demo(&args.common, &launch, *duration, demo_goal.as_deref())
             } else {
                 touchplan_supervisor::up::up(&args.common, &launch, *duration)
+            };
+            if let Some(child) = viewer {
+                stop_view(child);
             }
+            result
         }
         Cmd::Status {
             watch,
@@ -244,6 +262,51 @@ fn run_tool(tool: &str, argv0: &str, rest: &[String]) -> anyhow::Result<()> {
         .args(rest)
         .exec();
     Err(err).with_context(|| format!("running {}", exe.display()))
+}
+
+/// `touchplan up --view`: `touchplan-view` as a child in its own process group (a Ctrl-C on
+/// the terminal reaches only the supervisor) that gets SIGTERM if `touchplan` dies.
+fn start_view(common: &CommonArgs, port: u16) -> anyhow::Result<std::process::Child> {
+    let exe = touchplan_supervisor::spawn::resolve("touchplan-view");
+    let format = match common.log_format {
+        touchplan_ipc::cli::LogFormat::Human => "human",
+        touchplan_ipc::cli::LogFormat::Json => "json",
+    };
+    let mut cmd = std::process::Command::new(&exe);
+    cmd.arg0("touchplan view")
+        .args(["--port", &port.to_string(), "--log-format", format])
+        .args([
+            "--namespace",
+            &common.namespace,
+            "--log-level",
+            &common.log_level,
+        ])
+        .stdin(std::process::Stdio::null());
+    // SAFETY: only async-signal-safe calls between fork and exec.
+    unsafe {
+        cmd.pre_exec(|| {
+            libc::setpgid(0, 0);
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            Ok(())
+        });
+    }
+    cmd.spawn()
+        .with_context(|| format!("starting the live view {}", exe.display()))
+}
+
+/// Ends the live view of `touchplan up --view` (SIGTERM, then SIGKILL after 3 s).
+fn stop_view(mut child: std::process::Child) {
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let t0 = std::time::Instant::now();
+    while t0.elapsed() < std::time::Duration::from_secs(3) {
+        if let Ok(Some(_)) = child.try_wait() {
+            return;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
 }
 
 /// `touchplan up --demo`: the pipeline, and the demo goal from a thread of its own
