@@ -217,7 +217,9 @@ fn run() -> anyhow::Result<()> {
                 }
             }
         }
-        Cmd::View { args: rest } => run_tool("touchplan-view", "touchplan view", rest),
+        Cmd::View { args: rest } => {
+            run_tool(&args.common, "touchplan-view", "touchplan view", rest)
+        }
         Cmd::Iox2Config { path, force } => {
             let settings = touchplan_ipc::IoxSettings::from_env();
             let written = touchplan_supervisor::iox2_config::write(&settings, Some(path), *force)?;
@@ -237,9 +239,12 @@ fn run() -> anyhow::Result<()> {
             );
             Ok(())
         }
-        Cmd::Experiment { args: rest } => {
-            run_tool("touchplan-experiment", "touchplan experiment", rest)
-        }
+        Cmd::Experiment { args: rest } => run_tool(
+            &args.common,
+            "touchplan-experiment",
+            "touchplan experiment",
+            rest,
+        ),
     };
     match result {
         // The reader of our output went away (`touchplan status | head -1`): nothing failed.
@@ -254,24 +259,35 @@ fn run() -> anyhow::Result<()> {
 
 /// Becomes a touchplan tool found beside `touchplan` with `rest` (exec: same pid, so a signal
 /// to `touchplan view` reaches the tool and nothing is left behind); argv[0] names the command
-/// in its usage lines (`touchplan experiment`). Returns only when the exec failed.
-fn run_tool(tool: &str, argv0: &str, rest: &[String]) -> anyhow::Result<()> {
+/// in its usage lines (`touchplan experiment`). The common options given before the command
+/// (`touchplan --namespace x view`) reach it as their environment variables; the same options
+/// after it win. Returns only when the exec failed.
+fn run_tool(common: &CommonArgs, tool: &str, argv0: &str, rest: &[String]) -> anyhow::Result<()> {
     let exe = touchplan_supervisor::spawn::resolve(tool);
+    let format = log_format_name(common);
     let err = std::process::Command::new(&exe)
         .arg0(argv0)
         .args(rest)
+        .env("TOUCHPLAN_NAMESPACE", &common.namespace)
+        .env("TOUCHPLAN_LOG_FORMAT", format)
+        .env("TOUCHPLAN_LOG", &common.log_level)
         .exec();
     Err(err).with_context(|| format!("running {}", exe.display()))
+}
+
+/// The value of `--log-format` / `TOUCHPLAN_LOG_FORMAT` for `common`.
+fn log_format_name(common: &CommonArgs) -> &'static str {
+    match common.log_format {
+        touchplan_ipc::cli::LogFormat::Human => "human",
+        touchplan_ipc::cli::LogFormat::Json => "json",
+    }
 }
 
 /// `touchplan up --view`: `touchplan-view` as a child in its own process group (a Ctrl-C on
 /// the terminal reaches only the supervisor) that gets SIGTERM if `touchplan` dies.
 fn start_view(common: &CommonArgs, port: u16) -> anyhow::Result<std::process::Child> {
     let exe = touchplan_supervisor::spawn::resolve("touchplan-view");
-    let format = match common.log_format {
-        touchplan_ipc::cli::LogFormat::Human => "human",
-        touchplan_ipc::cli::LogFormat::Json => "json",
-    };
+    let format = log_format_name(common);
     let mut cmd = std::process::Command::new(&exe);
     cmd.arg0("touchplan view")
         .args(["--port", &port.to_string(), "--log-format", format])
