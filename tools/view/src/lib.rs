@@ -17,6 +17,11 @@
 //! (`foxglove.SceneUpdate`: the contact force as an arrow at the contact point, the task line,
 //! the goal's way-points, the planner's state and the power as text, [`scene`]).
 //!
+//! Each view process takes one of the 16 subscriber slots of every topic (`ipc/LAYOUT.md`);
+//! its clients (at most 8) share it. The protocol is spoken over `tungstenite` (synchronous,
+//! no TLS) rather than the Foxglove SDK crate, which brings an async runtime and a larger build
+//! for the small subset used here ([`protocol`]).
+//!
 //! ```no_run
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
 //! let ns = touchplan_ipc::Namespace::new("touchplan")?;
