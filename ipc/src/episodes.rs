@@ -60,12 +60,18 @@ impl StateLog {
         }
         self.in_window += 1;
         match &mut self.flapping {
-            Some(f) => f.changes += 1,
+            Some(f) => {
+                f.changes += 1;
+                if f.why.is_empty() {
+                    f.why = why;
+                }
+            }
             None if self.in_window > Self::MAX_PER_SECOND => {
                 tracing::warn!(
-                    "state flapping between {from} and {to} ({} changes within 1 s): {why}; \
+                    "state flapping between {from} and {to} ({} changes within 1 s){}{why}; \
                      further changes are summarised when it settles",
-                    self.in_window
+                    self.in_window,
+                    if why.is_empty() { "" } else { ": " }
                 );
                 self.flapping = Some(Flap {
                     since: now_ns,
@@ -90,11 +96,12 @@ impl StateLog {
             && now_ns.saturating_sub(self.last_change) > EPISODE_END
         {
             tracing::info!(
-                "state settled after {:.1} s of flapping between {} and {} ({} more changes; {})",
+                "state settled after {:.1} s of flapping between {} and {} ({} more changes{}{})",
                 self.last_change.saturating_sub(f.since) as f64 / 1e9,
                 f.between.0,
                 f.between.1,
                 f.changes,
+                if f.why.is_empty() { "" } else { "; " },
                 f.why
             );
             self.flapping = None;

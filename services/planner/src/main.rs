@@ -300,12 +300,19 @@ fn run() -> anyhow::Result<()> {
     // The joint state of the newest cycle still waiting for its contact force.
     let mut pending: Option<JointState> = None;
     let mut last_stale_runs = 0;
+    let mut wakes = 0u32;
     loop {
         let deadline = pending.map(|js| js.header.t_cycle_ns + wait_ns);
         let wake = stage.wait(deadline)?;
         let started = stage.begin_cycle();
         // Who speaks for the ethercat and filter stages (a restart changes it).
         runner.trust.refresh()?;
+        // The active goal is sent on change only: hand it to late subscribers (a live view, a
+        // bridge) now and then, since iceoryx2 delivers the history only inside a send.
+        wakes = wakes.wrapping_add(1);
+        if wakes % 128 == 0 {
+            runner.active_goal.update_connections()?;
+        }
         match wake {
             Wake::Terminate(sig) => {
                 tracing::info!(sig, "terminating");
