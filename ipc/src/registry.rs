@@ -149,6 +149,9 @@ registry! {
         /// The simulator's drive-side check of every exchange.
         DRIVE_GUARD: DriveGuard = "drive_guard" ("sim/drive_guard", Producer::Stage("sim"),
             1, 1, 16) because "the drive-side invariants the tests check";
+        /// The Zenoh bridge's counters (bridge stage).
+        BRIDGE_STATUS: BridgeStatus = "bridge_status" ("bridge/status", Producer::Stage("bridge"),
+            1, 1, 4) because "one bridge per namespace; late joiners (touchplan status) get the newest";
     }
     events {
         /// The cycle event: notified right after the joint state of a cycle is published.
