@@ -210,7 +210,7 @@ impl RosNode {
 /// The 16-byte GID of an entity: XXH3-128 of its liveliness token (low 64 bits first), as
 /// rmw_zenoh derives it.
 pub fn gid(token: &str) -> [u8; 16] {
-    let h = twox_hash::xxh3::hash128(token.as_bytes());
+    let h = twox_hash::XxHash3_128::oneshot(token.as_bytes());
     let mut g = [0u8; 16];
     g[..8].copy_from_slice(&(h as u64).to_le_bytes());
     g[8..].copy_from_slice(&((h >> 64) as u64).to_le_bytes());
