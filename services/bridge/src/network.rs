@@ -289,7 +289,6 @@ struct Inbound {
     counters: Arc<Counters>,
     queue: OutQueue,
     goal_tx: SyncSender<GoalIn>,
-    namespace: String,
 }
 
 impl Inbound {
@@ -298,7 +297,6 @@ impl Inbound {
             counters: s.counters.clone(),
             queue: s.queue.clone(),
             goal_tx: s.goal_tx.clone(),
-            namespace: s.namespace.clone(),
         }
     }
 

@@ -127,9 +127,11 @@ pub fn description_json(name: &str) -> Option<String> {
 /// `RIHS01_<sha256 hex>` of `name` (`None`: a type not known here).
 pub fn type_hash(name: &str) -> Option<String> {
     let text = description_json(name)?;
-    let digest = ring::digest::digest(&ring::digest::SHA256, text.as_bytes());
+    let digest = sha2_const_stable::Sha256::new()
+        .update(text.as_bytes())
+        .finalize();
     let mut s = String::from("RIHS01_");
-    for b in digest.as_ref() {
+    for b in digest {
         s.push_str(&format!("{b:02x}"));
     }
     Some(s)
