@@ -68,9 +68,10 @@ pub fn is_broken_pipe(e: &anyhow::Error) -> bool {
 pub struct Client {
     client: ControlClient,
     namespace: String,
+    ns: touchplan_ipc::Namespace,
     settings: IoxSettings,
     // The node lives as long as the client (declared last: dropped last).
-    _node: touchplan_ipc::IoxNode,
+    node: touchplan_ipc::IoxNode,
 }
 
 impl Client {
@@ -116,8 +117,9 @@ impl Client {
         Ok(Self {
             client,
             namespace: ns.to_string(),
+            ns,
             settings,
-            _node: node,
+            node,
         })
     }
 
@@ -137,6 +139,11 @@ impl Client {
             });
         }
         Ok(self.client.call(request, timeout)?)
+    }
+
+    /// The Zenoh bridge's newest counters, if a bridge runs in the namespace.
+    pub fn bridge(&self) -> Option<touchplan_ipc::BridgeStatus> {
+        crate::bridge::latest(&self.node, &self.ns)
     }
 
     /// The status table.
@@ -161,6 +168,9 @@ pub fn status(
     let client = Client::connect(common)?;
     if !watch {
         print_table(out, &client.status()?, json)?;
+        if let Some(b) = client.bridge() {
+            crate::bridge::print(out, &b, json)?;
+        }
         return Ok(out.flush()?);
     }
     touchplan_ipc::signals::block_termination_signals().map_err(anyhow::Error::from)?;
@@ -171,6 +181,9 @@ pub fn status(
             write!(out, "\x1b[2J\x1b[H")?; // clear the terminal
         }
         print_table(out, &r, json)?;
+        if let Some(b) = client.bridge() {
+            crate::bridge::print(out, &b, json)?;
+        }
         if !clear && !json {
             writeln!(out)?;
         }

@@ -10,6 +10,7 @@
 //! request-response ([`touchplan_ipc::control`]; the client side of those commands is
 //! [`client`]) and tells systemd how it is ([`notify`]).
 
+pub mod bridge;
 pub mod client;
 pub mod deadman;
 pub mod launch;
