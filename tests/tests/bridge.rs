@@ -65,7 +65,11 @@ fn measure(js: &Subscriber<JointState>, d: Duration) -> Figures {
     }
     let seconds = t0.elapsed().as_secs_f64();
     periods.sort_unstable();
-    assert!(periods.len() > 100, "too few joint states: {}", periods.len());
+    assert!(
+        periods.len() > 100,
+        "too few joint states: {}",
+        periods.len()
+    );
     Figures {
         samples: periods.len() + 1,
         seconds,
@@ -269,7 +273,10 @@ enabled = true
         .iter()
         .map(|v| v["header"]["seq"].as_u64().expect("header.seq"))
         .collect();
-    assert!(seqs.windows(2).all(|w| w[1] > w[0]), "out of order: {seqs:?}");
+    assert!(
+        seqs.windows(2).all(|w| w[1] > w[0]),
+        "out of order: {seqs:?}"
+    );
     let first = &states[0];
     let n = first["count"].as_u64().expect("count") as usize;
     assert!(n > 0 && n <= MAX_JOINTS);
@@ -327,14 +334,20 @@ enabled = true
         .wait()
         .expect("put on a read-only key");
     session
-        .put(format!("{prefix}/planner/goal"), r#"{"goal_id": 77, "count": "x"}"#)
+        .put(
+            format!("{prefix}/planner/goal"),
+            r#"{"goal_id": 77, "count": "x"}"#,
+        )
         .wait()
         .expect("put a malformed goal");
     let st1 = until(Duration::from_secs(5), || {
         bridge_status(&p.node, &ns).filter(|s| s.rejected >= st0.rejected + 2)
     })
     .expect("the bridge did not count the refused writes");
-    assert_eq!(st1.goals_relayed, st0.goals_relayed, "a refused write was relayed");
+    assert_eq!(
+        st1.goals_relayed, st0.goals_relayed,
+        "a refused write was relayed"
+    );
     until(Duration::from_secs(5), || {
         got.lock()
             .expect("lock")
