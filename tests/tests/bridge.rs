@@ -106,6 +106,14 @@ fn the_bridge_publishes_on_zenoh_takes_a_goal_and_never_slows_the_loop() {
     let port = free_port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let root = repo_root();
+    // A slow link: small socket buffers on both sides, so that a stalled peer backs the
+    // bridge's Zenoh queue up within the test's seconds (the default buffers take megabytes).
+    let zenoh_file = sb.dir.join("zenoh.json5");
+    std::fs::write(
+        &zenoh_file,
+        "{ transport: { link: { tcp: { so_sndbuf: 4096, so_rcvbuf: 4096 } } } }",
+    )
+    .expect("zenoh config");
     let config = sb.dir.join("bridge.toml");
     std::fs::write(
         &config,
@@ -113,6 +121,7 @@ fn the_bridge_publishes_on_zenoh_takes_a_goal_and_never_slows_the_loop() {
             r#"poll_us = 1000
 [zenoh]
 listen = ["{endpoint}"]
+config = "{zenoh_file}"
 [ros2]
 urdf = "{urdf}"
 [[publish]]
@@ -129,7 +138,8 @@ rate_hz = 20
 [goals]
 enabled = true
 "#,
-            urdf = root.join("config/robot/crops9.urdf").display()
+            urdf = root.join("config/robot/crops9.urdf").display(),
+            zenoh_file = zenoh_file.display()
         ),
     )
     .expect("bridge config");
@@ -151,6 +161,7 @@ enabled = true
         ("connect/endpoints", format!("[\"{endpoint}\"]")),
         ("listen/endpoints", "[]".into()),
         ("scouting/multicast/enabled", "false".into()),
+        ("transport/link/tcp/so_rcvbuf", "4096".into()),
     ] {
         zc.insert_json5(k, &v).expect("zenoh config");
     }
@@ -208,7 +219,7 @@ enabled = true
     // With the bridge, its peer stalled.
     stall.store(true, Ordering::Relaxed);
     let before = bridge_status(&p.node, &ns).expect("bridge/status");
-    let with = measure(&js, Duration::from_secs(3));
+    let with = measure(&js, Duration::from_secs(4));
     let during = bridge_status(&p.node, &ns).expect("bridge/status");
     stall.store(false, Ordering::Relaxed);
     eprintln!(
@@ -239,6 +250,11 @@ enabled = true
     assert!(
         (with.p50_us - without.p50_us).abs() < 0.1 * without.p50_us,
         "the loop's period changed with the bridge: {with:?} vs {without:?}"
+    );
+    // ... while the bridge dropped (and counted) what its stalled peer could not take.
+    assert!(
+        during.dropped > before.dropped,
+        "the stalled peer caused no drop: {during:?}"
     );
 
     // JSON joint states at the configured rate, decoded.
