@@ -280,8 +280,10 @@ mod tests {
 
     #[test]
     fn a_point_goes_out_and_comes_back() {
-        let mut ps = PlannerStatus::default();
-        ps.w = [0.5, -0.25, 1.0];
+        let mut ps = PlannerStatus {
+            w: [0.5, -0.25, 1.0],
+            ..Default::default()
+        };
         ps.header.t_produced_ns = 42;
         let t = registry::info(&topics::PLANNER_STATUS).expect("registry");
         let s = RawSample::new(t, &ps).expect("type");
