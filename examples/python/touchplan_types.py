@@ -631,6 +631,41 @@ class DriveGuard(_Contract):
     ]
 
 
+class BridgeKey(_Contract):
+    """One key expression the Zenoh bridge publishes on (inside [`BridgeStatus`])."""
+
+    _type_name_ = "touchplan.BridgeKey.v1"
+    _size_ = 64
+    _fields_ = [
+        ("name", u8 * STAGE_NAME_LEN),
+        ("rate_hz", f64),
+        ("published", u64),
+        ("dropped", u64),
+        ("skipped", u64),
+    ]
+
+
+class BridgeStatus(_Contract):
+    """The Zenoh bridge's counters (bridge stage, every 100 ms): what it published, dropped and
+    refused. `touchplan status` shows them."""
+
+    _type_name_ = "touchplan.BridgeStatus.v1"
+    _size_ = 608
+    _fields_ = [
+        ("header", Header),
+        ("count", u32),
+        ("peers", u32),
+        ("published", u64),
+        ("dropped", u64),
+        ("lost", u64),
+        ("remote_writes", u64),
+        ("rejected", u64),
+        ("goals_relayed", u64),
+        ("acks", u64),
+        ("keys", ?[BridgeKey; MAX_BRIDGE_KEYS]),
+    ]
+
+
 class ControlRequest(_Contract):
     """A request to the running supervisor (`touchplan status | stop | restart STAGE`)."""
 
@@ -706,6 +741,8 @@ CONTRACT_TYPES = {
     "RelayState": RelayState,
     "SimControl": SimControl,
     "DriveGuard": DriveGuard,
+    "BridgeKey": BridgeKey,
+    "BridgeStatus": BridgeStatus,
     "ControlRequest": ControlRequest,
     "StageStatus": StageStatus,
     "ControlResponse": ControlResponse,
@@ -731,6 +768,7 @@ TOPICS = {
     "relay_state": {"suffix": "power/relay", "type": RelayState, "max_publishers": 1, "history": 1, "buffer": 16, "producer": None},
     "sim_control": {"suffix": "sim/control", "type": SimControl, "max_publishers": 8, "history": 0, "buffer": 32, "producer": None},
     "drive_guard": {"suffix": "sim/drive_guard", "type": DriveGuard, "max_publishers": 1, "history": 1, "buffer": 16, "producer": "sim"},
+    "bridge_status": {"suffix": "bridge/status", "type": BridgeStatus, "max_publishers": 1, "history": 1, "buffer": 4, "producer": "bridge"},
 }
 
 #: Every event service: name below the namespace -> limits.

@@ -76,9 +76,10 @@ fn every_sample_type_survives_a_round_trip_through_another_process() {
     roundtrip(&node, ns, topics::KEPT_GOAL, 15);
     roundtrip(&node, ns, topics::ROSTER, 16);
     roundtrip(&node, ns, topics::DRIVE_GUARD, 17);
+    roundtrip(&node, ns, topics::BRIDGE_STATUS, 18);
     assert_eq!(
         registry::TOPICS.len(),
-        17,
+        18,
         "a new topic: add its round trip here"
     );
 }
