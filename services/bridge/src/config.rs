@@ -492,6 +492,23 @@ mod tests {
     }
 
     #[test]
+    fn the_shipped_configuration_loads_and_stays_on_localhost() {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/bridge/default.toml");
+        let c = BridgeConfig::from_file(&p).unwrap_or_else(|e| panic!("{e}"));
+        let outputs = c.outputs("default.toml").unwrap_or_else(|e| panic!("{e}"));
+        assert!(!outputs.is_empty());
+        assert!(
+            c.zenoh
+                .listen
+                .iter()
+                .all(|e| e.starts_with("tcp/127.0.0.1:"))
+        );
+        assert!(c.zenoh.connect.is_empty());
+        assert!(!c.zenoh.multicast_scouting);
+        assert!(!c.goals.enabled, "remote goals must be off by default");
+    }
+
+    #[test]
     fn errors_name_the_file_the_key_and_the_reason() {
         let e = err("[[publish]]\ntopic = \"nope\"\n");
         assert!(

@@ -497,7 +497,7 @@ mod tests {
 
     #[test]
     fn the_shipped_launch_files_load() {
-        for f in ["sim.toml", "target.toml"] {
+        for f in ["sim.toml", "target.toml", "sim-bridge.toml"] {
             let p = Path::new(env!("CARGO_MANIFEST_DIR"))
                 .join("../../config/launch")
                 .join(f);

@@ -271,6 +271,39 @@ mod tests {
         assert_eq!(out, want);
     }
 
+    /// geometry_msgs/msg/WrenchStamped laid out by hand from the CDR rules: header (stamp
+    /// int32 + uint32, frame_id string), then six float64 aligned to 8 from the end of the
+    /// encapsulation header.
+    #[test]
+    fn a_wrench_is_laid_out_as_ros2_does() {
+        let mut cf = ContactForce {
+            count: 2,
+            ..Default::default()
+        };
+        cf.header.t_produced_ns = 2_500_000_000;
+        cf.contacts[1].force_sen = [1.5, -2.0, 0.25];
+        let t = registry::info(&topics::CONTACT_FORCE).expect("registry");
+        let s = RawSample::new(t, &cf).expect("type");
+        let mut e = Encoder::new("base_link", vec![]);
+        e.wall_offset_ns = 0;
+        let mut out = Vec::new();
+        assert!(e.encode(RosType::WrenchStamped, &s, 1, &mut out));
+        let mut want = vec![0u8, 1, 0, 0];
+        want.extend_from_slice(&2i32.to_le_bytes()); // 2.5 s
+        want.extend_from_slice(&500_000_000u32.to_le_bytes());
+        want.extend_from_slice(&10u32.to_le_bytes());
+        want.extend_from_slice(b"base_link\0"); // ends at 22
+        want.extend_from_slice(&[0, 0]); // align 24
+        for v in [1.5f64, -2.0, 0.25, 0.0, 0.0, 0.0] {
+            want.extend_from_slice(&v.to_le_bytes());
+        }
+        assert_eq!(out, want);
+        assert_eq!(out.len(), 4 + 24 + 48);
+        // A contact the sample does not have: a zero wrench, not a stale one.
+        assert!(e.encode(RosType::WrenchStamped, &s, 5, &mut out));
+        assert!(out[28..].iter().all(|b| *b == 0));
+    }
+
     #[test]
     fn a_sample_of_another_topic_is_not_encoded() {
         let e = Encoder::new("base_link", vec![]);
