@@ -23,7 +23,10 @@ const JOINT_STATE_HASH: &str =
 /// The pipeline's figures over one phase, from every joint state (the 1 kHz cycle).
 #[derive(Debug)]
 struct Figures {
-    samples: usize,
+    /// Joint states the loop published (by their sequence numbers, whether or not the test
+    /// read every one).
+    samples: u64,
+    /// Their span by their own stamps (s).
     seconds: f64,
     p50_us: f64,
     p99_us: f64,
@@ -45,6 +48,7 @@ fn percentile(sorted: &[u64], q: f64) -> f64 {
 /// and the deadline misses the stages counted meanwhile.
 fn measure(js: &Subscriber<JointState>, d: Duration) -> Figures {
     let mut last: Option<(u64, u64)> = None;
+    let mut first: Option<(u64, u64)> = None;
     let mut periods = Vec::with_capacity(8192);
     let mut misses = (None::<u64>, 0u64);
     js.for_each(|_| {}).expect("drain");
@@ -57,13 +61,14 @@ fn measure(js: &Subscriber<JointState>, d: Duration) -> Figures {
                 periods.push(s.header.t_produced_ns.saturating_sub(t));
             }
             last = Some((s.header.seq, s.header.t_produced_ns));
+            first.get_or_insert((s.header.seq, s.header.t_produced_ns));
             misses.0.get_or_insert(s.deadline_misses);
             misses.1 = s.deadline_misses;
         })
         .expect("rx");
         std::thread::sleep(Duration::from_millis(1));
     }
-    let seconds = t0.elapsed().as_secs_f64();
+    let ((s0, t0), (s1, t1)) = (first.expect("a joint state"), last.expect("a joint state"));
     periods.sort_unstable();
     assert!(
         periods.len() > 100,
@@ -71,8 +76,8 @@ fn measure(js: &Subscriber<JointState>, d: Duration) -> Figures {
         periods.len()
     );
     Figures {
-        samples: periods.len() + 1,
-        seconds,
+        samples: s1 - s0,
+        seconds: t1.saturating_sub(t0) as f64 / 1e9,
         p50_us: percentile(&periods, 0.5),
         p99_us: percentile(&periods, 0.99),
         misses: misses.1 - misses.0.unwrap_or(misses.1),
@@ -90,6 +95,8 @@ fn free_port() -> u16 {
 #[derive(Default)]
 struct Received {
     json: BTreeMap<String, Vec<serde_json::Value>>,
+    /// Joint state stamp (CLOCK_MONOTONIC, the producer's) to receipt here, ns.
+    latency: Vec<u64>,
     cdr: Vec<(String, Vec<u8>, Option<Vec<u8>>)>,
     acks: Vec<serde_json::Value>,
 }
@@ -177,10 +184,16 @@ enabled = true
                 while stall.load(Ordering::Relaxed) {
                     std::thread::sleep(Duration::from_millis(5));
                 }
+                let now = monotonic_ns();
                 let key = s.key_expr().as_str().to_string();
                 let v: serde_json::Value =
                     serde_json::from_slice(&s.payload().to_bytes()).expect("JSON payload");
                 let mut g = got.lock().expect("lock");
+                if key.ends_with("/ethercat/joint_state")
+                    && let Some(t) = v["header"]["t_produced_ns"].as_u64()
+                {
+                    g.latency.push(now.saturating_sub(t));
+                }
                 if key.contains("/planner/goal_ack/") {
                     g.acks.push(v);
                 } else {
@@ -259,10 +272,14 @@ enabled = true
 
     // JSON joint states at the configured rate, decoded.
     std::thread::sleep(Duration::from_secs(1));
-    got.lock().expect("lock").json.clear();
+    {
+        let mut g = got.lock().expect("lock");
+        g.json.clear();
+        g.latency.clear();
+    }
     let t0 = Instant::now();
     std::thread::sleep(Duration::from_secs(2));
-    let (states, forces, cdr) = {
+    let (states, forces, cdr, mut latency) = {
         let g = got.lock().expect("lock");
         (
             g.json.get(&js_key).cloned().unwrap_or_default(),
@@ -270,8 +287,10 @@ enabled = true
                 .get(&format!("{prefix}/filter/contact_force"))
                 .map_or(0, Vec::len),
             g.cdr.clone(),
+            g.latency.clone(),
         )
     };
+    latency.sort_unstable();
     let secs = t0.elapsed().as_secs_f64();
     let rate = states.len() as f64 / secs;
     eprintln!(
@@ -280,6 +299,15 @@ enabled = true
         states.len(),
         cdr.len()
     );
+    if !latency.is_empty() {
+        eprintln!(
+            "JSON joint state, stamp to receipt by the peer (localhost): p50 {:.0} us, p99 {:.0} \
+             us ({} samples)",
+            percentile(&latency, 0.5),
+            percentile(&latency, 0.99),
+            latency.len()
+        );
+    }
     assert!(
         (60.0..=110.0).contains(&rate),
         "JSON joint states at {rate:.1} Hz, configured 100"
