@@ -12,6 +12,7 @@
 //! goals (`touchplan goal`, `touchplan up --demo`); [`iox2_config`] writes the iceoryx2
 //! configuration file for iceoryx2's own tools.
 
+pub mod bridge;
 pub mod client;
 pub mod deadman;
 pub mod goal;
