@@ -252,12 +252,8 @@ fn planner_step(
         let c = &cf.contacts[i];
         if c.flags & Contact::VALID != 0 {
             slot.state = ContactState::Fresh;
-            slot.threshold_applied = c.flags & Contact::THRESHOLD_APPLIED != 0;
-            slot.force = if slot.threshold_applied {
-                Vector3::from(c.force_p)
-            } else {
-                Vector3::from(c.force_sen)
-            };
+            // F_p: eq. (35) applied by the filter stage (F_p = F_sen where it is off)
+            slot.force = Vector3::from(c.force_p);
         } else if c.flags & Contact::STALE != 0 {
             slot.state = ContactState::Stale;
         }
@@ -648,7 +644,7 @@ fn elastic_band_findings() {
         ("feedback", "feedback.toml"),
     ] {
         let exp = Experiment::load(file);
-        let f_th = exp.planner.contact.force_threshold;
+        let f_th = exp.filter.threshold_n;
         let r = run(&exp);
         // the line starts at the tip at q0, and the planner's start does not jump
         let w0 = r.line.0;
@@ -880,8 +876,8 @@ fn pipeline_follows_the_loop() {
         first_state_tip: a,
         max_jump: 0.0,
     };
-    let f_pipe = analyse(&pipe, exp.planner.contact.force_threshold);
-    let f_loop = analyse(&run(&exp), exp.planner.contact.force_threshold);
+    let f_pipe = analyse(&pipe, exp.filter.threshold_n);
+    let f_loop = analyse(&run(&exp), exp.filter.threshold_n);
     println!(
         "{ctrl}: pipeline ({} samples from cycle {first_tip:.3} s, {misses} deadline misses) vs in-process loop (true force column: n/a in the pipeline)",
         pipe.samples.len()

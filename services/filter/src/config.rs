@@ -34,9 +34,10 @@ pub struct ContactFilterConfig {
     /// well above the planner's nullspace joint-rate limit of 2 rad/s (Sec. V), so the filter
     /// does not hide a direction change the manipulator could follow.
     pub omega_max_rad_s: f64,
-    /// Force threshold `F_th` of eq. (35) (N), finite and `>= 0`. Paper: 2 N.
+    /// Force threshold `F_th` of eq. (35) (N), finite and `>= 0`. Paper: 2 N. The one `F_th`
+    /// key of the pipeline: the planner uses the published `F_p` as given.
     pub threshold_n: f64,
-    /// Whether eq. (35) is applied (if false, `F_p = F_sen`).
+    /// Whether eq. (35) is applied (if false, `F_p = F_sen`, and the planner uses `F_sen`).
     pub apply_threshold: bool,
 }
 

@@ -1,5 +1,5 @@
 //! One full planner step on the 9-DOF default model (FK, tip and contact Jacobians, eq. (8),
-//! joint-limit cost, one contact through the threshold and the nullspace feedback controller
+//! joint-limit cost, one contact (F_p after the filter stage's threshold, eq. (35)) and the nullspace feedback controller
 //! (31) with all extensions, the limiter and eq. (15)), plus the baseline step for comparison.
 //!
 //! After criterion, a manual loop prints the median, p99 and max of single steps.
@@ -34,8 +34,8 @@ fn setup(kind: &str) -> (Planner, PlannerInput) {
     let mut input = planner.input_template();
     input.q = q;
     input.contacts[0].state = ContactState::Fresh;
-    input.contacts[0].force = Vector3::new(1.0, 0.2, 6.0);
-    input.contacts[0].threshold_applied = false;
+    // F_p after the filter stage's eq. (35) (F_th = 2 N)
+    input.contacts[0].force = touchplan_filter::threshold(Vector3::new(1.0, 0.2, 6.0), 2.0);
     (planner, input)
 }
 

@@ -8,9 +8,9 @@
 //!
 //! ```
 //! use touchplan_planner::config::{ControllerKind, PlannerConfig};
-//! let cfg = PlannerConfig::from_toml_str("controller = \"gradient\"\n[contact]\nforce_threshold = 1.0\n", "inline").unwrap();
+//! let cfg = PlannerConfig::from_toml_str("controller = \"gradient\"\n[contact]\nepsilon_e = 0.5\n", "inline").unwrap();
 //! assert_eq!(cfg.controller, ControllerKind::Gradient);
-//! assert_eq!(cfg.contact.force_threshold, 1.0);
+//! assert_eq!(cfg.contact.epsilon_e, 0.5);
 //! assert_eq!(cfg.contact.time_constant, 0.1837); // untouched default
 //! let err = PlannerConfig::from_toml_str("[contact]\ntime_constant = -1.0\n", "inline").unwrap_err();
 //! assert!(err.to_string().contains("contact.time_constant"));
@@ -98,7 +98,12 @@ pub enum FeedforwardMode {
     Continuous,
 }
 
-/// `[contact]`: eqs. (28)-(31), (35) and the gradient weight of (10).
+/// `[contact]`: eqs. (28)-(31) and the gradient weight of (10).
+///
+/// The force threshold `F_th` of eq. (35) is not here: the filter stage applies eq. (35)
+/// (`touchplan_filter::threshold`, key `[filter] threshold_n`) and the planner uses the `F_p`
+/// it publishes. The old key `contact.force_threshold` is refused with an error saying so
+/// ([`REMOVED_KEYS`]).
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ContactConfig {
@@ -108,8 +113,6 @@ pub struct ContactConfig {
     pub time_constant: f64,
     /// Damping factor `d`.
     pub damping: f64,
-    /// Force threshold `F_th` of eq. (35), N (applied where the input says it was not).
-    pub force_threshold: f64,
     /// Weight `eps_e` of the elastic potential, eq. (10).
     pub epsilon_e: f64,
     /// Guard of `1/k` for `k -> 0`: `k / (k^2 + k_min^2)`, m^2.
@@ -125,7 +128,6 @@ impl Default for ContactConfig {
             stiffness: s.c,
             time_constant: s.t,
             damping: s.d,
-            force_threshold: 2.0,
             epsilon_e: 1.0,
             k_min: 1e-3,
             feedforward: FeedforwardMode::Continuous,
@@ -557,6 +559,15 @@ impl Default for PlannerConfig {
     }
 }
 
+/// Keys that were removed, as `(table, key, what to do instead)`: refused with that message
+/// rather than the parser's "unknown field".
+pub const REMOVED_KEYS: &[(&str, &str, &str)] = &[(
+    "contact",
+    "force_threshold",
+    "removed: F_th of eq. (35) is the filter stage's `[filter] threshold_n` \
+     (config/filter/default.toml); the filter applies eq. (35) and the planner uses its F_p",
+)];
+
 /// A configuration error, naming the file, the key and the reason.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -598,8 +609,24 @@ impl PlannerConfig {
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
-    /// Parses and validates TOML text; `origin` names it in errors.
+    /// Parses and validates TOML text; `origin` names it in errors. A key of
+    /// [`REMOVED_KEYS`] is an error that names its replacement.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        if let Ok(table) = text.parse::<toml::Table>() {
+            for (table_name, key, reason) in REMOVED_KEYS {
+                let found = table
+                    .get(*table_name)
+                    .and_then(|t| t.as_table())
+                    .is_some_and(|t| t.contains_key(*key));
+                if found {
+                    return Err(ConfigError::Invalid {
+                        origin: origin.to_string(),
+                        key: format!("{table_name}.{key}"),
+                        reason: (*reason).to_string(),
+                    });
+                }
+            }
+        }
         let cfg: PlannerConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
             origin: origin.to_string(),
             message: e.to_string().trim_end().to_string(),
@@ -647,7 +674,6 @@ impl PlannerConfig {
         positive("contact.stiffness", c.stiffness)?;
         positive("contact.time_constant", c.time_constant)?;
         non_negative("contact.damping", c.damping)?;
-        non_negative("contact.force_threshold", c.force_threshold)?;
         non_negative("contact.epsilon_e", c.epsilon_e)?;
         non_negative("contact.k_min", c.k_min)?;
         let t = &self.transition;
@@ -854,7 +880,6 @@ mod tests {
         assert_eq!(c.contact.stiffness, 60.0);
         assert_eq!(c.contact.time_constant, 0.1837);
         assert_eq!(c.contact.damping, 0.1633);
-        assert_eq!(c.contact.force_threshold, 2.0);
         assert_eq!(c.contact.epsilon_e, 1.0);
         assert_eq!((c.limiter.prismatic, c.limiter.revolute), (2.0, 2.0));
         assert_eq!((c.transition.t_t_max, c.transition.d_t), (1.0, 0.05));
@@ -888,6 +913,14 @@ mod tests {
         )
         .unwrap_err();
         assert!(e.to_string().contains("trajectory.durations"), "{e}");
+        let e = PlannerConfig::from_toml_str("[contact]\nforce_threshold = 2.0\n", "p.toml")
+            .unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("p.toml: contact.force_threshold: removed: F_th of eq. (35) is")
+                && e.to_string().contains("[filter] threshold_n"),
+            "{e}"
+        );
         let e = PlannerConfig::load(Path::new("/nonexistent/planner.toml")).unwrap_err();
         assert!(e.to_string().contains("/nonexistent/planner.toml"), "{e}");
     }

@@ -1,32 +1,13 @@
-//! Stateless extensions of section IV-E: the force threshold (35), the nullspace velocity
-//! limitation (IV-E.3) and a smooth blend weight (the onset of the combined controller's
-//! task-space input, [`crate::combined`]).
+//! Stateless extensions of section IV-E: the nullspace velocity limitation (IV-E.3) and a
+//! smooth blend weight (the onset of the combined controller's task-space input,
+//! [`crate::combined`]). The force threshold, eq. (35), is the filter stage's
+//! (`touchplan_filter::threshold`); the planner uses the `F_p` it publishes.
 //!
 //! The stateful extensions (continuous feedforward, integral transition, `k -> 0` guard) live
 //! in [`crate::feedback`].
 
-use nalgebra::Vector3;
 
 use crate::types::JointVector;
-
-/// Eq. (35): `F_p = 0` for `|F_sen| <= F_th`, else `F_sen / |F_sen| (|F_sen| - F_th)`.
-///
-/// Continuous in `F_sen` (no step at the threshold). A non-finite input gives zero.
-///
-/// ```
-/// use touchplan_planner::extensions::force_threshold;
-/// use nalgebra::Vector3;
-/// assert_eq!(force_threshold(&Vector3::new(0.0, 1.5, 0.0), 2.0), Vector3::zeros());
-/// assert_eq!(force_threshold(&Vector3::new(0.0, 5.0, 0.0), 2.0), Vector3::new(0.0, 3.0, 0.0));
-/// ```
-pub fn force_threshold(f_sen: &Vector3<f64>, f_th: f64) -> Vector3<f64> {
-    let n = f_sen.norm();
-    if !n.is_finite() || n <= f_th || n == 0.0 {
-        Vector3::zeros()
-    } else {
-        f_sen * ((n - f_th) / n)
-    }
-}
 
 /// Nullspace velocity limitation (IV-E.3): the factor `s in (0, 1]` by which the whole
 /// nullspace feedback velocity `v = N_w u_n,q` must be scaled so that no joint exceeds its
@@ -70,32 +51,6 @@ pub fn blend_weight(force: f64, limit: f64, width: f64) -> f64 {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn threshold_is_continuous_and_keeps_direction() {
-        let dir = Vector3::new(1.0, -2.0, 0.5).normalize();
-        let f_th = 2.0;
-        let mut prev = Vector3::zeros();
-        for k in 0..=1000 {
-            let mag = k as f64 * 0.01;
-            let fp = force_threshold(&(dir * mag), f_th);
-            assert!(
-                (fp - prev).norm() <= 0.01 + 1e-12,
-                "continuous at |F| = {mag}"
-            );
-            if mag > f_th {
-                assert!((fp.normalize() - dir).norm() < 1e-12);
-                assert!((fp.norm() - (mag - f_th)).abs() < 1e-12);
-            } else {
-                assert_eq!(fp, Vector3::zeros());
-            }
-            prev = fp;
-        }
-        assert_eq!(
-            force_threshold(&Vector3::new(f64::NAN, 0.0, 0.0), 2.0),
-            Vector3::zeros()
-        );
-    }
 
     #[test]
     fn limiter_bounds_each_joint_and_keeps_direction() {

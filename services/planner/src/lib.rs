@@ -12,7 +12,7 @@
 //! | [`gradient`] | eqs. (10)-(14): the elastic potential in the nullspace gradient |
 //! | [`framework`] | eqs. (15)-(29): inputs in task, joint and nullspace; contact-space projection `k_n`, `k_t`, `k_j` |
 //! | [`feedback`] | eqs. (30)-(34): second-order feedback-linearising controller, continuous feedforward, integral transition |
-//! | [`extensions`] | IV-E: force threshold (35), nullspace velocity limitation, smooth blend weight |
+//! | [`extensions`] | IV-E: nullspace velocity limitation, smooth blend weight (the force threshold, eq. (35), is `touchplan_filter::threshold`) |
 //! | [`combined`] | IV-D, VI: the combined nullspace + task-space controller, bounded path relaxation |
 //! | [`stiffness`] | IV-C: online estimate of the contact stiffness `c` of eq. (28) (recursive least squares) |
 //! | [`trajectory`] | straight task-space lines through waypoints, minimum-jerk timing |

@@ -119,12 +119,8 @@ impl Runner {
             newest_source = newest_source.max(c.source_t_ns);
             if c.flags & Contact::VALID != 0 {
                 slot.state = ContactState::Fresh;
-                slot.threshold_applied = c.flags & Contact::THRESHOLD_APPLIED != 0;
-                slot.force = if slot.threshold_applied {
-                    Vector3::from(c.force_p)
-                } else {
-                    Vector3::from(c.force_sen)
-                };
+                // F_p: eq. (35) applied by the filter stage (F_p = F_sen where it is off)
+                slot.force = Vector3::from(c.force_p);
                 // the module's contact point (eq. (7) where it resolves it, else its fixed point)
                 slot.sensor_point = Some(Vector3::from(c.contact_point));
             } else if c.flags & Contact::STALE != 0 {

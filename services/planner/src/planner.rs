@@ -3,7 +3,8 @@
 //!
 //! A step: forward kinematics at the measured `q`, the tip Jacobian `J_w`, the desired state
 //! from the [`Trajectory`], drift compensation and `J_w#` (eq. (8)), the secondary-cost gradient
-//! (eq. (9)), per contact slot the threshold (35), the contact Jacobian `J_p` and the selected
+//! (eq. (9)), per contact slot the contact force `F_p` (after the filter stage's threshold,
+//! eq. (35)), the contact Jacobian `J_p` and the selected
 //! controller (gradient (14), or the feedback law (31) in nullspace / task space / joint space /
 //! combined, with the extensions of IV-E), the nullspace velocity limitation, eq. (15), output
 //! guards and the integrated position command `q_cmd`.
@@ -23,7 +24,8 @@
 //! let mut input = planner.input_template();    // dt = 1 ms, contact slots from the config
 //! input.q = q0;
 //! input.contacts[0].state = ContactState::Fresh;
-//! input.contacts[0].force = Vector3::new(0.0, 6.0, 0.0); // F_sen in the world frame
+//! // F_p in the world frame: F_sen = 6 N through the filter stage's eq. (35), F_th = 2 N
+//! input.contacts[0].force = touchplan_filter::threshold(Vector3::new(0.0, 6.0, 0.0), 2.0);
 //! let out = planner.step(&input);
 //! assert!(out.status.fault.is_none());
 //! assert_eq!(out.status.active_contacts, 1);
@@ -36,7 +38,7 @@ use touchplan_kinematics::{Chain, JointKind, LinkRef};
 use crate::combined::Relaxation;
 use crate::config::{ControllerKind, PlannerConfig};
 use crate::costs::{Capsule, CollisionCost, CostError, JointLimitCost, RobotBody};
-use crate::extensions::{force_threshold, nullspace_scale};
+use crate::extensions::nullspace_scale;
 use crate::feedback::{ContactController, Phase, guarded_reciprocal};
 use crate::framework::{ContactProjection, SystemInputs, joint_velocity};
 use crate::gradient::add_elastic_gradient;
@@ -65,11 +67,10 @@ pub struct ContactInput {
     pub link: LinkRef,
     /// Contact point `r_p` in that frame.
     pub point: Vector3<f64>,
-    /// The force on the cover in the WORLD frame: `F_p` if `threshold_applied`, else `F_sen`
-    /// (the planner then applies eq. (35)).
+    /// The force on the cover in the WORLD frame: `F_p`, the contact force after the force
+    /// threshold of eq. (35), which the filter stage applies (`touchplan_filter::threshold`;
+    /// `F_p = F_sen` where it is configured off). Used as given.
     pub force: Vector3<f64>,
-    /// Whether the filter stage already applied the threshold (35).
-    pub threshold_applied: bool,
     /// The contact point the tactile module reports this cycle, in the link frame (eq. (7) on
     /// the cover where it resolves it, else its fixed point); `None`: not reported. Used by the
     /// stiffness estimate, and instead of `point` where `[[contacts]] point_from_sensor`.
@@ -84,7 +85,6 @@ impl Default for ContactInput {
             link: LinkRef::base(Isometry3::identity()),
             point: Vector3::zeros(),
             force: Vector3::zeros(),
-            threshold_applied: false,
             sensor_point: None,
             state: ContactState::Absent,
         }
@@ -270,7 +270,6 @@ struct Settings {
     eps_lim: f64,
     eps_coll: f64,
     eps_e: f64,
-    f_th: f64,
     k_min: f64,
     limiter: bool,
     limits_n: JointVector,
@@ -415,7 +414,6 @@ impl Planner {
             eps_lim: config.costs.epsilon_lim,
             eps_coll: config.costs.epsilon_coll,
             eps_e: config.contact.epsilon_e,
-            f_th: config.contact.force_threshold,
             k_min: config.contact.k_min,
             limiter: config.limiter.enabled,
             limits_n,
@@ -683,13 +681,8 @@ impl Planner {
                     self.last_link[i] = Some((c.link, point));
                     let sensed = c.sensor_point.filter(|p| p.iter().all(|v| v.is_finite()));
                     self.estimate_point[i] = Some((c.link, sensed.unwrap_or(c.point)));
-                    let f = if c.threshold_applied {
-                        c.force
-                    } else {
-                        force_threshold(&c.force, s.f_th) // eq. (35)
-                    };
-                    if f.iter().all(|x| x.is_finite()) {
-                        Some(f)
+                    if c.force.iter().all(|x| x.is_finite()) {
+                        Some(c.force)
                     } else {
                         None
                     }

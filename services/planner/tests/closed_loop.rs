@@ -146,13 +146,13 @@ struct Scenario {
 }
 
 /// The paper's experiment in miniature: the tip follows a straight line that drives link 4
-/// into an elastic obstacle (c = 60 N/m, raw F_sen, threshold 2 N applied by the planner).
+/// into an elastic obstacle (c = 60 N/m, raw F_sen, threshold 2 N of eq. (35) applied as the filter stage does).
 fn approach(kind: &str) -> Scenario {
     let mut cfg = clean_config(kind);
     cfg.costs.epsilon_lim = 1.0;
     let q = q_test();
     let mut sim = Sim::new(&cfg, q);
-    sim.threshold_applied = false;
+    sim.filter_threshold = Some(2.0);
     let (n, _, d, coupling) = nullspace_geometry(&sim.chain, &q);
     assert!(coupling > 0.5);
     let link = link4(&sim.chain);

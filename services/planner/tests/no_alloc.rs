@@ -39,7 +39,7 @@ fn planner_step_does_not_allocate() {
         let q = q_test();
         let mut sim = Sim::new(&cfg, q);
         sim.input.contacts[0].sensor_point = Some(Vector3::new(0.02, 0.0, 0.05));
-        sim.threshold_applied = false;
+        sim.filter_threshold = Some(2.0);
         let (n, _, d, _) = nullspace_geometry(&sim.chain, &q);
         let link = link4(&sim.chain);
         let rp = sim.contact_point(&link);

@@ -18,9 +18,9 @@ fn input_at(planner: &Planner, q: &JointVector) -> PlannerInput {
     input
 }
 
-fn with_force(mut input: PlannerInput, f: Vector3<f64>, threshold_applied: bool) -> PlannerInput {
+/// `f` as the contact force `F_p` of slot 0 (eq. (35) already applied, as the filter stage does).
+fn with_force(mut input: PlannerInput, f: Vector3<f64>) -> PlannerInput {
     input.contacts[0].force = f;
-    input.contacts[0].threshold_applied = threshold_applied;
     input.contacts[0].state = ContactState::Fresh;
     input
 }
@@ -46,7 +46,7 @@ fn inactive_joints_are_exactly_zero() {
     ] {
         let mut p = planner(&clean_config(kind));
         p.set_goal(Vector3::new(0.5, 0.5, 0.9)).unwrap();
-        let mut input = with_force(input_at(&p, &q), n * 10.0, false);
+        let mut input = with_force(input_at(&p, &q), n * 10.0);
         for i in 9..MAX_JOINTS {
             input.q[i] = 123.0; // garbage beyond dof is ignored
         }
@@ -62,22 +62,27 @@ fn inactive_joints_are_exactly_zero() {
 }
 
 #[test]
-fn force_threshold_is_applied_only_where_the_filter_did_not() {
+fn the_contact_force_is_used_as_given_eq_35_is_the_filter_stages() {
     let mut p = planner(&clean_config("nullspace"));
     let q = q_test();
     let (n, ..) = nullspace_geometry(&chain(), &q);
-    let out = p.step(&with_force(input_at(&p, &q), n * 1.5, false));
+    // F_sen = 1.5 N through the filter's eq. (35) with F_th = 2 N: no contact
+    let f_p = touchplan_filter::threshold(n * 1.5, 2.0);
+    let out = p.step(&with_force(input_at(&p, &q), f_p));
     assert_eq!(out.status.active_contacts, 0, "1.5 N is below F_th = 2 N");
     assert_eq!(out.status.contacts[0].force, 0.0);
-    let out = p.step(&with_force(input_at(&p, &q), n * 5.0, false));
+    let f_p = touchplan_filter::threshold(n * 5.0, 2.0);
+    let out = p.step(&with_force(input_at(&p, &q), f_p));
     assert!(
         (out.status.contacts[0].force - 3.0).abs() < 1e-12,
         "eq. (35): 5 N - 2 N"
     );
-    let out = p.step(&with_force(input_at(&p, &q), n * 1.5, true));
+    // the planner applies no threshold of its own: 1.5 N given is 1.5 N used
+    let out = p.step(&with_force(input_at(&p, &q), n * 1.5));
+    assert_eq!(out.status.active_contacts, 1);
     assert!(
         (out.status.contacts[0].force - 1.5).abs() < 1e-12,
-        "already thresholded: used as is"
+        "F_p used as is"
     );
 }
 
@@ -90,7 +95,7 @@ fn limiter_bounds_every_joint_and_keeps_the_direction() {
     let mut off = on.clone();
     off.limiter.enabled = false;
     let base = planner(&on).step(&input_at(&planner(&on), &q)).q_dot;
-    let input = with_force(input_at(&planner(&on), &q), n * 400.0, true);
+    let input = with_force(input_at(&planner(&on), &q), n * 400.0);
     let out_on = planner(&on).step(&input);
     let out_off = planner(&off).step(&input);
     let d_on = out_on.q_dot - base;
@@ -131,7 +136,7 @@ fn continuous_feedforward_compensates_only_motion_against_the_stored_direction()
                 .feedforward;
         let mut sim = Sim::new(&cfg, q);
         // one cycle of a light contact, then the contact is gone
-        sim.input = with_force(sim.input, n * 0.5, true);
+        sim.input = with_force(sim.input, n * 0.5);
         sim.step();
         sim.input.contacts[0].force = Vector3::zeros();
         let w0 = sim
@@ -177,7 +182,7 @@ fn stale_contact_keeps_the_trajectory_and_takes_the_no_contact_path() {
     let cfg = clean_config("nullspace");
     let mut p = planner(&cfg);
     p.set_goal(Vector3::new(0.6, 0.75, 0.7)).unwrap();
-    let input = with_force(input_at(&p, &q), n * 8.0, true);
+    let input = with_force(input_at(&p, &q), n * 8.0);
     let first = p.step(&input);
     assert_eq!(first.status.active_contacts, 1);
     let mut stale = input;
@@ -231,11 +236,9 @@ fn multiple_contacts_sum_their_contributions() {
     let mut a = input;
     a.contacts[0].state = ContactState::Fresh;
     a.contacts[0].force = Vector3::new(0.0, 3.0, 4.0);
-    a.contacts[0].threshold_applied = true;
     let mut b = input;
     b.contacts[1].state = ContactState::Fresh;
     b.contacts[1].force = Vector3::new(-2.0, 1.0, 0.5);
-    b.contacts[1].threshold_applied = true;
     let mut both = a;
     both.contacts[1] = b.contacts[1];
     let qa = make().step(&a).q_dot - none;
@@ -496,7 +499,7 @@ fn bad_input_commands_zero_and_says_why() {
     input.dt = 1.0;
     assert_eq!(p.step(&input).status.fault, Some(Fault::BadDt));
     // a NaN force is ignored for that contact, not propagated
-    let input = with_force(input_at(&p, &q), Vector3::new(f64::NAN, 1.0, 0.0), true);
+    let input = with_force(input_at(&p, &q), Vector3::new(f64::NAN, 1.0, 0.0));
     let out = p.step(&input);
     assert!(out.status.fault.is_none() && out.q_dot.iter().all(|x| x.is_finite()));
     assert_eq!(out.status.active_contacts, 0);
@@ -552,7 +555,7 @@ fn the_sensor_contact_point_replaces_the_configured_one_only_where_configured() 
     let p = Vector3::new(0.04, 0.05, 0.0); // a point on the cover, link frame
     let step = |cfg: &PlannerConfig, point: Vector3<f64>, sensor: Option<Vector3<f64>>| {
         let mut pl = planner(cfg);
-        let mut input = with_force(input_at(&pl, &q), n * 6.0, false);
+        let mut input = with_force(input_at(&pl, &q), n * 6.0);
         input.contacts[0].point = point;
         input.contacts[0].sensor_point = sensor;
         pl.step(&input)

@@ -291,12 +291,8 @@ fn planner_step(
         let c = &cf.contacts[i];
         if c.flags & Contact::VALID != 0 {
             slot.state = ContactState::Fresh;
-            slot.threshold_applied = c.flags & Contact::THRESHOLD_APPLIED != 0;
-            slot.force = if slot.threshold_applied {
-                Vector3::from(c.force_p)
-            } else {
-                Vector3::from(c.force_sen)
-            };
+            // F_p: eq. (35) applied by the filter stage (F_p = F_sen where it is off)
+            slot.force = Vector3::from(c.force_p);
             slot.sensor_point = Some(Vector3::from(c.contact_point));
         } else if c.flags & Contact::STALE != 0 {
             slot.state = ContactState::Stale;

@@ -372,7 +372,12 @@ fn the_combined_controller_bounds_force_and_path_and_returns_to_the_line() {
     // the force the task space holds is |F_sen| = F_th + F_lim; the bound (6.5 N with
     // config/experiments/elastic_band/combined.toml) adds 1.5 N for the filter's ~82 ms lag and,
     // in the pipeline, missed deadlines
-    let bound = cfg.contact.force_threshold + cfg.combined.force_limit + 1.5;
+    let f_th = touchplan_filter::ContactFilterConfig::from_toml_file(
+        root.join("config/filter/default.toml"),
+    )
+    .expect("config/filter/default.toml")
+    .threshold_n;
+    let bound = f_th + cfg.combined.force_limit + 1.5;
     let (f_fb, f_co) = (
         fb.force_line_end.expect("feedback force at the line's end"),
         co.force_line_end.expect("combined force at the line's end"),

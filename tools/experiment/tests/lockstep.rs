@@ -42,7 +42,7 @@ fn the_stiffness_estimate_finds_the_bands_c_p_within_a_second_of_contact() {
         let mut s = scene("baseline", 4.0);
         s.sim.scene.band.stiffness_n_per_m = c_p;
         let tr = run(&s).expect("run");
-        let f_th = s.planner.contact.force_threshold;
+        let f_th = s.filter.threshold_n;
         let contact = first_above(&tr, f_th);
         let valid_at = tr
             .samples
@@ -109,10 +109,11 @@ fn the_combined_controller_bounds_the_force_and_returns_to_the_line() {
     let mut s = scene("combined", 8.0);
     s.events.push(band_out(release));
     let cfg = s.planner.clone();
+    let f_th = s.filter.threshold_n;
     let co = run(&s).expect("combined");
     // the force the controller holds: |F_sen| = F_th + F_lim; the bound (6.5 N) adds 1.5 N for the
     // filter's ~82 ms lag
-    let bound = cfg.contact.force_threshold + cfg.combined.force_limit + 1.5;
+    let bound = f_th + cfg.combined.force_limit + 1.5;
     let window = |tr: &Trace, a: f64, b: f64| {
         let v: Vec<f64> = tr
             .samples

@@ -89,7 +89,9 @@ pub struct Sim {
     pub q: JointVector,
     pub q_dot: JointVector,
     pub planes: Vec<(usize, LinkRef, Plane)>,
-    pub threshold_applied: bool,
+    /// `Some(F_th)`: the obstacle's raw force goes through eq. (35) first
+    /// (`touchplan_filter::threshold`, as the filter stage does); `None`: used as `F_p` as is.
+    pub filter_threshold: Option<f64>,
     pub dt: f64,
     pub t: f64,
     pub input: PlannerInput,
@@ -116,7 +118,7 @@ impl Sim {
             q,
             q_dot: JointVector::zeros(),
             planes: Vec::new(),
-            threshold_applied: true,
+            filter_threshold: None,
             dt: 1e-3,
             t: 0.0,
             input,
@@ -140,8 +142,10 @@ impl Sim {
         for (slot, link, plane) in &self.planes {
             let f = plane.force(&frames.point(link, &Vector3::zeros()));
             let c = &mut self.input.contacts[*slot];
-            c.force = f;
-            c.threshold_applied = self.threshold_applied;
+            c.force = match self.filter_threshold {
+                Some(f_th) => touchplan_filter::threshold(f, f_th),
+                None => f,
+            };
             c.state = ContactState::Fresh;
             if *slot == 0 {
                 force0 = f.norm();
