@@ -70,7 +70,7 @@ impl JointLimitCost {
         }
     }
 
-    /// `l_lim(q)`.
+    /// `l_lim(q)`, the joint-limit term of `H = eps_lim l_lim + eps_coll l_coll`, eq. (9).
     pub fn value(&self, q: &JointVector) -> f64 {
         let mut sum = 0.0;
         for i in 0..q.len() {
@@ -93,7 +93,7 @@ impl JointLimitCost {
         sum
     }
 
-    /// `dl_lim/dq^T`.
+    /// `dl_lim/dq^T`: the joint-limit part of `dH/dq^T`, eq. (9) (weighted by `eps_lim`).
     pub fn gradient(&self, q: &JointVector) -> JointVector {
         JointVector::from_fn(|i, _| {
             if self.active[i] == 0.0 {
@@ -249,7 +249,7 @@ impl CollisionCost {
         best
     }
 
-    /// `l_coll` at the configuration of `frames`.
+    /// `l_coll` at the configuration of `frames`, the collision term of eq. (9).
     pub fn value(&self, frames: &LinkFrames) -> f64 {
         let mut sum = 0.0;
         self.for_each_pair(frames, |d, _, _, _| {
@@ -261,7 +261,8 @@ impl CollisionCost {
         sum
     }
 
-    /// `dl_coll/dq^T` at the configuration of `frames`.
+    /// `dl_coll/dq^T` at the configuration of `frames`: the collision part of `dH/dq^T`,
+    /// eq. (9) (weighted by `eps_coll`).
     pub fn gradient(&self, frames: &LinkFrames) -> JointVector {
         let mut grad = JointVector::zeros();
         self.for_each_pair(frames, |d, body, p_local, n| {

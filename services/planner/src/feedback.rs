@@ -254,8 +254,10 @@ impl ContactController {
         &self.settings
     }
 
-    /// Takes this cycle's contact force `F_p` (world frame, after the threshold (35)); `None`
-    /// (stale data) or a zero force take the no-contact path. Returns the new phase.
+    /// Takes this cycle's contact force `F_p` (world frame, after the threshold, eq. (35));
+    /// `None` (stale data) or a zero force take the no-contact path. In contact it stores the
+    /// contact direction `F_hat_p = F_p / |F_p|`, eq. (16) ([`Self::direction`]). Returns the
+    /// new phase.
     pub fn observe(&mut self, force: Option<&Vector3<f64>>) -> Phase {
         let magnitude = force.map_or(0.0, |f| f.norm());
         let was_contact = matches!(self.phase, Phase::Contact { .. });

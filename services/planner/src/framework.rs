@@ -103,7 +103,10 @@ pub struct ContactProjection {
 }
 
 impl ContactProjection {
-    /// Projects eq. (15) on the contact direction.
+    /// Projects eq. (15) on the contact direction: the contact-point motion of eq. (21)
+    /// (`r_dot_p = J_p q_dot`, eq. (17), with `q_dot` of eq. (15) and the inputs of eqs. (18)-(20))
+    /// multiplied by `F_hat_p^T` (eq. (16)) gives the scalar eq. (23) with the terms of eqs.
+    /// (24)-(27).
     ///
     /// `q_dot_task = J_w# w_dot_d,eff` is the task part of the joint velocity (computed once per
     /// cycle for all contacts); `direction` must be a unit vector.
@@ -133,7 +136,8 @@ impl ContactProjection {
         }
     }
 
-    /// The contact-space velocity `F_hat^T J_p q_dot` of a joint velocity (the left side of (23)).
+    /// The contact-space velocity `x_dot_p = F_hat^T J_p q_dot` of a joint velocity: the left
+    /// side of eq. (23), i.e. eq. (21)'s `r_dot_p` along `F_hat_p`.
     pub fn contact_velocity(&self, q_dot: &JointVector) -> f64 {
         self.g.dot(q_dot)
     }

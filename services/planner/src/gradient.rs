@@ -30,12 +30,14 @@ use nalgebra::Vector3;
 
 use crate::types::{JointVector, PositionJacobian};
 
-/// The elastic potential `H_e = 1/2 c |r_p - r_p,0|^2` of eq. (12).
+/// The elastic potential `H_e = 1/2 c |Delta r_p|^2` of eq. (12), with the displacement
+/// `Delta r_p = r_p - r_p,0` of eq. (11).
 pub fn elastic_potential(c: f64, r_p: &Vector3<f64>, r_p0: &Vector3<f64>) -> f64 {
     0.5 * c * (r_p - r_p0).norm_squared()
 }
 
-/// Adds `-eps_e J_p^T F_p` (eqs. (13), (14)) to the cost gradient `grad` (`dH/dq^T`).
+/// Adds `-eps_e J_p^T F_p` (eqs. (13), (14)) to the cost gradient `grad` (`dH/dq^T`): the
+/// gradient of the extended cost `H_new = H + eps_e H_e`, eq. (10).
 pub fn add_elastic_gradient(
     grad: &mut JointVector,
     j_p: &PositionJacobian,
