@@ -61,7 +61,7 @@
 
 use nalgebra::Vector3;
 
-/// Parameters of the target dynamics (30) and the assumed contact stiffness of (28).
+/// Parameters of the target dynamics, eq. (30), and the assumed contact stiffness of (28).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SecondOrder {
     /// Contact stiffness `c` in N/m (design parameter, eq. (28)).
@@ -90,8 +90,8 @@ impl SecondOrder {
         x_ff - 2.0 * self.d / (self.t * self.c) * force - f_int / (self.t * self.t * self.c)
     }
 
-    /// The analytic force of (30) from `F(0) = f0`, `F_int(0) = 0` (so `F_dot(0) = -2d/T f0`),
-    /// valid while the contact lasts. For the tests and for tuning.
+    /// The analytic force of eq. (30) from `F(0) = f0`, `F_int(0) = 0` (so
+    /// `F_dot(0) = -2d/T f0`), valid while the contact lasts. For the tests and for tuning.
     pub fn free_response(&self, f0: f64, t: f64) -> f64 {
         let w = 1.0 / self.t;
         let z = self.d;
@@ -171,7 +171,7 @@ impl Transition {
 /// Settings of one [`ContactController`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ControllerSettings {
-    /// Target dynamics (30).
+    /// Target dynamics, eq. (30).
     pub dynamics: SecondOrder,
     /// Feedforward variant.
     pub feedforward: Feedforward,

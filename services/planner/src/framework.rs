@@ -84,7 +84,8 @@ pub fn joint_velocity(
 pub struct ContactProjection {
     /// `F_hat_p` (unit, world frame).
     pub direction: Vector3<f64>,
-    /// `g = J_p^T F_hat_p`: a scalar input `u` becomes `u_n,q = u_j,q = g u` (eqs. (18), (19), (22)).
+    /// `g = J_p^T F_hat_p`: a scalar input `u` becomes `u_n,q = u_j,q = g u` (eq. (18),
+    /// eq. (19), with eq. (22)).
     pub g: JointVector,
     /// `J_w g`: a scalar input `u` becomes `u_t,w = (J_w g) u` (eq. (20)).
     pub jw_g: Vector3<f64>,
