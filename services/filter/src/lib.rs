@@ -32,6 +32,7 @@
 //! }
 //! # Ok::<(), touchplan_filter::ValidationError>(())
 //! ```
+#![forbid(unsafe_code)]
 
 mod config;
 mod contact;

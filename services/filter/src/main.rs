@@ -6,6 +6,7 @@
 //! Stale or missing tactile data gives a contact flagged STALE with zero forces (never an old
 //! force as a new one) and resets that module's filter, which warm-starts again on the next
 //! fresh sample.
+#![forbid(unsafe_code)]
 
 use anyhow::Context;
 use clap::Parser;

@@ -28,6 +28,7 @@
 //! assert_eq!(j_p.column(5).norm(), 0.0);
 //! # let _ = j_w;
 //! ```
+#![forbid(unsafe_code)]
 
 mod chain;
 mod error;

@@ -40,6 +40,7 @@
 //! let out = planner.step(&input);   // per cycle: no allocation
 //! assert!(out.status.fault.is_none() && out.q_dot.norm() < 1e-6); // holding still
 //! ```
+#![forbid(unsafe_code)]
 
 pub mod active_goal;
 pub mod combined;

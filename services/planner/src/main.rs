@@ -7,6 +7,7 @@
 //! stale: it keeps the trajectory, flags CONTACT_STALE and invents no force. Starting (or
 //! restarting) mid-motion it takes the current joint state as its start, so the commanded
 //! velocity has no jump.
+#![forbid(unsafe_code)]
 
 use anyhow::Context;
 use clap::Parser;

@@ -47,6 +47,7 @@
 //! assert!((wrench.force - load.force).norm() < 0.1);
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
+#![forbid(unsafe_code)]
 
 pub mod config;
 pub mod contact_point;

@@ -3,6 +3,7 @@
 //! with gravity compensation from link 4's orientation (joint state + robot model), and
 //! publishes a `TactileSample` per reading; a STALE sample when no complete reading arrived
 //! within the module's `max_age`.
+#![forbid(unsafe_code)]
 
 use anyhow::Context;
 use clap::{Parser, ValueEnum};

@@ -21,6 +21,7 @@
 //! print!("{}", report.table);
 //! # Ok(()) }
 //! ```
+#![forbid(unsafe_code)]
 
 pub mod metrics;
 pub mod plot;

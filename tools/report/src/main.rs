@@ -3,6 +3,7 @@
 //! ```text
 //! touchplan-report --out DIR [--threshold 2] baseline=b.mcap gradient=g.mcap feedback=f.mcap
 //! ```
+#![forbid(unsafe_code)]
 
 use anyhow::{Context, bail};
 use clap::Parser;
