@@ -1,7 +1,7 @@
 //! The JSON form of the contract types: what tools write (recordings, `touchplan topic echo`)
 //! and read (`touchplan topic pub`), and its JSON schema (draft 2020-12).
 //!
-//! One object per sample with the field names of `ipc/src/types.rs`; explicit padding is left
+//! One object per sample with the field names of `ipc/src/types/`; explicit padding is left
 //! out; flags are lists of names and enumeration codes are names ([`crate::names`]); text
 //! fields are strings; arrays with a count in the same type are trimmed to it; non-finite floats
 //! are written as `null` (JSON has no NaN). Every field's schema carries its documentation, with

@@ -47,7 +47,7 @@ pub fn all() -> Vec<TypeLayout> {
     registry::types()
 }
 
-/// The named array lengths of `ipc/src/types.rs`.
+/// The named array lengths of `ipc/src/types/`.
 pub const CONSTANTS: &[(&str, usize)] = &[
     ("MAX_JOINTS", MAX_JOINTS),
     ("MAX_CONTACTS", MAX_CONTACTS),

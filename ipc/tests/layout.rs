@@ -1,7 +1,7 @@
 //! The layout of every contract type is written down in `ipc/LAYOUT.md` and in the Python
 //! module `examples/python/touchplan_types.py`, both generated from the registry and current;
 //! no type has implicit padding, and none can change its layout without its version changing.
-//! Every contract type of `ipc/src/types.rs` is reachable from the registry.
+//! Every contract type of `ipc/src/types/` is reachable from the registry.
 
 use std::collections::{BTreeMap, BTreeSet};
 use touchplan_ipc::{layout, python, registry};
@@ -43,11 +43,17 @@ fn type_names_are_unique_and_versioned() {
     }
 }
 
-/// The contract types declared in `ipc/src/types.rs` (`pub struct X as "..."` inside
+/// The contract types declared in `ipc/src/types/*.rs` (`pub struct X as "..."` inside
 /// `contract!`), read from the source: a type added there is seen here.
 fn declared_types() -> BTreeSet<String> {
-    let src = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/src/types.rs"))
-        .expect("read ipc/src/types.rs");
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/src/types");
+    let mut src = String::new();
+    for entry in std::fs::read_dir(dir).expect("read ipc/src/types") {
+        let path = entry.expect("ipc/src/types entry").path();
+        if path.extension().is_some_and(|e| e == "rs") {
+            src += &std::fs::read_to_string(&path).expect("read a file of ipc/src/types");
+        }
+    }
     src.lines()
         .filter_map(|l| {
             let rest = l.trim().strip_prefix("pub struct ")?;

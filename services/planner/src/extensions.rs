@@ -6,7 +6,6 @@
 //! The stateful extensions (continuous feedforward, integral transition, `k -> 0` guard) live
 //! in [`crate::feedback`].
 
-
 use crate::types::JointVector;
 
 /// Nullspace velocity limitation (IV-E.3): the factor `s in (0, 1]` by which the whole
