@@ -29,6 +29,7 @@ STAGE_NAME_LEN = 32
 CONTROL_TEXT_LEN = 96
 MAX_STAGES = 16
 CAN_MAX_DATA = 64
+MAX_BRIDGE_KEYS = 8
 
 u8 = ctypes.c_uint8
 i8 = ctypes.c_int8
@@ -666,7 +667,7 @@ class BridgeStatus(_Contract):
         ("rejected", u64),
         ("goals_relayed", u64),
         ("acks", u64),
-        ("keys", ?[BridgeKey; MAX_BRIDGE_KEYS]),
+        ("keys", BridgeKey * MAX_BRIDGE_KEYS),
     ]
 
 

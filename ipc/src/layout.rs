@@ -56,6 +56,7 @@ pub const CONSTANTS: &[(&str, usize)] = &[
     ("CONTROL_TEXT_LEN", CONTROL_TEXT_LEN),
     ("MAX_STAGES", MAX_STAGES),
     ("CAN_MAX_DATA", CAN_MAX_DATA),
+    ("MAX_BRIDGE_KEYS", MAX_BRIDGE_KEYS),
 ];
 
 /// A field type as written in Rust, parsed.

@@ -141,6 +141,15 @@ fn rows(doc: &str) -> BTreeMap<String, Vec<[String; 4]>> {
 }
 
 fn check_generated(path: &str, generated: &str, what: &str) -> String {
+    // A field type the generators do not know comes out as `?<rust type>` (an array length
+    // missing from `layout::CONSTANTS`, say): never valid C or Python.
+    let unknown: Vec<&str> = generated.lines().filter(|l| l.contains("?[")).collect();
+    assert!(
+        unknown.is_empty(),
+        "{what}: field types the generator does not know (add the length to \
+         touchplan_ipc::layout::CONSTANTS):\n{}",
+        unknown.join("\n")
+    );
     if std::env::var_os("TOUCHPLAN_BLESS").is_some() {
         std::fs::write(path, generated).unwrap_or_else(|e| panic!("write {path}: {e}"));
     }

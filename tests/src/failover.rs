@@ -404,6 +404,75 @@ pub fn can_use_fifo() -> bool {
     unsafe { libc::geteuid() == 0 }
 }
 
+/// The host's own scheduling latency, measured beside a run (a small cyclictest): a thread at
+/// SCHED_FIFO `priority` on `cpu` (where permitted) wakes every `period` on an absolute clock
+/// and records how late it woke. Ended and read by [`Baseline::finish`].
+pub struct Baseline {
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<(u64, u64)>>,
+}
+
+impl Baseline {
+    /// Starts the measuring thread.
+    pub fn start(priority: i32, cpu: usize, period: std::time::Duration) -> Self {
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = stop.clone();
+        let period_ns = period.as_nanos() as u64;
+        let thread = std::thread::spawn(move || {
+            // SAFETY: scheduling and affinity of the calling thread (pid 0), plain syscalls on
+            // local values.
+            unsafe {
+                let param = libc::sched_param {
+                    sched_priority: priority,
+                };
+                libc::sched_setscheduler(0, libc::SCHED_FIFO, &param);
+                let mut set: libc::cpu_set_t = std::mem::zeroed();
+                libc::CPU_SET(cpu, &mut set);
+                libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+            }
+            let mut next = touchplan_ipc::monotonic_ns() + period_ns;
+            let (mut worst, mut samples) = (0u64, 0u64);
+            while !flag.load(Ordering::Relaxed) {
+                let ts = libc::timespec {
+                    tv_sec: (next / 1_000_000_000) as libc::time_t,
+                    tv_nsec: (next % 1_000_000_000) as libc::c_long,
+                };
+                // SAFETY: an absolute sleep on CLOCK_MONOTONIC with a valid timespec.
+                unsafe {
+                    libc::clock_nanosleep(
+                        libc::CLOCK_MONOTONIC,
+                        libc::TIMER_ABSTIME,
+                        &ts,
+                        std::ptr::null_mut(),
+                    )
+                };
+                let late = touchplan_ipc::monotonic_ns().saturating_sub(next);
+                worst = worst.max(late);
+                samples += 1;
+                next += period_ns;
+                let now = touchplan_ipc::monotonic_ns();
+                if next < now {
+                    next = now + period_ns; // a long stall: start again from now
+                }
+            }
+            (worst, samples)
+        });
+        Self {
+            stop,
+            thread: Some(thread),
+        }
+    }
+
+    /// Ends the measurement: (largest lateness in ns, samples).
+    pub fn finish(mut self) -> (u64, u64) {
+        self.stop.store(true, Ordering::Relaxed);
+        self.thread
+            .take()
+            .and_then(|t| t.join().ok())
+            .unwrap_or((0, 0))
+    }
+}
+
 /// A CPU load generator at normal priority on every CPU (`stress-ng --cpu 0`), killed on drop.
 pub struct Load(std::process::Child);
 

@@ -307,7 +307,7 @@ fn run() -> anyhow::Result<()> {
         // The active goal is sent on change only: hand it to late subscribers (a live view, a
         // bridge) now and then, since iceoryx2 delivers the history only inside a send.
         wakes = wakes.wrapping_add(1);
-        if wakes % 128 == 0 {
+        if wakes.is_multiple_of(128) {
             runner.active_goal.update_connections()?;
         }
         match wake {

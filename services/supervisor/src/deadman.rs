@@ -274,6 +274,8 @@ fn run(
         sh.refreshes.fetch_add(1, Ordering::Relaxed);
         if let Refresh::Lapsed(gap) = done {
             latch(sh, 1, gap);
+            // The gap that lapsed is the largest one (the stats must show it).
+            sh.max_gap_ns.fetch_max(gap, Ordering::Relaxed);
             want = false;
         }
         if want {

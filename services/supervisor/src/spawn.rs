@@ -84,6 +84,13 @@ fn forward(
 ) {
     let color = cli::color_wanted(&std::io::stderr());
     std::thread::spawn(move || {
+        // A stage's output is no real-time work: the normal scheduler, whatever the watch
+        // thread that starts it runs under (`watch_rt`).
+        // SAFETY: the calling thread's own policy, a valid param.
+        unsafe {
+            let param = libc::sched_param { sched_priority: 0 };
+            libc::sched_setscheduler(0, libc::SCHED_OTHER, &param);
+        }
         use std::io::{BufRead, Write};
         let mut reader = std::io::BufReader::new(stream);
         let mut buf = Vec::new();
