@@ -46,6 +46,8 @@ pub struct FailoverReport {
     pub resumed_seen: bool,
     /// The supervisor's message at the end (why power is latched off, if it is).
     pub supervisor_message: String,
+    /// Every stage at the end as `touchplan status` has it (name, pid, state, standby, notes).
+    pub stages_at_end: String,
 }
 
 impl FailoverReport {
@@ -84,19 +86,23 @@ impl FailoverReport {
         let lost_mean = lost.iter().sum::<u64>() as f64 / lost.len().max(1) as f64;
         format!(
             "FAILOVER {label}: {} kills; kill -> first command of the new instance: min {min:.1} / median {med:.1} / p95 {p95:.1} / max {max:.1} ms; \
-             commands lost per failover: mean {lost_mean:.1}, max {lost_max}; goal done: {} (end error {:.2} mm, reached {} of {}, went back: {}, resumed: {}); \
-             power lapsed: {} ({:?}); largest refresh gap: {:.1} ms seen on power/command, {:.1} ms by the supervisor",
+             commands lost per failover: mean {lost_mean:.1}, max {lost_max}; goal done: {} (end error {:.2} mm, reached {} of {}, state {}, task error {:.2} mm, flags {:#x}, went back: {}, resumed: {}); \
+             power lapsed: {} ({:?}); largest refresh gap: {:.1} ms seen on power/command, {:.1} ms by the supervisor; stages at the end: {}",
             self.kills.len(),
             self.done,
             self.end_error * 1e3,
             self.final_status.goal_reached,
             self.final_status.goal_id,
+            self.final_status.goal_state,
+            self.final_status.task_error * 1e3,
+            self.final_status.flags,
             self.went_back,
             self.resumed_seen,
             self.power_lapsed(),
             self.supervisor_message,
             self.refresh_gap_seen_ns as f64 / 1e6,
             self.refresh_gap_reported_ns as f64 / 1e6,
+            self.stages_at_end,
         )
     }
 }
@@ -383,6 +389,28 @@ impl Failovers {
         let supervisor_message = end_status
             .map(|r| r.message().to_string())
             .unwrap_or_default();
+        let stages_at_end = end_status.map_or_else(
+            || "(no answer to STATUS)".to_string(),
+            |r| {
+                r.stages()
+                    .iter()
+                    .map(|s| {
+                        format!(
+                            "{} pid {} state {} standby {} restarts {} cycles {}: {}",
+                            s.stage_name(),
+                            s.pid,
+                            touchplan_ipc::StageState::from_code(s.state)
+                                .map_or("none", |st| st.as_str()),
+                            s.standby_pid,
+                            s.restarts,
+                            s.cycles,
+                            s.last_error()
+                        )
+                    })
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            },
+        );
         FailoverReport {
             kills,
             final_status,
@@ -394,6 +422,7 @@ impl Failovers {
             refresh_gap_reported_ns: gap_reported,
             resumed_seen: s.resumed,
             supervisor_message,
+            stages_at_end,
         }
     }
 }

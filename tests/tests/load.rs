@@ -9,7 +9,8 @@
 //!
 //! Needs root (SCHED_FIFO) and stress-ng (`apt-get install stress-ng`; `.ci/run` installs it);
 //! without them the test prints a notice and checks the no-load case only.
-//! `TOUCHPLAN_FAULT_ROUNDS=N` sets the number of kills (default 5; tools/faults/run: 20).
+//! `TOUCHPLAN_FAULT_ROUNDS=N` sets the number of kills (default 5; tools/faults/run: 20);
+//! `TOUCHPLAN_LOAD_ONLY=rt` or `=normal` runs one variant only.
 
 use touchplan_tests::failover::{Failovers, Load, can_use_fifo, failover_launch};
 use touchplan_tests::{Pipeline, STAGES, Sandbox};
@@ -79,9 +80,15 @@ fn run(label: &str, rt: Option<(u8, usize)>, load: bool) {
     eprintln!("{}", inv.summary());
 }
 
+fn only(variant: &str) -> bool {
+    std::env::var("TOUCHPLAN_LOAD_ONLY").is_ok_and(|v| v != variant)
+}
+
 #[test]
 fn failover_under_load() {
-    if can_use_fifo() {
+    if only("rt") {
+        eprintln!("NOTICE: TOUCHPLAN_LOAD_ONLY: the SCHED_FIFO variant is skipped");
+    } else if can_use_fifo() {
         run(
             "stages SCHED_FIFO 80 on CPU 1, stress-ng on both cores",
             Some((80, 1)),
@@ -95,7 +102,14 @@ fn failover_under_load() {
     // supervisor's watch stuck for over a second in the promotion after a kill (the iceoryx2
     // cleanup of the dead instance, under the normal scheduler beside stress-ng) and the
     // dead-man cut power as designed (`power.watch_timeout_ms`); the cause is open.
-    if !can_use_fifo() || std::env::var_os("TOUCHPLAN_FAULT_ROUNDS").is_some() {
+    if only("normal") {
+        eprintln!(
+            "NOTICE: TOUCHPLAN_LOAD_ONLY: the variant without real-time priorities is skipped"
+        );
+    } else if !can_use_fifo()
+        || std::env::var_os("TOUCHPLAN_FAULT_ROUNDS").is_some()
+        || std::env::var_os("TOUCHPLAN_LOAD_ONLY").is_some()
+    {
         run(
             "no real-time priorities, stress-ng on both cores",
             None,

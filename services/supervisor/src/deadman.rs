@@ -24,6 +24,7 @@
 //! real-time priority, the normal scheduler's wake-up latency under the host's load.
 
 use crate::launch::PowerSpec;
+use crate::phase::{PhaseMark, WatchPhase};
 use crate::power::{Refresh, Relay};
 use anyhow::Context;
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
@@ -39,8 +40,8 @@ use touchplan_ipc::{IoxSettings, Namespace, PeriodicTimer, Waiter, Wake, monoton
 pub enum Lapse {
     /// A refresh came later than the relay's timeout (the gap, ns): the relay had dropped.
     RefreshLate(u64),
-    /// The watch thread was silent this long (ns), past `power.watch_timeout_ms`.
-    WatchStalled(u64),
+    /// The watch thread was silent this long (ns), past `power.watch_timeout_ms`, in this step.
+    WatchStalled(u64, WatchPhase),
 }
 
 impl std::fmt::Display for Lapse {
@@ -51,9 +52,9 @@ impl std::fmt::Display for Lapse {
                 "refresh lapsed ({:.0} ms after the previous one): relay dropped, stays off",
                 *gap as f64 / 1e6
             ),
-            Self::WatchStalled(gap) => write!(
+            Self::WatchStalled(gap, phase) => write!(
                 f,
-                "the supervisor's watch stalled for {:.0} ms: power cut, stays off",
+                "the supervisor's watch stalled for {:.0} ms ({phase}): power cut, stays off",
                 *gap as f64 / 1e6
             ),
         }
@@ -76,6 +77,8 @@ struct Shared {
     watch_pass_ns: AtomicU64,
     lapse_gap_ns: AtomicU64,
     lapse_kind: AtomicU64, // 0 none, 1 refresh late, 2 watch stalled
+    lapse_phase: std::sync::atomic::AtomicU8,
+    phase: PhaseMark,
     refreshes: AtomicU64,
     max_gap_ns: AtomicU64,
     energized: AtomicBool,
@@ -184,12 +187,20 @@ impl DeadMan {
             .store(monotonic_ns(), Ordering::Release);
     }
 
+    /// The watch thread's step marker: a stall is reported with the step it happened in.
+    pub fn phase_mark(&self) -> PhaseMark {
+        self.shared.phase.clone()
+    }
+
     /// A cut the refresh thread latched by itself, if any.
     pub fn lapse(&self) -> Option<Lapse> {
         let gap = self.shared.lapse_gap_ns.load(Ordering::Acquire);
         match self.shared.lapse_kind.load(Ordering::Acquire) {
             1 => Some(Lapse::RefreshLate(gap)),
-            2 => Some(Lapse::WatchStalled(gap)),
+            2 => Some(Lapse::WatchStalled(
+                gap,
+                WatchPhase::from_u8(self.shared.lapse_phase.load(Ordering::Acquire)),
+            )),
             _ => None,
         }
     }
@@ -264,6 +275,8 @@ fn run(
         let mut want =
             sh.want.load(Ordering::Acquire) && sh.lapse_kind.load(Ordering::Acquire) == 0;
         if want && watch_gap > watch_timeout_ns {
+            sh.lapse_phase
+                .store(sh.phase.current() as u8, Ordering::Release);
             latch(sh, 2, watch_gap);
             want = false;
         }

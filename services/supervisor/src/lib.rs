@@ -20,6 +20,7 @@ pub mod iox2_config;
 pub mod launch;
 pub mod lifecycle;
 pub mod notify;
+pub mod phase;
 pub mod policy;
 pub mod power;
 pub mod spawn;

@@ -81,6 +81,7 @@ fn forward(
     stream_name: &'static str,
     stream: impl std::io::Read + Send + 'static,
     tail: Tail,
+    pid: u32,
 ) {
     let color = cli::color_wanted(&std::io::stderr());
     std::thread::spawn(move || {
@@ -102,7 +103,7 @@ fn forward(
             }
             let raw = String::from_utf8_lossy(&buf);
             let line = raw.trim_end_matches(['\n', '\r']);
-            tail.push(&cli::strip_ansi(line));
+            tail.push(pid, &cli::strip_ansi(line));
             let out = match format {
                 LogFormat::Human if color => format!("{name:>9} | {line}\n"),
                 LogFormat::Human => format!("{name:>9} | {}\n", cli::strip_ansi(line)),
@@ -138,10 +139,11 @@ impl Output {
         }
     }
 
-    /// The newest lines the stage printed (none for `inherit`: they went to the terminal).
-    pub fn last_lines(&self) -> Vec<String> {
+    /// The newest lines instance `pid` printed (for a log file: the file's last lines; none
+    /// for `inherit`: they went to the terminal).
+    pub fn last_lines(&self, pid: u32) -> Vec<String> {
         match self {
-            Self::Prefix(t) => t.lines(),
+            Self::Prefix(t) => t.lines_of(pid),
             Self::File(p) => crate::tail::file_tail(p, crate::tail::TAIL_LINES),
             Self::Inherit => Vec::new(),
         }
@@ -271,6 +273,7 @@ pub fn spawn_as(
         Output::Prefix(t) => t.clone(),
         _ => Tail::default(),
     };
+    let pid = child.id();
     if let Some(out) = child.stdout.take() {
         forward(
             spec.name.clone(),
@@ -278,10 +281,18 @@ pub fn spawn_as(
             "stdout",
             out,
             tail.clone(),
+            pid,
         );
     }
     if let Some(err) = child.stderr.take() {
-        forward(spec.name.clone(), common.log_format, "stderr", err, tail);
+        forward(
+            spec.name.clone(),
+            common.log_format,
+            "stderr",
+            err,
+            tail,
+            pid,
+        );
     }
     Ok(child)
 }

@@ -5,34 +5,48 @@ use std::collections::VecDeque;
 use std::path::Path;
 use std::sync::{Arc, Mutex};
 
-/// How many lines are kept per stage.
-pub const TAIL_LINES: usize = 12;
+/// How many lines are kept per stage (over all its instances and its standby).
+pub const TAIL_LINES: usize = 48;
 
-/// A stage's newest output lines (shared with the threads that forward its output).
+/// How many lines of one instance a failure report shows.
+pub const REPORT_LINES: usize = 12;
+
+/// A stage's newest output lines, each with the pid of the instance that printed it (shared
+/// with the threads that forward its output): a failure report shows the failed instance's
+/// own lines, not its predecessors' or its standby's.
 #[derive(Debug, Clone, Default)]
-pub struct Tail(Arc<Mutex<VecDeque<String>>>);
+pub struct Tail(Arc<Mutex<VecDeque<(u32, String)>>>);
 
 impl Tail {
-    /// Keeps `line` (the oldest goes past [`TAIL_LINES`]).
-    pub fn push(&self, line: &str) {
+    /// Keeps `line` of instance `pid` (the oldest goes past [`TAIL_LINES`]).
+    pub fn push(&self, pid: u32, line: &str) {
         if let Ok(mut q) = self.0.lock() {
             if q.len() == TAIL_LINES {
                 q.pop_front();
             }
-            q.push_back(line.to_string());
+            q.push_back((pid, line.to_string()));
         }
     }
 
-    /// The kept lines, oldest first.
-    pub fn lines(&self) -> Vec<String> {
-        self.0
-            .lock()
-            .map(|q| q.iter().cloned().collect())
-            .unwrap_or_default()
+    /// The newest [`REPORT_LINES`] lines of instance `pid`, oldest first.
+    pub fn lines_of(&self, pid: u32) -> Vec<String> {
+        let Ok(q) = self.0.lock() else {
+            return Vec::new();
+        };
+        let mut lines: Vec<String> = q
+            .iter()
+            .rev()
+            .filter(|(p, _)| *p == pid)
+            .take(REPORT_LINES)
+            .map(|(_, l)| l.clone())
+            .collect();
+        lines.reverse();
+        lines
     }
 }
 
 /// The last `n` lines of a file (a stage's log file), oldest first; nothing if unreadable.
+/// (The file is shared by a stage's instances: its lines are not told apart by instance.)
 pub fn file_tail(path: &Path, n: usize) -> Vec<String> {
     use std::io::{Read, Seek, SeekFrom};
     let Ok(mut f) = std::fs::File::open(path) else {
@@ -62,15 +76,18 @@ mod tests {
     use super::*;
 
     #[test]
-    fn keeps_the_newest_lines() {
+    fn keeps_the_newest_lines_of_each_instance() {
         let t = Tail::default();
         for i in 0..20 {
-            t.push(&format!("line {i}"));
+            t.push(7, &format!("line {i}"));
+            t.push(8, &format!("other {i}"));
         }
-        let l = t.lines();
-        assert_eq!(l.len(), TAIL_LINES);
+        let l = t.lines_of(7);
+        assert_eq!(l.len(), REPORT_LINES);
         assert_eq!(l.first().map(String::as_str), Some("line 8"));
         assert_eq!(l.last().map(String::as_str), Some("line 19"));
+        assert_eq!(t.lines_of(8).last().map(String::as_str), Some("other 19"));
+        assert!(t.lines_of(9).is_empty(), "an instance that printed nothing");
     }
 
     #[test]

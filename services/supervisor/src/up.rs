@@ -10,6 +10,7 @@
 use crate::deadman::DeadMan;
 use crate::launch::Launch;
 use crate::notify::Notifier;
+use crate::phase::WatchPhase;
 use crate::watch::{Bus, Watch};
 use anyhow::Context;
 use std::os::fd::AsRawFd;
@@ -82,6 +83,45 @@ impl GoalKeeper {
     }
 }
 
+/// Slow steps of the watch (longer than [`crate::phase::SLOW_PHASE`]), said once per episode:
+/// the first of an episode at once, then at most one line every [`SlowSteps::QUIET`] with the
+/// count and the slowest step since.
+#[derive(Default)]
+struct SlowSteps {
+    last_said: Option<Instant>,
+    since: u64,
+    worst: Option<(WatchPhase, Duration)>,
+}
+
+impl SlowSteps {
+    const QUIET: Duration = Duration::from_secs(10);
+
+    fn note(&mut self, slow: Option<(WatchPhase, Duration)>) {
+        let now = Instant::now();
+        if let Some((p, d)) = slow {
+            self.since += 1;
+            if self.worst.is_none_or(|(_, w)| d > w) {
+                self.worst = Some((p, d));
+            }
+        }
+        let Some((p, d)) = self.worst else { return };
+        if self
+            .last_said
+            .is_none_or(|t| now.duration_since(t) >= Self::QUIET)
+        {
+            tracing::warn!(
+                slow_steps = self.since,
+                slowest_ms = d.as_secs_f64() * 1e3,
+                step = %p,
+                "the supervisor's watch is slow: the host may not keep up (the dead-man cuts power past power.watch_timeout_ms)"
+            );
+            self.last_said = Some(now);
+            self.since = 0;
+            self.worst = None;
+        }
+    }
+}
+
 /// Runs the pipeline of the launch file `path` until stopped (or for `duration` s, if > 0).
 pub fn up(common: &CommonArgs, path: &Path, duration: f64) -> anyhow::Result<()> {
     // SIGCHLD is read from a signalfd: blocked before any thread exists (the log forwarders).
@@ -138,6 +178,9 @@ pub fn up(common: &CommonArgs, path: &Path, duration: f64) -> anyhow::Result<()>
     let mut notify = Notifier::from_env();
     let end = (duration > 0.0).then(|| Instant::now() + Duration::from_secs_f64(duration));
     let mut watch = Watch::new(&launch, common);
+    let phase = deadman.phase_mark();
+    watch.set_phase_mark(phase.clone());
+    let mut slow = SlowSteps::default();
     let mut stop_reason: Option<String> = None;
     let mut next = 0; // the next stage of the launch file to start
     let mut running = false;
@@ -156,6 +199,7 @@ pub fn up(common: &CommonArgs, path: &Path, duration: f64) -> anyhow::Result<()>
                 tracing::info!(stage = %s.spec().name, pid = s.pid(), "ready");
             }
             if previous_ready {
+                phase.enter(WatchPhase::Starting);
                 if let Some(spec) = launch.stages.get(next) {
                     tracing::info!(stage = %spec.name, command = %spec.command, "starting");
                     watch.start(next, &mut bus);
@@ -176,7 +220,10 @@ pub fn up(common: &CommonArgs, path: &Path, duration: f64) -> anyhow::Result<()>
         let deadline = watch.next_due(running && stop_reason.is_none()).map(|t| {
             monotonic_ns() + t.saturating_duration_since(Instant::now()).as_nanos() as u64
         });
-        match sup.wait(deadline)? {
+        phase.enter(WatchPhase::Waiting);
+        let woke = sup.wait(deadline)?;
+        phase.enter(WatchPhase::ReadingGoal);
+        match woke {
             Wake::Terminate(sig) => {
                 stop_reason.get_or_insert_with(|| format!("signal {sig}"));
             }
@@ -206,8 +253,11 @@ pub fn up(common: &CommonArgs, path: &Path, duration: f64) -> anyhow::Result<()>
             roster: &mut roster,
         };
         // Exits first, and their immediate restarts (or promotions) in the same pass.
+        phase.enter(WatchPhase::Reaping);
         watch.reap(&mut bus);
+        phase.enter(WatchPhase::Heartbeats);
         beats.for_each_with_origin(|b, origin| watch.on_beat(b, origin))?;
+        phase.enter(WatchPhase::Checking);
         watch.check(running && stop_reason.is_none(), &mut bus);
 
         if let Some(lapse) = deadman.lapse() {
@@ -224,6 +274,7 @@ pub fn up(common: &CommonArgs, path: &Path, duration: f64) -> anyhow::Result<()>
             StageState::Running
         };
         let gap = deadman.stats().max_gap_ns;
+        phase.enter(WatchPhase::Control);
         control.poll(|req| {
             let mut r = match req.op {
                 ControlRequest::STATUS => watch.status(true, "", state),
@@ -253,6 +304,9 @@ pub fn up(common: &CommonArgs, path: &Path, duration: f64) -> anyhow::Result<()>
         if watch.gave_up().is_none() && stop_reason.is_none() {
             notify.watchdog();
         }
+        // A step that took long is said in words, once per episode.
+        phase.enter(WatchPhase::Waiting);
+        slow.note(phase.take_slow());
         if let Some(why) = watch.gave_up() {
             result = Err(anyhow::anyhow!("{why}"));
             break;

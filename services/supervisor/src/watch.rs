@@ -11,6 +11,7 @@
 
 use crate::launch::{Launch, StageSpec};
 use crate::lifecycle::{Action, Exit, Lifecycle, Phase};
+use crate::phase::{PhaseMark, WatchPhase};
 use crate::spawn::{Output, spawn_as};
 use std::path::PathBuf;
 use std::process::Child;
@@ -181,6 +182,7 @@ pub struct Watch {
     root: PathBuf,
     started: Instant,
     roster_dirty: bool,
+    phase: PhaseMark,
 }
 
 impl Watch {
@@ -210,7 +212,13 @@ impl Watch {
             root: launch.root_dir.clone(),
             started: now,
             roster_dirty: true,
+            phase: PhaseMark::default(),
         }
+    }
+
+    /// Marks the watch's steps in `mark` (the dead-man's: a stall is reported with its step).
+    pub fn set_phase_mark(&mut self, mark: PhaseMark) {
+        self.phase = mark;
     }
 
     /// The stages in start order.
@@ -292,26 +300,26 @@ impl Watch {
                 _ => Exit::Killed,
             };
             let why = format!("exited: {st}");
-            self.report_failure(i, exit, &why);
+            self.report_failure(i, pid, exit, &why);
             let actions = self.slots[i].life.exited(exit, &why, now);
             self.run(i, actions, bus);
         }
     }
 
     /// The failure report: the reason and the stage's last lines (a clean exit is no failure).
-    fn report_failure(&self, i: usize, exit: Exit, why: &str) {
+    fn report_failure(&self, i: usize, pid: u32, exit: Exit, why: &str) {
         let s = &self.slots[i];
         if exit == Exit::Code(0) || matches!(s.life.phase(), Phase::Stopping { .. }) {
             tracing::info!(stage = %s.spec().name, %why, "instance ended");
             return;
         }
-        let lines = s.output.last_lines();
+        let lines = s.output.last_lines(pid);
         if lines.is_empty() {
-            tracing::warn!(stage = %s.spec().name, pid = s.pid(), reason = %why, "stage failed");
+            tracing::warn!(stage = %s.spec().name, pid, reason = %why, "stage failed");
         } else {
             tracing::warn!(
                 stage = %s.spec().name,
-                pid = s.pid(),
+                pid,
                 reason = %why,
                 "stage failed; its last lines:\n    {}",
                 lines.join("\n    ")
@@ -326,7 +334,8 @@ impl Watch {
             let actions = self.slots[i].life.tick(now, running);
             if actions.first() == Some(&Action::Kill) {
                 let why = self.slots[i].life.note().to_string();
-                self.report_failure(i, Exit::Killed, &why);
+                let pid = self.slots[i].pid();
+                self.report_failure(i, pid, Exit::Killed, &why);
             }
             self.run(i, actions, bus);
         }
@@ -344,13 +353,16 @@ impl Watch {
             match a {
                 Action::Spawn => {
                     if s.child.is_some() {
+                        self.phase.enter(WatchPhase::Killing);
                         s.kill(); // never two instances
                     }
                     if s.life.restarts() > 0 || s.life.phase() != Phase::Pending {
                         // The dead instance's iceoryx2 resources, before the new one opens its
                         // single-writer publishers (a new node also removes dead ones).
+                        self.phase.enter(WatchPhase::RemovingDeadNodes);
                         bus.remove_dead_nodes();
                     }
+                    self.phase.enter(WatchPhase::Spawning);
                     let s = &mut self.slots[i];
                     match spawn_as(s.spec(), &self.common, &s.output, &self.root, false) {
                         Ok(c) => {
@@ -371,8 +383,10 @@ impl Watch {
                 Action::Promote(pid) => {
                     // The dead instance's single-writer slots first.
                     let t0 = Instant::now();
+                    self.phase.enter(WatchPhase::RemovingDeadNodes);
                     let removed = bus.remove_dead_nodes();
                     let cleanup_us = t0.elapsed().as_micros() as u64;
+                    self.phase.enter(WatchPhase::Promoting);
                     let s = &mut self.slots[i];
                     let child = s.standby.take().filter(|c| c.id() == pid);
                     bus.publish_roster(&roster_of(&self.slots));
@@ -390,6 +404,7 @@ impl Watch {
                     self.roster_dirty = true;
                 }
                 Action::SpawnStandby => {
+                    self.phase.enter(WatchPhase::Spawning);
                     match spawn_as(s.spec(), &self.common, &s.output, &self.root, true) {
                         Ok(c) => {
                             tracing::info!(stage = %s.spec().name, pid = c.id(), "standby started");
@@ -405,10 +420,12 @@ impl Watch {
                 }
                 Action::Kill => {
                     tracing::warn!(stage = %s.spec().name, pid = s.pid(), reason = %s.life.note(), "killing");
+                    self.phase.enter(WatchPhase::Killing);
                     s.kill();
                 }
                 Action::Terminate => s.signal(libc::SIGTERM),
                 Action::KillStandby(_) => {
+                    self.phase.enter(WatchPhase::Killing);
                     s.kill_standby();
                     self.roster_dirty = true;
                 }
