@@ -22,6 +22,9 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use touchplan_ipc::*;
 
+/// The id of the goal the scenario sends.
+pub const GOAL_ID: u64 = 4242;
+
 /// What one run measured.
 #[derive(Debug, Clone, Default)]
 pub struct FailoverReport {
@@ -48,6 +51,10 @@ pub struct FailoverReport {
     pub supervisor_message: String,
     /// Every stage at the end as `touchplan status` has it (name, pid, state, standby, notes).
     pub stages_at_end: String,
+    /// The pid that sent the final status and its age at the end (s).
+    pub final_status_from: (u32, f64),
+    /// The goal's way-points.
+    pub corners: [[f64; 3]; 4],
 }
 
 impl FailoverReport {
@@ -86,7 +93,7 @@ impl FailoverReport {
         let lost_mean = lost.iter().sum::<u64>() as f64 / lost.len().max(1) as f64;
         format!(
             "FAILOVER {label}: {} kills; kill -> first command of the new instance: min {min:.1} / median {med:.1} / p95 {p95:.1} / max {max:.1} ms; \
-             commands lost per failover: mean {lost_mean:.1}, max {lost_max}; goal done: {} (end error {:.2} mm, reached {} of {}, state {}, task error {:.2} mm, flags {:#x}, went back: {}, resumed: {}); \
+             commands lost per failover: mean {lost_mean:.1}, max {lost_max}; goal done: {} (end error {:.2} mm, reached {} of {}, state {}, progress {:.3}, w {:?}, w_d {:?}, corners {:?}, task error {:.2} mm, flags {:#x}, from pid {} {:.1} s before the end, went back: {}, resumed: {}); \
              power lapsed: {} ({:?}); largest refresh gap: {:.1} ms seen on power/command, {:.1} ms by the supervisor; stages at the end: {}",
             self.kills.len(),
             self.done,
@@ -94,8 +101,14 @@ impl FailoverReport {
             self.final_status.goal_reached,
             self.final_status.goal_id,
             self.final_status.goal_state,
+            self.final_status.goal_progress,
+            self.final_status.w,
+            self.final_status.w_d,
+            self.corners,
             self.final_status.task_error * 1e3,
             self.final_status.flags,
+            self.final_status_from.0,
+            self.final_status_from.1,
             self.went_back,
             self.resumed_seen,
             self.power_lapsed(),
@@ -112,6 +125,8 @@ struct Seen {
     /// (t_produced_ns, cycle, origin pid) of every joint command.
     commands: Vec<(u64, u64, u32)>,
     status: Option<PlannerStatus>,
+    /// The pid that sent the newest status, and when it came (monotonic ns).
+    status_from: (u32, u64),
     max_reached: u32,
     went_back: u32,
     resumed: bool,
@@ -234,7 +249,8 @@ impl Failovers {
                         s.commands
                             .push((c.header.t_produced_ns, c.header.cycle, o.pid));
                     }
-                    while let Ok(Some(st)) = status.next() {
+                    while let Ok(Some((st, o))) = status.next_with_origin() {
+                        s.status_from = (o.pid, monotonic_ns());
                         if st.goal_reached < s.max_reached && st.goal_state != 0 {
                             s.went_back = s.went_back.max(s.max_reached - st.goal_reached);
                         }
@@ -277,7 +293,7 @@ impl Failovers {
         let speed = (path_len / duration).max(0.004);
         let w = |dx: f64, dz: f64| [start[0] + dx, start[1], start[2] + dz];
         let corners = [w(0.0, 0.1), w(0.1, 0.1), w(0.1, 0.0), w(0.0, 0.0)];
-        let goal_id = 4242;
+        let goal_id = GOAL_ID;
         let mut g = TaskGoal {
             goal_id,
             count: corners.len() as u32,
@@ -423,6 +439,11 @@ impl Failovers {
             resumed_seen: s.resumed,
             supervisor_message,
             stages_at_end,
+            corners,
+            final_status_from: (
+                s.status_from.0,
+                monotonic_ns().saturating_sub(s.status_from.1) as f64 / 1e9,
+            ),
         }
     }
 }

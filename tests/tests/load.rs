@@ -12,7 +12,7 @@
 //! `TOUCHPLAN_FAULT_ROUNDS=N` sets the number of kills (default 5; tools/faults/run: 20);
 //! `TOUCHPLAN_LOAD_ONLY=rt` or `=normal` runs one variant only.
 
-use touchplan_tests::failover::{Failovers, Load, can_use_fifo, failover_launch};
+use touchplan_tests::failover::{Failovers, GOAL_ID, Load, can_use_fifo, failover_launch};
 use touchplan_tests::{Pipeline, STAGES, Sandbox};
 
 fn rounds() -> usize {
@@ -54,7 +54,22 @@ fn run(label: &str, rt: Option<(u8, usize)>, load: bool) {
         // next kill (its own start competes with the load): a cold start, seconds in the worst
         // case. What must hold is the power and a new instance after every kill; the figures
         // are printed. (Measured: 20 kills beside stress-ng and three builds, median 81 ms,
-        // p95 1.2 s.)
+        // p95 1.2 s.) The goal is never lost: it is done, or still active and followed, never
+        // started over. (It may not be done by the end of the wait: a slow failover lets the arm
+        // stop, and the new instance re-times the rest of the edge from standstill, a quintic
+        // whose first seconds cover little of it; at this test's 7 mm/s, 20 such restarts
+        // ~2 s apart advance the goal a few mm each.)
+        assert!(
+            r.done
+                || (r.final_status.goal_id == GOAL_ID
+                    && r.final_status.goal_state == touchplan_ipc::GoalState::Active as u32),
+            "{label}: the goal was lost: {:?}",
+            r.final_status
+        );
+        assert_eq!(
+            r.went_back, 0,
+            "{label}: a new instance started the goal over"
+        );
         let inv = p.stop();
         eprintln!("{}", inv.summary());
         return;
