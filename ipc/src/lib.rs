@@ -53,7 +53,7 @@ pub use services::{
 };
 pub use stage::{
     CycleStart, STANDBY_ENV, STANDBY_SUFFIX, Stage, StageBuilder, StageError, StageState,
-    create_node,
+    Transition, create_node,
 };
 pub use time::monotonic_ns;
 pub use types::*;

@@ -65,6 +65,30 @@ impl StageState {
         })
     }
 
+    /// Whether a stage in this state may report `next` (a change; the same state is no
+    /// transition). A stage is Ready before it runs; from Running, Degraded and Fault it may go
+    /// to any of Ready, Running, Degraded, Fault (a drive that recovers from its fault runs
+    /// again; the supervisor's policy decides what a Fault costs); nothing returns to Starting
+    /// (a standby's promotion is a new start, done by [`Stage::standby`] itself), and nothing
+    /// follows Stopping.
+    ///
+    /// ```
+    /// use touchplan_ipc::StageState::*;
+    /// assert!(Starting.can_become(Ready));
+    /// assert!(!Starting.can_become(Running)); // Ready first
+    /// assert!(Fault.can_become(Running));
+    /// assert!(!Stopping.can_become(Running));
+    /// ```
+    pub fn can_become(self, next: Self) -> bool {
+        use StageState::*;
+        match (self, next) {
+            (_, Starting) | (Stopping, _) => false,
+            (Starting, Ready | Fault | Stopping) => true,
+            (Starting, Running | Degraded) => false,
+            (Ready | Running | Degraded | Fault, _) => true,
+        }
+    }
+
     /// Lower-case name.
     pub fn as_str(self) -> &'static str {
         match self {
@@ -82,6 +106,17 @@ impl std::fmt::Display for StageState {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.as_str())
     }
+}
+
+/// What [`Stage::set_state`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Transition {
+    /// The state changed (and was reported).
+    Changed,
+    /// It was already the state.
+    Unchanged,
+    /// The change cannot happen ([`StageState::can_become`]); nothing changed.
+    Refused,
 }
 
 /// Errors creating or running a stage.
@@ -209,6 +244,7 @@ impl StageBuilder {
             hb_timer,
             hb_token,
             state: StageState::Starting,
+            refused_transitions: 0,
             standing_by: promotion.is_some(),
             promotion,
         };
@@ -229,6 +265,7 @@ pub struct Stage {
     hb_timer: PeriodicTimer,
     hb_token: Token,
     state: StageState,
+    refused_transitions: u64,
     promotion: Option<std::os::fd::OwnedFd>,
     standing_by: bool,
 }
@@ -290,13 +327,31 @@ impl Stage {
         Ok(())
     }
 
-    /// Changes the state; a change is reported at once (not at the next heartbeat).
-    pub fn set_state(&mut self, state: StageState) {
-        if state != self.state {
-            self.state = state;
-            // A failed heartbeat is reported by the next one's absence; nothing to do here.
-            let _ = self.send_heartbeat();
+    /// Changes the state if the change can happen ([`StageState::can_become`]); a change is
+    /// reported at once (not at the next heartbeat). A refused one changes nothing, is counted
+    /// ([`Stage::refused_transitions`]) and logged the first time: it is a stage's bug, never a
+    /// reason to report a state the supervisor would misread (Running before Ready, anything
+    /// after Stopping).
+    pub fn set_state(&mut self, state: StageState) -> Transition {
+        if state == self.state {
+            return Transition::Unchanged;
         }
+        if !self.state.can_become(state) {
+            self.refused_transitions += 1;
+            if self.refused_transitions == 1 {
+                tracing::error!(from = %self.state, to = %state, "state change refused: it cannot happen (a bug of this stage)");
+            }
+            return Transition::Refused;
+        }
+        self.state = state;
+        // A failed heartbeat is reported by the next one's absence; nothing to do here.
+        let _ = self.send_heartbeat();
+        Transition::Changed
+    }
+
+    /// State changes [`Stage::set_state`] refused so far.
+    pub fn refused_transitions(&self) -> u64 {
+        self.refused_transitions
     }
 
     /// Sets the error code the heartbeat reports (0 = none).
@@ -422,5 +477,44 @@ impl Ready {
         let mut out = r;
         out.remove(token);
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::StageState::{self, *};
+
+    const ALL: [StageState; 6] = [Starting, Ready, Running, Degraded, Fault, Stopping];
+
+    /// The table written out pair by pair (rows: from, columns: to, in the order of `ALL`),
+    /// independent of `can_become`'s match arms.
+    #[test]
+    fn the_transition_table() {
+        #[rustfmt::skip]
+        let allowed = [
+            //          St     Rd     Run    Deg    Flt    Stop
+            /* St  */ [false, true,  false, false, true,  true],
+            /* Rd  */ [false, false, true,  true,  true,  true],
+            /* Run */ [false, true,  false, true,  true,  true],
+            /* Deg */ [false, true,  true,  false, true,  true],
+            /* Flt */ [false, true,  true,  true,  false, true],
+            /* Stop*/ [false, false, false, false, false, false],
+        ];
+        for (i, from) in ALL.iter().enumerate() {
+            for (j, to) in ALL.iter().enumerate() {
+                if i == j {
+                    continue; // the same state is no transition
+                }
+                assert_eq!(from.can_become(*to), allowed[i][j], "{from} -> {to}");
+            }
+        }
+    }
+
+    #[test]
+    fn codes_round_trip() {
+        for s in ALL {
+            assert_eq!(StageState::from_code(s as u32), Some(s));
+        }
+        assert_eq!(StageState::from_code(6), None);
     }
 }

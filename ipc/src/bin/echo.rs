@@ -42,6 +42,7 @@ fn main() -> anyhow::Result<()> {
     }
     let timer = PeriodicTimer::new(Duration::from_millis(1))?;
     let token = stage.attach(&timer)?;
+    stage.ready()?;
     stage.set_state(StageState::Running);
     tracing::info!(%ns, topics = relays.len(), "echo running");
     loop {

@@ -602,3 +602,6 @@ fn roster_of(slots: &[Slot]) -> Roster {
     }
     r
 }
+
+#[cfg(test)]
+mod tests;
