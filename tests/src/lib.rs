@@ -220,6 +220,8 @@ impl Drop for Sandbox {
 
 pub use touchplan_ipc::testing::until;
 
+pub mod bridge;
 pub mod failover;
+pub mod netns;
 pub mod pipeline;
 pub use pipeline::{InvariantReport, Invariants, Pipeline, STAGES, alive};

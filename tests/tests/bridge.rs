@@ -13,83 +13,13 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use touchplan_ipc::registry::{self, RawSample};
 use touchplan_ipc::*;
+use touchplan_tests::bridge::{bridge_status, free_port, measure, percentile};
 use touchplan_tests::{Pipeline, STAGES, Sandbox, repo_root, until};
 use zenoh::Wait;
 
 /// `RIHS01` hash of `sensor_msgs/msg/JointState` as ROS 2 generates it (rosidl).
 const JOINT_STATE_HASH: &str =
     "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e";
-
-/// The pipeline's figures over one phase, from every joint state (the 1 kHz cycle).
-#[derive(Debug)]
-struct Figures {
-    /// Joint states the loop published (by their sequence numbers, whether or not the test
-    /// read every one).
-    samples: u64,
-    /// Their span by their own stamps (s).
-    seconds: f64,
-    p50_us: f64,
-    p99_us: f64,
-    misses: u64,
-}
-
-impl Figures {
-    fn rate(&self) -> f64 {
-        self.samples as f64 / self.seconds
-    }
-}
-
-fn percentile(sorted: &[u64], q: f64) -> f64 {
-    let i = ((sorted.len() - 1) as f64 * q).round() as usize;
-    sorted[i] as f64 / 1e3
-}
-
-/// Reads every joint state for `d`: the period between consecutive cycles (by their stamps)
-/// and the deadline misses the stages counted meanwhile.
-fn measure(js: &Subscriber<JointState>, d: Duration) -> Figures {
-    let mut last: Option<(u64, u64)> = None;
-    let mut first: Option<(u64, u64)> = None;
-    let mut periods = Vec::with_capacity(8192);
-    let mut misses = (None::<u64>, 0u64);
-    js.for_each(|_| {}).expect("drain");
-    let t0 = Instant::now();
-    while t0.elapsed() < d {
-        js.for_each(|s| {
-            if let Some((seq, t)) = last
-                && s.header.seq == seq + 1
-            {
-                periods.push(s.header.t_produced_ns.saturating_sub(t));
-            }
-            last = Some((s.header.seq, s.header.t_produced_ns));
-            first.get_or_insert((s.header.seq, s.header.t_produced_ns));
-            misses.0.get_or_insert(s.deadline_misses);
-            misses.1 = s.deadline_misses;
-        })
-        .expect("rx");
-        std::thread::sleep(Duration::from_millis(1));
-    }
-    let ((s0, t0), (s1, t1)) = (first.expect("a joint state"), last.expect("a joint state"));
-    periods.sort_unstable();
-    assert!(
-        periods.len() > 100,
-        "too few joint states: {}",
-        periods.len()
-    );
-    Figures {
-        samples: s1 - s0,
-        seconds: t1.saturating_sub(t0) as f64 / 1e9,
-        p50_us: percentile(&periods, 0.5),
-        p99_us: percentile(&periods, 0.99),
-        misses: misses.1 - misses.0.unwrap_or(misses.1),
-    }
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .expect("a free port")
-        .port()
-}
 
 /// What the test's peer received, per key.
 #[derive(Default)]
@@ -99,11 +29,6 @@ struct Received {
     latency: Vec<u64>,
     cdr: Vec<(String, Vec<u8>, Option<Vec<u8>>)>,
     acks: Vec<serde_json::Value>,
-}
-
-fn bridge_status(node: &IoxNode, ns: &Namespace) -> Option<BridgeStatus> {
-    let sub = topics::BRIDGE_STATUS.subscriber(node, ns, 4).ok()?;
-    until(Duration::from_secs(2), || sub.latest().ok().flatten())
 }
 
 #[test]
@@ -154,9 +79,12 @@ enabled = true
     let js = topics::JOINT_STATE
         .subscriber(&p.node, &ns, 64)
         .expect("joint states");
+    let cmds = topics::JOINT_COMMAND
+        .subscriber(&p.node, &ns, 64)
+        .expect("joint commands");
 
     // Without the bridge.
-    let without = measure(&js, Duration::from_secs(3));
+    let without = measure(&js, &cmds, Duration::from_secs(3));
 
     // The bridge, and a peer that subscribes to everything and then stalls.
     let mut cmd = p.sb.command("touchplan-bridge");
@@ -232,26 +160,13 @@ enabled = true
     // With the bridge, its peer stalled.
     stall.store(true, Ordering::Relaxed);
     let before = bridge_status(&p.node, &ns).expect("bridge/status");
-    let with = measure(&js, Duration::from_secs(4));
+    let with = measure(&js, &cmds, Duration::from_secs(4));
     let during = bridge_status(&p.node, &ns).expect("bridge/status");
     stall.store(false, Ordering::Relaxed);
+    eprintln!("loop without the bridge: {without}");
     eprintln!(
-        "loop without the bridge: {:.1} Hz, period p50 {:.1} us p99 {:.1} us, {} deadline misses \
-         in {:.1} s",
-        without.rate(),
-        without.p50_us,
-        without.p99_us,
-        without.misses,
-        without.seconds
-    );
-    eprintln!(
-        "loop with the bridge, its peer stalled: {:.1} Hz, period p50 {:.1} us p99 {:.1} us, {} \
-         deadline misses in {:.1} s; the bridge meanwhile: {} published, {} dropped",
-        with.rate(),
-        with.p50_us,
-        with.p99_us,
-        with.misses,
-        with.seconds,
+        "loop with the bridge, its peer stalled: {with}; the bridge meanwhile: {} published, {} \
+         dropped",
         during.published - before.published,
         during.dropped - before.dropped
     );
@@ -460,7 +375,7 @@ enabled = true
     );
     assert!(last.goals_relayed > st1.goals_relayed);
 
-    drop((_json, _cdr, status, js));
+    drop((_json, _cdr, status, js, cmds));
     let _ = session.close().wait();
     let st = p.sb.terminate("bridge", Duration::from_secs(5));
     assert!(st.is_some_and(|s| s.success()), "bridge exit: {st:?}");
