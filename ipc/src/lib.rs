@@ -10,6 +10,8 @@
 //!   (tools only), with [`names`] for flags and codes;
 //! - [`services`]: service names under a namespace, opening services with their QoS, ports;
 //! - [`iox`]: touchplan's private iceoryx2 configuration (own root, owner-only, own prefix);
+//! - [`cycle`]: [`cycle::CycleStep`], the seam between a stage's logic (in its library, no
+//!   iceoryx2, no clock) and its ports;
 //! - [`Stage`]: the helper every process uses (node, heartbeat, zero-allocation wait, clean end
 //!   on SIGTERM/SIGINT);
 //! - [`PeriodicTimer`]: the absolute-time 1 kHz clock;
@@ -24,6 +26,7 @@ pub mod cli;
 pub mod clock;
 mod contract;
 pub mod control;
+pub mod cycle;
 pub mod episodes;
 pub mod exit;
 pub mod iox;
@@ -49,7 +52,7 @@ pub use iox::IoxSettings;
 pub use registry::{DynPublisher, DynSubscriber, RawSample, TopicInfo, topics};
 pub use services::{
     EventTopic, HasHeader, IoxNode, Namespace, Origin, PortError, Producer, PubSubQos, Publisher,
-    Service, ServiceError, Subscriber, Topic,
+    Service, ServiceError, Subscriber, Topic, drain, notify,
 };
 pub use stage::{
     CycleStart, STANDBY_ENV, STANDBY_SUFFIX, Stage, StageBuilder, StageError, StageState,

@@ -401,6 +401,23 @@ impl EventTopic {
     }
 }
 
+/// Drains `listener` without blocking (every wake drains its listeners: a lost event wake-up
+/// of iceoryx2 0.10, `ipc/tests/lost_wakeup.rs`, then costs one heartbeat period at most);
+/// the number of notifications taken.
+pub fn drain(listener: &iceoryx2::port::listener::Listener<Service>) -> Result<u64, PortError> {
+    listener
+        .try_wait(|_| {})
+        .map_err(|e| PortError::Receive(format!("draining an event: {e:?}")))
+}
+
+/// Notifies `notifier`'s listeners.
+pub fn notify(notifier: &iceoryx2::port::notifier::Notifier<Service>) -> Result<(), PortError> {
+    notifier
+        .notify()
+        .map(|_| ())
+        .map_err(|e| PortError::Send(format!("notifying an event: {e:?}")))
+}
+
 /// A sample type that starts with a [`Header`].
 pub trait HasHeader {
     /// The header.

@@ -6,11 +6,16 @@
 //! ethercat Cycle::prepare(k, command k-1) -> ProcessDataOut k
 //!   -> touchplan_sim::Sim::step (drives, band, tactile sensor model) -> ProcessDataIn k + CAN
 //!   -> ethercat Cycle::finish -> JointState k
-//! CAN frames -> tactile Decoder + WrenchEstimator (orientation from the newest joint state)
+//! CAN frames -> tactile TactileStage::step (orientation from the newest joint state)
 //!   -> TactileSample (every 4th exchange)
-//! filter ContactStage::hold + cycle(JointState k) -> ContactForce k   (eq. (35), Butterworth)
-//! planner Planner::step (as services/planner/src/main.rs) -> JointCommand k -> applied at k+1
+//! filter ContactStage::step(JointState k, newest sample) -> ContactForce k   (eq. (35))
+//! planner PlannerStage::step(JointState k, ContactForce k) -> JointCommand k -> applied at k+1
 //! ```
+//!
+//! The tactile, filter and planner steps are the stages' own `CycleStep` implementations, the
+//! ones their binaries run (nothing of a main is copied here); the messages between them are
+//! stamped as their publishers would ([`Stamp`]), with the virtual time; the goal is a
+//! `TaskGoal` offered as from `planner/goal`.
 //!
 //! The scene is `config/experiments/elastic_band/` (README.md there): sim.toml (start
 //! configuration and band), baseline.toml / gradient.toml / feedback.toml (controllers eq. (8),
@@ -26,25 +31,26 @@
 //!
 //! Run `cargo test -p touchplan-tests --test band_physics -- --nocapture` for the table.
 
-use nalgebra::{Rotation3, Vector3};
+use nalgebra::Vector3;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use touchplan_ethercat::backend::ExchangeStatus;
 use touchplan_ethercat::config::EthercatConfig;
 use touchplan_ethercat::cycle::{Cycle, CycleConfig};
 use touchplan_filter::ContactFilterConfig;
-use touchplan_filter::stage::ContactStage;
+use touchplan_filter::stage::{ContactStage, FilterInputs, FilterOutputs};
+use touchplan_ipc::cycle::{CycleStep, CycleTime, Stamp};
 use touchplan_ipc::{
-    CanFrame, Contact, ContactForce, DriveOutputs, JointCommand, JointState, MAX_JOINTS,
-    PowerCommand, ProcessDataOut, TactileSample,
+    DriveOutputs, JointCommand, JointState, MAX_JOINTS, PowerCommand, ProcessDataOut,
+    TactileSample, TaskGoal,
 };
-use touchplan_kinematics::{Chain, LinkRef};
-use touchplan_planner::trajectory::Timing;
-use touchplan_planner::{
-    ContactState, JointVector, Planner, PlannerConfig, PlannerInput, PlannerOutput,
-};
+use touchplan_planner::active_goal::Offer;
+use touchplan_planner::goal::GoalLimits;
+use touchplan_planner::stage::{PlannerInputs, PlannerOutputs, PlannerStage};
+use touchplan_planner::{JointVector, Planner, PlannerConfig};
 use touchplan_sim::{Sim, SimConfig};
-use touchplan_tactile::{Decoder, Module, RawFrame, WrenchEstimator};
+use touchplan_tactile::Module;
+use touchplan_tactile::stage::{TactileInputs, TactileOutputs, TactileStage, raw_frame};
 
 /// The repository root (configuration paths are relative to it, as for the stages).
 fn root() -> PathBuf {
@@ -160,118 +166,16 @@ fn distance_to_segment(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> 
     (p - (a + d * s)).norm()
 }
 
-/// The tactile stage's `on_frame` (services/tactile/src/main.rs) without the publisher.
-struct TactilePath {
-    decoder: Decoder,
-    estimator: WrenchEstimator,
-    chain: Chain,
-    link: LinkRef,
-    seq: u64,
-}
-
-impl TactilePath {
-    fn on_frame(
-        &mut self,
-        f: &CanFrame,
-        js: Option<&JointState>,
-        now: u64,
-    ) -> Option<TactileSample> {
-        let mut raw = RawFrame::data_frame(f.id, &[]);
-        raw.len = f.len.min(64);
-        raw.data = f.data;
-        raw.extended = f.flags & CanFrame::EXTENDED != 0;
-        let reading = self.decoder.push(&raw).ok().flatten()?;
-        let mut s = TactileSample {
-            module: 0,
-            reading_counter: u32::from(reading.counter),
-            ..Default::default()
-        };
-        let js = js?;
-        let mut q = JointVector::zeros();
-        for i in 0..(js.count as usize).min(self.chain.dof()) {
-            q[i] = js.position[i];
-        }
-        s.header.cycle = js.header.cycle;
-        s.header.t_cycle_ns = js.header.t_cycle_ns;
-        let orientation = self.chain.forward(&q).isometry(&self.link).rotation;
-        let rot: Rotation3<f64> = orientation.to_rotation_matrix();
-        let w = self.estimator.estimate(&reading, &rot).ok()?;
-        s.flags = TactileSample::VALID | TactileSample::GRAVITY_COMPENSATED;
-        let sat = u32::from(w.saturated_high | w.saturated_low);
-        if sat != 0 {
-            s.flags |= TactileSample::SATURATED;
-        }
-        s.saturated_mask = sat;
-        s.sensor_forces = w.sensor_forces;
-        s.force = w.force.into();
-        s.torque = w.torque.into();
-        s.contact_point = w.contact_point.into();
-        s.force_world = (orientation * w.force).into();
-        self.seq += 1;
-        s.header.seq = self.seq;
-        s.header.t_produced_ns = now;
-        Some(s)
-    }
-}
-
-/// The planner stage's `Runner::step` (services/planner/src/main.rs) without the publishers.
-fn planner_step(
-    planner: &mut Planner,
-    input: &mut PlannerInput,
-    last_cycle: &mut Option<u64>,
-    js: &JointState,
-    cf: &ContactForce,
-) -> Option<(JointCommand, PlannerOutput)> {
-    if js.flags & JointState::INPUTS_STALE != 0 {
-        return None;
-    }
-    let n = (js.count as usize).min(MAX_JOINTS);
-    let mut q = JointVector::zeros();
-    let mut q_dot = JointVector::zeros();
-    for i in 0..n {
-        q[i] = js.position[i];
-        q_dot[i] = js.velocity[i];
-    }
-    let k = js.header.cycle;
-    if last_cycle.is_none() {
-        planner.start_from(&q, &q_dot);
-    }
-    input.dt = match *last_cycle {
-        Some(prev) if k > prev => (k - prev) as f64 * 1e-3,
-        _ => 1e-3,
-    };
-    *last_cycle = Some(k);
-    input.q = q;
-    input.q_dot = q_dot;
-    for (i, slot) in input.contacts.iter_mut().enumerate() {
-        slot.force = Vector3::zeros();
-        slot.state = ContactState::Absent;
-        if i >= cf.count as usize {
-            continue;
-        }
-        let c = &cf.contacts[i];
-        if c.flags & Contact::VALID != 0 {
-            slot.state = ContactState::Fresh;
-            // F_p: eq. (35) applied by the filter stage (F_p = F_sen where it is off)
-            slot.force = Vector3::from(c.force_p);
-        } else if c.flags & Contact::STALE != 0 {
-            slot.state = ContactState::Stale;
-        }
-    }
-    let out = planner.step(input);
-    let dof = planner.chain().dof();
-    let mut cmd = JointCommand {
-        count: dof as u32,
-        mode: JointCommand::VELOCITY,
+/// The goal as a client sends it on `planner/goal`.
+fn task_goal(goal: &Goal) -> TaskGoal {
+    let mut g = TaskGoal {
+        goal_id: 1,
+        count: goal.waypoints.len() as u32,
         ..Default::default()
     };
-    cmd.header.cycle = k;
-    cmd.header.t_cycle_ns = js.header.t_cycle_ns;
-    for i in 0..dof {
-        cmd.velocity[i] = out.q_dot[i];
-        cmd.position[i] = out.q_cmd[i];
-    }
-    Some((cmd, out))
+    g.waypoints[..goal.waypoints.len()].copy_from_slice(&goal.waypoints);
+    g.durations[..goal.durations.len()].copy_from_slice(&goal.durations);
+    g
 }
 
 /// Runs the experiment in one process: see the module docs.
@@ -283,19 +187,23 @@ fn run(exp: &Experiment) -> Run {
     let n = cycle.len();
     let chain = exp.sim.chain.clone();
     let tip = chain.tip();
-    let mut tactile = TactilePath {
-        decoder: Decoder::new(exp.tactile.wire_format()),
-        estimator: WrenchEstimator::new(&exp.tactile),
-        link: chain
-            .link(&exp.tactile.config().frame)
-            .expect("module frame"),
-        chain: chain.clone(),
-        seq: 0,
-    };
+    let link4 = chain
+        .link(&exp.tactile.config().frame)
+        .expect("module frame");
+    // the binaries' defaults: --joint-state-max-age-ms 20, --stale-ms 12
+    let mut tactile = TactileStage::new(&exp.tactile, 0, chain.clone(), link4, 20_000_000, 0);
     let mut filter = ContactStage::new(&exp.filter, 1, 12_000_000).expect("filter");
-    let mut planner = Planner::new(chain.clone(), &exp.planner).expect("planner");
-    let mut input = planner.input_template();
-    let mut last_cycle = None;
+    let limits = GoalLimits::of(&chain, &exp.planner);
+    let planner = Planner::new(chain.clone(), &exp.planner).expect("planner");
+    let mut planner = PlannerStage::new(planner, limits, &exp.planner);
+    // the publishers' stamps: tactile samples, joint states, commands, the goal
+    let mut stamps = [Stamp::new(); 4];
+    let mut tactile_in = TactileInputs::default();
+    let mut tactile_out = TactileOutputs::default();
+    let mut filter_in = FilterInputs::default();
+    let mut filter_out = FilterOutputs::default();
+    let mut planner_in = PlannerInputs::default();
+    let mut planner_out = PlannerOutputs::default();
 
     let line = (
         Vector3::from(*exp.goal.waypoints.first().expect("a waypoint")),
@@ -319,6 +227,7 @@ fn run(exp: &Experiment) -> Run {
     let mut samples = Vec::with_capacity(steps as usize);
     for k in 1..=steps {
         let now = k * DT_NS;
+        let tick = CycleTime::of_cycle(k, DT_NS);
         let t = k as f64 * 1e-3;
         // supervisor: the dead-man refresh of the relay (every 10 ms, 50 ms timeout)
         if k % 10 == 1 {
@@ -343,10 +252,21 @@ fn run(exp: &Experiment) -> Run {
         }
         let (answer, burst) = sim.step(&out, now);
         // the tactile stage reads the frames with the newest joint state it has (cycle k-1)
+        tactile_in.joint_state = last_js;
         for f in burst.frames() {
-            if let Some(s) = tactile.on_frame(f, last_js.as_ref(), now) {
+            tactile_in.frame = Some(raw_frame(f));
+            tactile.step(tick, &tactile_in, &mut tactile_out);
+            if let Some(mut s) = tactile_out.sample {
+                stamps[0].stamp(&mut s, tick);
                 newest_sample = Some(s);
             }
+        }
+        // and looks at its data's age once a wake
+        tactile_in.frame = None;
+        tactile.step(tick, &tactile_in, &mut tactile_out);
+        if let Some(mut s) = tactile_out.stale {
+            stamps[0].stamp(&mut s, tick);
+            newest_sample = Some(s);
         }
         let mut inputs = [touchplan_drive::AxisInputs::default(); MAX_JOINTS];
         for (i, d) in inputs[..n].iter_mut().zip(&answer.drives[..n]) {
@@ -356,15 +276,20 @@ fn run(exp: &Experiment) -> Run {
             working_counter_ok: true,
             powered: answer.flags & touchplan_ipc::ProcessDataIn::POWERED != 0,
         };
-        let js = cycle.finish(k, now, &inputs[..n], status);
+        let mut js = cycle.finish(k, now, &inputs[..n], status);
+        stamps[1].stamp(&mut js, tick);
         last_js = Some(js);
         // filter stage, woken by cycle k
-        if let Some(s) = &newest_sample {
-            filter.hold(s);
-        }
-        let (cf, _stale) = filter.cycle(&js, now);
+        filter_in.joint_state = js;
+        filter_in.samples[0] = newest_sample;
+        filter.step(tick, &filter_in, &mut filter_out);
+        let cf = filter_out.contact_force;
         // planner stage, woken by the contact force of cycle k
-        if let Some((cmd, o)) = planner_step(&mut planner, &mut input, &mut last_cycle, &js, &cf) {
+        planner_in.joint_state = js;
+        planner_in.contacts = Some(cf);
+        planner.step(tick, &planner_in, &mut planner_out);
+        if let (Some(mut cmd), Some(o)) = (planner_out.command, planner_out.planner) {
+            stamps[2].stamp(&mut cmd, tick);
             // the start and the goal must not jump (drift compensation, replanning)
             if !goal_sent || t < goal_t + 0.5 {
                 max_jump = max_jump.max((o.q_dot - last_qdot).amax());
@@ -379,15 +304,11 @@ fn run(exp: &Experiment) -> Run {
                 && !goal_sent
                 && t >= r + exp.goal.start_after_s
             {
-                let wps: Vec<Vector3<f64>> = exp
-                    .goal
-                    .waypoints
-                    .iter()
-                    .map(|w| Vector3::from(*w))
-                    .collect();
-                planner
-                    .set_path(&wps, Timing::Durations(&exp.goal.durations))
-                    .expect("goal accepted");
+                let mut g = task_goal(&exp.goal);
+                stamps[3].stamp(&mut g, tick);
+                let offer = planner.offer(&g);
+                assert!(matches!(offer, Offer::Accepted(_)), "goal: {offer:?}");
+                let _ = planner.take_goal_change();
                 goal_sent = true;
                 goal_t = t;
             }
@@ -395,7 +316,7 @@ fn run(exp: &Experiment) -> Run {
             let q_true = sim.joint_positions();
             let frames = chain.forward(q_true);
             let w_true = frames.point(&tip, &Vector3::zeros());
-            let pose4 = frames.isometry(&tactile.link);
+            let pose4 = frames.isometry(&link4);
             let mut qdot_sq = 0.0;
             for i in 0..n {
                 qdot_sq += js.velocity[i] * js.velocity[i];

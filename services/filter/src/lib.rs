@@ -13,6 +13,8 @@
 //! - [`threshold`]: eq. (35).
 //! - [`ContactFilter`] + [`ContactFilterConfig`]: the per-module pipeline the filter stage
 //!   steps at 1 kHz, and its TOML configuration (`config/filter/default.toml`).
+//! - [`stage::ContactStage`]: the filter stage's cycle ([`touchplan_ipc::cycle::CycleStep`]);
+//!   [`ports`]: the stage binary's iceoryx2 wiring of it.
 //!
 //! Every `step` works on fixed-size state: no allocation, no locking, no logging. A non-finite
 //! input is rejected and the previous output held; NaN never propagates.
@@ -42,6 +44,7 @@ mod sos;
 mod threshold;
 mod vector;
 
+pub mod ports;
 pub mod stage;
 
 pub use config::{ConfigError, ContactFilterConfig, ValidationError};

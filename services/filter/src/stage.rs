@@ -4,9 +4,13 @@
 //! Stale or missing tactile data gives a contact flagged STALE with zero forces (never an old
 //! force as a new one) and resets that module's filter, which warm-starts again on the next
 //! fresh sample (no start-up transient, also after a restart of the tactile stage).
+//!
+//! [`ContactStage`] is the filter stage's [`CycleStep`]: the binary wires its ports to it
+//! ([`crate::ports`]), the in-process runs call the same step.
 
 use crate::{ContactFilter, ContactFilterConfig, ValidationError};
 use nalgebra::Vector3;
+use touchplan_ipc::cycle::{CycleStep, CycleTime};
 use touchplan_ipc::{Contact, ContactForce, JointState, MAX_CONTACTS, TactileSample};
 
 struct Module {
@@ -107,6 +111,50 @@ impl ContactStage {
     }
 }
 
+/// What one filter step reads: the joint state of cycle k and the newest tactile sample of
+/// every module that came since the last step (by module id; `None`: nothing new, the held
+/// one stays).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct FilterInputs {
+    /// The joint state of cycle k (its cycle and times go into the message).
+    pub joint_state: JointState,
+    /// New samples, at their module's index.
+    pub samples: [Option<TactileSample>; MAX_CONTACTS],
+}
+
+impl FilterInputs {
+    /// Puts `sample` at its module's index (newer replaces older; unknown modules ignored).
+    pub fn put(&mut self, sample: &TactileSample) {
+        if let Some(slot) = self.samples.get_mut(sample.module as usize) {
+            *slot = Some(*sample);
+        }
+    }
+}
+
+/// What one filter step writes.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct FilterOutputs {
+    /// The contact forces of cycle k (sent every cycle, then the planner notified).
+    pub contact_force: ContactForce,
+    /// A module had no fresh data (the stage is Degraded).
+    pub any_stale: bool,
+}
+
+impl CycleStep for ContactStage {
+    type Inputs = FilterInputs;
+    type Outputs = FilterOutputs;
+
+    /// [`ContactStage::hold`] of every new sample, then [`ContactStage::cycle`] at `now`.
+    fn step(&mut self, now: CycleTime, inputs: &FilterInputs, out: &mut FilterOutputs) {
+        for s in inputs.samples.iter().flatten() {
+            self.hold(s);
+        }
+        let (msg, any_stale) = self.cycle(&inputs.joint_state, now.t_ns);
+        out.contact_force = msg;
+        out.any_stale = any_stale;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -161,5 +209,55 @@ mod tests {
         st.hold(&sample([0.0, 4.0, 0.0], 20_000_000));
         let (c, _) = st.cycle(&js, 20_500_000);
         assert!((c.contacts[0].force_sen[1] - 4.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_step_holds_the_new_samples_and_filters_at_the_given_time() {
+        let mut st =
+            ContactStage::new(&ContactFilterConfig::default(), 2, 12_000_000).expect("stage");
+        let mut inputs = FilterInputs::default();
+        inputs.joint_state.header.cycle = 5;
+        inputs.joint_state.header.t_cycle_ns = 5_000_000;
+        let mut s1 = sample([0.0, 0.0, 7.0], 5_000_000);
+        s1.module = 1;
+        inputs.put(&sample([0.0, 1.0, 0.0], 4_000_000));
+        inputs.put(&sample([0.0, 6.0, 0.0], 4_500_000)); // newer of module 0 replaces
+        inputs.put(&s1);
+        let mut far = s1;
+        far.module = 99;
+        inputs.put(&far); // unknown module: ignored
+        let mut out = FilterOutputs::default();
+        st.step(CycleTime::new(5, 5_000_000), &inputs, &mut out);
+        let c = &out.contact_force;
+        assert!(!out.any_stale);
+        assert_eq!(
+            (c.header.cycle, c.header.t_cycle_ns, c.count),
+            (5, 5_000_000, 2)
+        );
+        assert!((c.contacts[0].force_sen[1] - 6.0).abs() < 1e-9);
+        assert!(
+            (c.contacts[0].force_p[1] - 4.0).abs() < 1e-9,
+            "eq. (35): 6 N - 2 N"
+        );
+        assert!((c.contacts[1].force_p[2] - 5.0).abs() < 1e-9);
+        // the held samples stay without new ones, until they are older than 12 ms (module 0's
+        // newest is from 4.5 ms, module 1's from 5 ms)
+        st.step(
+            CycleTime::new(6, 6_000_000),
+            &FilterInputs::default(),
+            &mut out,
+        );
+        assert!(!out.any_stale);
+        st.step(
+            CycleTime::new(17, 16_600_000),
+            &FilterInputs::default(),
+            &mut out,
+        );
+        assert!(out.any_stale);
+        assert_eq!(out.contact_force.contacts[0].flags, Contact::STALE);
+        assert_eq!(
+            out.contact_force.contacts[1].flags & Contact::VALID,
+            Contact::VALID
+        );
     }
 }

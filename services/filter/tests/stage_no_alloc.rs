@@ -1,9 +1,11 @@
-//! The filter stage's cycle (hold + 1 kHz filter step per module + message) allocates nothing.
+//! The filter stage's cycle (`CycleStep::step` of `ContactStage`: hold + 1 kHz filter step per
+//! module + message) allocates nothing.
 
 use touchplan_filter::ContactFilterConfig;
-use touchplan_filter::stage::ContactStage;
+use touchplan_filter::stage::{ContactStage, FilterInputs, FilterOutputs};
+use touchplan_ipc::TactileSample;
 use touchplan_ipc::alloc::CyclicAlloc;
-use touchplan_ipc::{JointState, TactileSample};
+use touchplan_ipc::cycle::{CycleStep, CycleTime};
 
 #[global_allocator]
 static GLOBAL: CyclicAlloc = CyclicAlloc;
@@ -11,9 +13,11 @@ static GLOBAL: CyclicAlloc = CyclicAlloc;
 #[test]
 fn a_filter_cycle_allocates_nothing() {
     let mut st = ContactStage::new(&ContactFilterConfig::default(), 4, 12_000_000).expect("stage");
-    let mut js = JointState::default();
+    let mut inputs = FilterInputs::default();
+    let mut out = FilterOutputs::default();
     let mut run = |k: u64, st: &mut ContactStage| {
-        js.header.cycle = k;
+        inputs.joint_state.header.cycle = k;
+        inputs.samples = Default::default();
         let now = k * 1_000_000;
         if k.is_multiple_of(4) {
             for m in 0..4 {
@@ -24,11 +28,12 @@ fn a_filter_cycle_allocates_nothing() {
                     ..Default::default()
                 };
                 s.header.t_produced_ns = now;
-                st.hold(&s);
+                inputs.put(&s);
             }
         }
-        let (c, _) = st.cycle(&js, now);
-        assert_eq!(c.header.cycle, k);
+        st.step(CycleTime::new(k, now), &inputs, &mut out);
+        assert_eq!(out.contact_force.header.cycle, k);
+        assert!(!out.any_stale);
     };
     for k in 0..1000 {
         run(k, &mut st);

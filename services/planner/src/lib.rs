@@ -19,6 +19,8 @@
 //! | [`goal`], [`active_goal`] | the goal policy (reach, workspace, fixed geometry, speeds) and the followed goal, kept across instances |
 //! | [`config`] | [`PlannerConfig`] from TOML, section V values as defaults |
 //! | [`planner`] | [`Planner`]: the whole cycle, multiple contacts (IV-F), no allocation |
+//! | [`stage`] | the stage's cycle ([`touchplan_ipc::cycle::CycleStep`]): joint state + contact force -> command, status, goal changes |
+//! | [`ports`] | the stage binary's iceoryx2 wiring of [`stage`] |
 //!
 //! All joint-space quantities are fixed-capacity ([`MAX_JOINTS`] = 16) with `dof` active
 //! entries; inactive entries are exactly zero and never affect a result. The robot model is
@@ -52,7 +54,9 @@ pub mod framework;
 pub mod goal;
 pub mod gradient;
 pub mod planner;
+pub mod ports;
 pub mod rmrc;
+pub mod stage;
 pub mod stiffness;
 pub mod trajectory;
 mod types;

@@ -12,6 +12,8 @@
 //! - [`relay`]: the power relay with its dead-man timeout;
 //! - [`Sim`]: all of it, one [`Sim::step`] per exchange, plus [`Sim::control`] for
 //!   `SimControl` (loads and fault injection);
+//! - [`stage::SimStage`]: the sim stage's cycle ([`touchplan_ipc::cycle::CycleStep`]), one
+//!   exchange a step; [`ports`]: the stage binary's iceoryx2 wiring of it;
 //! - [`config`]: `config/sim/*.toml`, the scene `config/scenes/*.toml` and the shared files.
 //!
 //! ```
@@ -33,8 +35,10 @@
 pub mod band;
 pub mod config;
 pub mod drive;
+pub mod ports;
 pub mod relay;
 mod sim;
+pub mod stage;
 
 pub use band::{Band, BandContact};
 pub use config::{ConfigError, PowerMode, SimConfig};

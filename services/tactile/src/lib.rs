@@ -18,6 +18,10 @@
 //!    [`contact_point`]) and saturation flags: a [`Wrench`];
 //! 4. [`Staleness`] says when the newest reading is too old.
 //!
+//! [`stage::TactileStage`] is the tactile stage's cycle ([`touchplan_ipc::cycle::CycleStep`]:
+//! frames and the joint state in, samples out, no iceoryx2, no clock); [`ports`] wires the
+//! stage binary's frame source and publisher to it.
+//!
 //! The module's geometry and calibration live in `config/tactile/link4.toml`, loaded into a
 //! validated [`Module`]. The simulator uses the inverse direction, [`SensorModel`]: a load
 //! on the cover -> sensor forces -> noisy quantized counts -> frames via
@@ -53,8 +57,10 @@ pub mod config;
 pub mod contact_point;
 pub mod frame;
 pub mod module;
+pub mod ports;
 pub mod sim;
 pub mod source;
+pub mod stage;
 pub mod staleness;
 pub mod wire;
 pub mod wrench;

@@ -6,36 +6,44 @@
 //! ethercat Cycle::prepare(k, command k-1) -> ProcessDataOut k
 //!   -> touchplan_sim::Sim::step (drives, bands, tactile sensor models) -> ProcessDataIn k + CAN
 //!   -> ethercat Cycle::finish -> JointState k
-//! CAN frames -> per module (by CAN id) tactile Decoder + WrenchEstimator (orientation from the
+//! CAN frames -> per module (by CAN id) tactile TactileStage::step (orientation from the
 //!   newest joint state) -> TactileSample
-//! filter ContactStage::hold + cycle(JointState k) -> ContactForce k   (eq. (35), Butterworth)
-//! planner Planner::step (as the planner stage) -> JointCommand k -> applied at k+1
+//! filter ContactStage::step(JointState k, newest samples) -> ContactForce k   (eq. (35))
+//! planner PlannerStage::step(JointState k, ContactForce k) -> JointCommand k -> applied at k+1
 //! ```
+//!
+//! The tactile, filter and planner steps are the stages' own [`CycleStep`] implementations,
+//! the ones their binaries run (nothing of a main is copied here); messages passed between them
+//! are stamped as their publishers would stamp them ([`Stamp`]), with the virtual time. The
+//! goal goes to the planner as a `TaskGoal` through [`PlannerStage::offer`], as from
+//! `planner/goal`.
 //!
 //! Used for the scenes the stage binaries cannot run yet (several tactile modules: the tactile
 //! stage handles one module per process) and by the tests, which need many short runs.
 
 use crate::config::GoalFile;
-use nalgebra::{Rotation3, Vector3};
+use nalgebra::Vector3;
 use std::path::Path;
 use touchplan_drive::{AxisInputs, AxisOutputs};
 use touchplan_ethercat::backend::ExchangeStatus;
 use touchplan_ethercat::config::EthercatConfig;
 use touchplan_ethercat::cycle::{Cycle, CycleConfig};
 use touchplan_filter::ContactFilterConfig;
-use touchplan_filter::stage::ContactStage;
+use touchplan_filter::stage::{ContactStage, FilterInputs, FilterOutputs};
+use touchplan_ipc::cycle::{CycleStep, CycleTime, Stamp};
 use touchplan_ipc::{
-    CanFrame, Contact, ContactForce, JointCommand, JointState, MAX_CONTACTS, MAX_JOINTS,
-    PowerCommand, ProcessDataOut, SimControl, TactileSample,
+    JointCommand, JointState, MAX_CONTACTS, MAX_JOINTS, MAX_WAYPOINTS, PowerCommand,
+    ProcessDataOut, SimControl, TactileSample, TaskGoal,
 };
-use touchplan_kinematics::{Chain, JointVector, LinkRef};
-use touchplan_planner::trajectory::Timing;
-use touchplan_planner::{
-    ContactState, Planner, PlannerConfig, PlannerInput, PlannerOutput, PlannerStatus,
-};
+use touchplan_kinematics::JointVector;
+use touchplan_planner::active_goal::Offer;
+use touchplan_planner::goal::GoalLimits;
+use touchplan_planner::stage::{PlannerInputs, PlannerOutputs, PlannerStage};
+use touchplan_planner::{Planner, PlannerConfig, PlannerStatus};
 use touchplan_report::{Run, Series, run::EePoint, run::Goal};
 use touchplan_sim::{Sim, SimConfig};
-use touchplan_tactile::{Decoder, Module, RawFrame, WrenchEstimator};
+use touchplan_tactile::Module;
+use touchplan_tactile::stage::{TactileInputs, TactileOutputs, TactileStage, raw_frame};
 
 /// Errors setting up or running a lockstep run.
 #[derive(Debug, thiserror::Error)]
@@ -192,126 +200,39 @@ impl Trace {
     }
 }
 
-/// The tactile stage's frame path for one module (services/tactile/src/main.rs), no publisher.
-struct TactilePath {
-    decoder: Decoder,
-    estimator: WrenchEstimator,
-    link: LinkRef,
+/// One tactile module's stage (the tactile binary runs one per process) and the CAN ids it
+/// takes.
+struct ModulePath {
+    stage: TactileStage,
     ids: [u32; 2],
-    module: u32,
-    seq: u64,
+    stamp: Stamp,
 }
 
-impl TactilePath {
-    fn on_frame(
-        &mut self,
-        f: &CanFrame,
-        chain: &Chain,
-        js: Option<&JointState>,
-        now: u64,
-    ) -> Option<TactileSample> {
-        let mut raw = RawFrame::data_frame(f.id, &[]);
-        raw.len = f.len.min(64);
-        raw.data = f.data;
-        raw.extended = f.flags & CanFrame::EXTENDED != 0;
-        let reading = self.decoder.push(&raw).ok().flatten()?;
-        let js = js?;
-        let mut q = JointVector::zeros();
-        for i in 0..(js.count as usize).min(chain.dof()) {
-            q[i] = js.position[i];
-        }
-        let mut s = TactileSample {
-            module: self.module,
-            reading_counter: u32::from(reading.counter),
-            ..Default::default()
-        };
-        s.header.cycle = js.header.cycle;
-        s.header.t_cycle_ns = js.header.t_cycle_ns;
-        let orientation = chain.forward(&q).isometry(&self.link).rotation;
-        let rot: Rotation3<f64> = orientation.to_rotation_matrix();
-        let w = self.estimator.estimate(&reading, &rot).ok()?;
-        s.flags = TactileSample::VALID | TactileSample::GRAVITY_COMPENSATED;
-        let sat = u32::from(w.saturated_high | w.saturated_low);
-        if sat != 0 {
-            s.flags |= TactileSample::SATURATED;
-        }
-        if w.contact_point_resolved {
-            s.flags |= TactileSample::CONTACT_POINT_VALID;
-        }
-        s.saturated_mask = sat;
-        s.sensor_forces = w.sensor_forces;
-        s.force = w.force.into();
-        s.torque = w.torque.into();
-        s.line_point = w.line_point.map_or([0.0; 3], Into::into);
-        s.contact_point = w.contact_point.into();
-        s.force_world = (orientation * w.force).into();
-        self.seq += 1;
-        s.header.seq = self.seq;
-        s.header.t_produced_ns = now;
-        Some(s)
-    }
-}
+/// The tactile binary's default `--joint-state-max-age-ms` (20 ms).
+const JS_MAX_AGE_NS: u64 = 20_000_000;
 
-/// The planner stage's step (services/planner/src/main.rs) without the publishers.
-fn planner_step(
-    planner: &mut Planner,
-    input: &mut PlannerInput,
-    last_cycle: &mut Option<u64>,
-    js: &JointState,
-    cf: &ContactForce,
-) -> Option<(JointCommand, PlannerOutput)> {
-    if js.flags & JointState::INPUTS_STALE != 0 {
-        return None;
-    }
-    let n = (js.count as usize).min(MAX_JOINTS);
-    let mut q = JointVector::zeros();
-    let mut q_dot = JointVector::zeros();
-    for i in 0..n {
-        q[i] = js.position[i];
-        q_dot[i] = js.velocity[i];
-    }
-    let k = js.header.cycle;
-    if last_cycle.is_none() {
-        planner.start_from(&q, &q_dot);
-    }
-    input.dt = match *last_cycle {
-        Some(prev) if k > prev => (k - prev) as f64 * 1e-3,
-        _ => 1e-3,
-    };
-    *last_cycle = Some(k);
-    input.q = q;
-    input.q_dot = q_dot;
-    for (i, slot) in input.contacts.iter_mut().enumerate() {
-        slot.force = Vector3::zeros();
-        slot.state = ContactState::Absent;
-        slot.sensor_point = None;
-        if i >= cf.count as usize {
-            continue;
-        }
-        let c = &cf.contacts[i];
-        if c.flags & Contact::VALID != 0 {
-            slot.state = ContactState::Fresh;
-            // F_p: eq. (35) applied by the filter stage (F_p = F_sen where it is off)
-            slot.force = Vector3::from(c.force_p);
-            slot.sensor_point = Some(Vector3::from(c.contact_point));
-        } else if c.flags & Contact::STALE != 0 {
-            slot.state = ContactState::Stale;
-        }
-    }
-    let out = planner.step(input);
-    let dof = planner.chain().dof();
-    let mut cmd = JointCommand {
-        count: dof as u32,
-        mode: JointCommand::VELOCITY,
+/// The filter binary's default `--stale-ms` (12 ms).
+const FILTER_STALE_NS: u64 = 12_000_000;
+
+/// A `TaskGoal` of way-points `waypoints` with `durations` (or, without, at `max_speed`), as a
+/// client sends it on `planner/goal`.
+pub fn task_goal(waypoints: &[[f64; 3]], durations: &[f64], max_speed: f64) -> TaskGoal {
+    let mut g = TaskGoal {
+        goal_id: 1,
+        count: waypoints.len().min(MAX_WAYPOINTS) as u32,
         ..Default::default()
     };
-    cmd.header.cycle = k;
-    cmd.header.t_cycle_ns = js.header.t_cycle_ns;
-    for i in 0..dof {
-        cmd.velocity[i] = out.q_dot[i];
-        cmd.position[i] = out.q_cmd[i];
+    for (d, w) in g.waypoints.iter_mut().zip(waypoints) {
+        *d = *w;
     }
-    Some((cmd, out))
+    if durations.is_empty() {
+        g.max_speed = max_speed;
+    } else {
+        for (d, t) in g.durations.iter_mut().zip(durations) {
+            *d = *t;
+        }
+    }
+    g
 }
 
 fn distance_to_polyline(p: &Vector3<f64>, line: &[[f64; 3]]) -> f64 {
@@ -340,21 +261,25 @@ pub fn run(scene: &Scene) -> Result<Trace, LockstepError> {
                 format!("frame {:?} is not in the robot model", m.config().frame),
             )
         })?;
-        tactile.push(TactilePath {
-            decoder: Decoder::new(m.wire_format()),
-            estimator: WrenchEstimator::new(m),
-            link,
+        tactile.push(ModulePath {
+            stage: TactileStage::new(m, i as u32, chain.clone(), link, JS_MAX_AGE_NS, 0),
             ids: m.wire_format().ids(),
-            module: i as u32,
-            seq: 0,
+            stamp: Stamp::new(),
         });
     }
-    let mut filter = ContactStage::new(&scene.filter, scene.modules.len().max(1), 12_000_000)
+    let mut filter = ContactStage::new(&scene.filter, scene.modules.len().max(1), FILTER_STALE_NS)
         .map_err(|e| cfg_err("filter", e))?;
-    let mut planner =
-        Planner::new(chain.clone(), &scene.planner).map_err(|e| cfg_err("planner", e))?;
-    let mut input = planner.input_template();
-    let mut last_cycle = None;
+    let limits = GoalLimits::of(&chain, &scene.planner);
+    let planner = Planner::new(chain.clone(), &scene.planner).map_err(|e| cfg_err("planner", e))?;
+    let mut planner = PlannerStage::new(planner, limits, &scene.planner);
+    // the stamps of the publishers of the joint state, the command and the goal
+    let (mut js_stamp, mut cmd_stamp, mut goal_stamp) = (Stamp::new(), Stamp::new(), Stamp::new());
+    let mut tactile_in = TactileInputs::default();
+    let mut tactile_out = TactileOutputs::default();
+    let mut filter_in = FilterInputs::default();
+    let mut filter_out = FilterOutputs::default();
+    let mut planner_in = PlannerInputs::default();
+    let mut planner_out = PlannerOutputs::default();
 
     let mut outputs = [AxisOutputs::default(); MAX_JOINTS];
     let mut command: Option<JointCommand> = None;
@@ -372,6 +297,7 @@ pub fn run(scene: &Scene) -> Result<Trace, LockstepError> {
     loop {
         k += 1;
         let now = k * DT_NS;
+        let tick = CycleTime::of_cycle(k, DT_NS);
         if let Some(g) = goal_k {
             if (k - g) as f64 * 1e-3 > scene.duration_s {
                 break;
@@ -412,10 +338,24 @@ pub fn run(scene: &Scene) -> Result<Trace, LockstepError> {
             *d = (*o).into();
         }
         let (answer, burst) = sim.step(&out, now);
+        // the tactile stages read the frames with the newest joint state they have (k-1)
+        tactile_in.joint_state = last_js;
         for f in burst.frames() {
-            if let Some(path) = tactile.iter_mut().find(|p| p.ids.contains(&f.id))
-                && let Some(s) = path.on_frame(f, &chain, last_js.as_ref(), now)
-            {
+            if let Some(path) = tactile.iter_mut().find(|p| p.ids.contains(&f.id)) {
+                tactile_in.frame = Some(raw_frame(f));
+                path.stage.step(tick, &tactile_in, &mut tactile_out);
+                if let Some(mut s) = tactile_out.sample {
+                    path.stamp.stamp(&mut s, tick);
+                    newest[s.module as usize] = Some(s);
+                }
+            }
+        }
+        // and look at their data's age once a wake
+        tactile_in.frame = None;
+        for path in &mut tactile {
+            path.stage.step(tick, &tactile_in, &mut tactile_out);
+            if let Some(mut s) = tactile_out.stale {
+                path.stamp.stamp(&mut s, tick);
                 newest[s.module as usize] = Some(s);
             }
         }
@@ -427,16 +367,22 @@ pub fn run(scene: &Scene) -> Result<Trace, LockstepError> {
             working_counter_ok: true,
             powered: answer.flags & touchplan_ipc::ProcessDataIn::POWERED != 0,
         };
-        let js = cycle.finish(k, now, &inputs[..n], status);
+        let mut js = cycle.finish(k, now, &inputs[..n], status);
+        js_stamp.stamp(&mut js, tick);
         last_js = Some(js);
-        for s in newest.iter().flatten() {
-            filter.hold(s);
-        }
-        let (cf, _stale) = filter.cycle(&js, now);
-        let Some((cmd, o)) = planner_step(&mut planner, &mut input, &mut last_cycle, &js, &cf)
-        else {
+        // filter stage, woken by cycle k
+        filter_in.joint_state = js;
+        filter_in.samples = newest;
+        filter.step(tick, &filter_in, &mut filter_out);
+        let cf = filter_out.contact_force;
+        // planner stage, woken by the contact force of cycle k
+        planner_in.joint_state = js;
+        planner_in.contacts = Some(cf);
+        planner.step(tick, &planner_in, &mut planner_out);
+        let (Some(mut cmd), Some(o)) = (planner_out.command, planner_out.planner) else {
             continue;
         };
+        cmd_stamp.stamp(&mut cmd, tick);
         command = Some(cmd);
         if enabled_at.is_none() && js.flags & JointState::ENABLED != 0 {
             enabled_at = Some(k);
@@ -445,23 +391,23 @@ pub fn run(scene: &Scene) -> Result<Trace, LockstepError> {
             && let Some(e) = enabled_at
             && (k - e) as f64 * 1e-3 >= scene.goal.start_after_s
         {
-            let wps: Vec<Vector3<f64>> = scene
-                .goal
-                .waypoints
-                .iter()
-                .map(|w| Vector3::from(*w))
-                .collect();
-            let timing = if scene.goal.durations.is_empty() {
-                Timing::Limits {
-                    max_speed: scene.planner.trajectory.max_speed,
-                    max_accel: scene.planner.trajectory.max_accel,
+            let mut g = task_goal(
+                &scene.goal.waypoints,
+                &scene.goal.durations,
+                scene.planner.trajectory.max_speed,
+            );
+            goal_stamp.stamp(&mut g, tick);
+            match planner.offer(&g) {
+                Offer::Accepted(_) => {}
+                Offer::Refused(code, why) => {
+                    return Err(cfg_err(
+                        "goal",
+                        format!("refused ({}): {why}", code.as_str()),
+                    ));
                 }
-            } else {
-                Timing::Durations(&scene.goal.durations)
-            };
-            planner
-                .set_path(&wps, timing)
-                .map_err(|e| cfg_err("goal", e))?;
+                Offer::AlreadyHandled => return Err(cfg_err("goal", "handled before")),
+            }
+            let _ = planner.take_goal_change();
             goal_k = Some(k);
             line.push(o.w_d.into());
             line.extend(scene.goal.waypoints.iter().copied());

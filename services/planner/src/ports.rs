@@ -1,0 +1,238 @@
+//! The planner stage's ports: iceoryx2 subscribers -> [`PlannerInputs`], [`PlannerOutputs`] ->
+//! publishers, and the wake handling of the binary (which joint state to step with which
+//! contact force, and when to give up waiting for it). The logic is [`PlannerStage`]'s.
+//!
+//! Woken by the contact force of cycle k (with the joint state of cycle k), or by the cycle
+//! event. If the contact force of a cycle does not come within `contact_wait_ns` of the
+//! cycle's start (the filter stage is slow or gone), the stage steps anyway with the contacts
+//! marked stale. A new cycle before the old one's contact steps the old one stale first.
+//!
+//! Reads are trusted ([`Trust`]: samples only from the producer stage's instance per
+//! `supervisor/roster`). `PlannerStatus.compute_ns` is measured here, around the step.
+
+use crate::active_goal::Offer;
+use crate::stage::{PlannerInputs, PlannerOutputs, PlannerStage};
+use touchplan_ipc::cycle::{CycleStep, CycleTime};
+use touchplan_ipc::iceoryx2::port::listener::Listener;
+use touchplan_ipc::trust::Trust;
+use touchplan_ipc::{
+    ActiveGoal, ContactForce, IoxNode, JointCommand, JointState, Namespace, PlannerStatus,
+    Publisher, Service, Stage, StageError, StageState, Subscriber, TaskGoal, Wake, drain,
+    monotonic_ns, topics,
+};
+
+/// The planner's publishers (opened after the standby: a warm standby sends nothing).
+struct Outputs {
+    commands: Publisher<JointCommand>,
+    status: Publisher<PlannerStatus>,
+    active_goal: Publisher<ActiveGoal>,
+}
+
+/// Subscribers, listeners and (after [`PlannerPorts::open_outputs`]) publishers.
+pub struct PlannerPorts {
+    joint_state: Subscriber<JointState>,
+    contact: Subscriber<ContactForce>,
+    goals: Subscriber<TaskGoal>,
+    kept: Subscriber<ActiveGoal>,
+    trust: Trust,
+    cycle: Listener<Service>,
+    contact_event: Listener<Service>,
+    outputs: Option<Outputs>,
+    contact_wait_ns: u64,
+    /// The joint state of the newest cycle still waiting for its contact force.
+    pending: Option<JointState>,
+    inputs: PlannerInputs,
+    out: PlannerOutputs,
+    last_stale_steps: u64,
+    wakes: u32,
+}
+
+impl PlannerPorts {
+    /// The subscriptions (before the standby); wait `contact_wait_ns` after a cycle's start
+    /// for its contact force.
+    pub fn open(node: &IoxNode, ns: &Namespace, contact_wait_ns: u64) -> Result<Self, StageError> {
+        Ok(Self {
+            joint_state: topics::JOINT_STATE.subscriber(node, ns, 1)?,
+            contact: topics::CONTACT_FORCE.subscriber(node, ns, 4)?,
+            goals: topics::TASK_GOAL.subscriber(node, ns, 8)?,
+            kept: topics::KEPT_GOAL.subscriber(node, ns, 4)?,
+            trust: Trust::open(node, ns)?,
+            cycle: topics::CYCLE.listener(node, ns)?,
+            contact_event: topics::CONTACT_FORCE_EVENT.listener(node, ns)?,
+            outputs: None,
+            contact_wait_ns,
+            pending: None,
+            inputs: PlannerInputs::default(),
+            out: PlannerOutputs::default(),
+            last_stale_steps: 0,
+            wakes: 0,
+        })
+    }
+
+    /// The publishers, once promoted (`stage.standby()` returned true), and the listeners
+    /// attached to the stage's waiter.
+    pub fn open_outputs(&mut self, stage: &mut Stage, ns: &Namespace) -> Result<(), StageError> {
+        let node = stage.node();
+        self.outputs = Some(Outputs {
+            commands: topics::JOINT_COMMAND.publisher(node, ns)?,
+            status: topics::PLANNER_STATUS.publisher(node, ns)?,
+            active_goal: topics::ACTIVE_GOAL.publisher(node, ns)?,
+        });
+        stage.attach(&self.cycle)?;
+        stage.attach(&self.contact_event)?;
+        Ok(())
+    }
+
+    /// The deadline of the next wait: the pending cycle's give-up time.
+    pub fn deadline(&self) -> Option<u64> {
+        self.pending
+            .map(|js| js.header.t_cycle_ns + self.contact_wait_ns)
+    }
+
+    /// Handles one wake: steps the cycles that are due, offers the goals that came, sets the
+    /// stage's state. `false`: terminate.
+    pub fn on_wake(
+        &mut self,
+        wake: Wake,
+        stage: &mut Stage,
+        planner: &mut PlannerStage,
+    ) -> Result<bool, StageError> {
+        let started = stage.begin_cycle();
+        // Who speaks for the ethercat and filter stages (a restart changes it).
+        self.trust.refresh()?;
+        // The active goal is sent on change only: hand it to late subscribers (a live view, a
+        // bridge) now and then, since iceoryx2 delivers the history only inside a send.
+        self.wakes = self.wakes.wrapping_add(1);
+        if self.wakes.is_multiple_of(128)
+            && let Some(o) = &self.outputs
+        {
+            o.active_goal.update_connections()?;
+        }
+        match wake {
+            Wake::Terminate(sig) => {
+                tracing::info!(sig, "terminating");
+                return Ok(false);
+            }
+            Wake::Ready(_) => {
+                // Every wake (an event or the heartbeat tick) drains both listeners and looks at
+                // the inputs: a lost event wake-up (iceoryx2 0.10, ipc/tests/lost_wakeup.rs)
+                // costs one heartbeat period at most.
+                drain(&self.cycle)?;
+                drain(&self.contact_event)?;
+                if let Some(js) = self.joint_state.latest_trusted(&self.trust)? {
+                    if let Some(old) = self.pending.take() {
+                        // A new cycle before the old one's contact: step the old one stale.
+                        self.step(planner, &old, None)?;
+                    }
+                    self.pending = Some(js);
+                }
+                if let Some(cf) = self.contact.latest_trusted(&self.trust)? {
+                    let js = match self.pending {
+                        Some(js) if js.header.cycle == cf.header.cycle => Some(js),
+                        _ => self
+                            .joint_state
+                            .latest_trusted(&self.trust)?
+                            .filter(|js| js.header.cycle == cf.header.cycle),
+                    };
+                    if let Some(js) = js {
+                        self.step(planner, &js, Some(&cf))?;
+                        self.pending = None;
+                        stage.end_cycle(started, js.header.cycle, false);
+                    }
+                }
+            }
+            Wake::Deadline => {
+                if let Some(js) = self.pending.take() {
+                    self.step(planner, &js, None)?;
+                    stage.end_cycle(started, js.header.cycle, true);
+                }
+            }
+        }
+        while let Some(g) = self.goals.next()? {
+            self.offer(planner, &g)?;
+        }
+        let degraded = planner.stale_steps() != self.last_stale_steps;
+        self.last_stale_steps = planner.stale_steps();
+        if planner.started() {
+            stage.set_state(if degraded {
+                StageState::Degraded
+            } else {
+                StageState::Running
+            });
+        }
+        Ok(true)
+    }
+
+    /// One step for `js` with its contact force if it came, and the sends.
+    fn step(
+        &mut self,
+        planner: &mut PlannerStage,
+        js: &JointState,
+        contacts: Option<&ContactForce>,
+    ) -> Result<(), StageError> {
+        self.inputs.joint_state = *js;
+        self.inputs.contacts = contacts.copied();
+        // The goal an earlier instance followed (from the supervisor), taken at the first real
+        // step (read only then: the read takes it).
+        self.inputs.kept = if planner.started() || js.flags & JointState::INPUTS_STALE != 0 {
+            None
+        } else {
+            self.kept.latest_trusted(&self.trust)?
+        };
+        let t0 = monotonic_ns();
+        planner.step(
+            CycleTime::new(js.header.cycle, js.header.t_cycle_ns),
+            &self.inputs,
+            &mut self.out,
+        );
+        if let Some(r) = &self.out.resume_refused {
+            tracing::warn!(
+                goal = r.goal_id,
+                "cannot resume the kept goal: {}",
+                r.reason
+            );
+        }
+        let Some(o) = &mut self.outputs else {
+            return Ok(());
+        };
+        if let Some(cmd) = self.out.command {
+            o.commands.send(cmd)?;
+        }
+        if let Some(mut s) = self.out.status {
+            s.compute_ns = monotonic_ns().saturating_sub(t0);
+            o.status.send(s)?;
+        }
+        if let Some(g) = self.out.active_goal {
+            o.active_goal.send(g)?;
+        }
+        Ok(())
+    }
+
+    /// A goal from `planner/goal`: accepted, refused (with the code in the status), or
+    /// handled before; a changed active goal is sent at once.
+    fn offer(&mut self, planner: &mut PlannerStage, g: &TaskGoal) -> Result<(), StageError> {
+        match planner.offer(g) {
+            Offer::AlreadyHandled => {}
+            Offer::Accepted(n) => tracing::info!(goal = g.goal_id, waypoints = n, "new goal"),
+            Offer::Refused(code, why) => {
+                // A flood of bad goals must not become a log line per cycle: the first, then
+                // every power of two.
+                let refused = planner.goals().refused_goals();
+                if refused.is_power_of_two() {
+                    tracing::warn!(
+                        goal = g.goal_id,
+                        reason = code.as_str(),
+                        refused,
+                        "goal refused: {why}"
+                    );
+                }
+            }
+        }
+        if let Some(change) = planner.take_goal_change()
+            && let Some(o) = &mut self.outputs
+        {
+            o.active_goal.send(change)?;
+        }
+        Ok(())
+    }
+}
