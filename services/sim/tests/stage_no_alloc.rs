@@ -43,7 +43,7 @@ fn sim_stage_steps_allocate_nothing() {
         };
         x.header.cycle = k;
         inputs.exchange = Some(x);
-        inputs.timer = k % 2 == 0;
+        inputs.timer = k.is_multiple_of(2);
         stage.step(now, &inputs, &mut out);
         answers += usize::from(out.answer.is_some());
         frames += out.frames.frames().len();

@@ -44,7 +44,7 @@ fn a_tactile_stage_step_allocates_nothing() {
         js.header.t_produced_ns = now.t_ns;
         inputs.joint_state = Some(js);
         // a reading every 4 ms, none for 30 ms every 500 ms (stale, then fresh again)
-        if k % 4 == 0 && k % 500 > 30 {
+        if k.is_multiple_of(4) && k % 500 > 30 {
             let load = Load::force_at(
                 Vector3::new(0.0, -1.0 - (k % 7) as f64, 0.5),
                 Vector3::new(0.03, 0.05, 0.0),
