@@ -251,9 +251,17 @@ fn run(exp: &Experiment) -> Run {
             *d = DriveOutputs::from(*o);
         }
         let (answer, burst) = sim.step(&out, now);
-        // the tactile stage reads the frames with the newest joint state it has (cycle k-1)
+        // the tactile stage reads the frames with the newest joint state it has (cycle k-1),
+        // from the first one on (as touchplan_experiment::lockstep::run: a reading before it
+        // would be published ORIENTATION_STALE, without gravity compensation, and filtered as
+        // a force)
         tactile_in.joint_state = last_js;
-        for f in burst.frames() {
+        let frames = if last_js.is_some() {
+            burst.frames()
+        } else {
+            &[]
+        };
+        for f in frames {
             tactile_in.frame = Some(raw_frame(f));
             tactile.step(tick, &tactile_in, &mut tactile_out);
             if let Some(mut s) = tactile_out.sample {

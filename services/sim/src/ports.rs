@@ -123,6 +123,25 @@ impl SimPorts {
         Ok(true)
     }
 
+    /// The end: what the drive guard saw and the refused controls, logged.
+    pub fn finish(sim: &SimStage) {
+        let g = sim.sim().guard();
+        if g.violations() > 0 {
+            tracing::error!(
+                over_velocity = g.over_velocity,
+                outside_range = g.outside_range,
+                position_jumps = g.position_jumps,
+                "drive guard: invalid drive outputs were sent"
+            );
+        }
+        if sim.bad_controls() > 0 {
+            tracing::warn!(
+                bad_controls = sim.bad_controls(),
+                "SimControl commands refused"
+            );
+        }
+    }
+
     /// The sends and logs of one step.
     fn send(&mut self, stage: &mut Stage) -> Result<(), StageError> {
         let out = &self.out;

@@ -70,17 +70,12 @@ fn run() -> anyhow::Result<()> {
             args.urdf.display()
         )
     });
-    let js_max_age_ns = (args.joint_state_max_age_ms * 1e6) as u64;
-    let link = link.config_error()?;
-    let source = match args.source {
-        SourceKind::Sim => Source::Sim,
-        SourceKind::Socketcan => Source::Socketcan(args.interface.clone()),
-        SourceKind::Replay => Source::Replay(
-            args.replay
-                .clone()
-                .context("--source replay needs --replay FILE")?,
-        ),
-    };
+    let (link, js_max_age_ns) = (
+        link.config_error()?,
+        (args.joint_state_max_age_ms * 1e6) as u64,
+    );
+    let source = Source::of(args.source, &args.interface, args.replay.as_deref());
+    let source = source.context("--source replay needs --replay FILE")?;
     let mut stage = Stage::builder("tactile").namespace(ns.clone()).create()?;
     let mut ports = TactilePorts::open(&stage, &ns, &source)?;
     // A warm standby waits here until the supervisor promotes it (its twin died).

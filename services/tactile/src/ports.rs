@@ -41,6 +41,18 @@ pub enum Source {
     Replay(PathBuf),
 }
 
+impl Source {
+    /// The source `kind` names: the sim bus, SocketCAN `interface`, or the log `replay`
+    /// (`None`: `--source replay` without `--replay FILE`).
+    pub fn of(kind: SourceKind, interface: &str, replay: Option<&std::path::Path>) -> Option<Self> {
+        Some(match kind {
+            SourceKind::Sim => Source::Sim,
+            SourceKind::Socketcan => Source::Socketcan(interface.to_string()),
+            SourceKind::Replay => Source::Replay(replay?.to_path_buf()),
+        })
+    }
+}
+
 /// Errors of the tactile stage's ports.
 #[derive(Debug, thiserror::Error)]
 pub enum PortsError {

@@ -241,6 +241,13 @@ fn distance_to_polyline(p: &Vector3<f64>, line: &[[f64; 3]]) -> f64 {
 
 /// Runs `scene`: see the module docs. The goal goes out `start_after_s` after the drives are
 /// enabled; the run ends `duration_s` after it.
+///
+/// The tactile stages get the CAN frames from the first joint state on (the sim's first
+/// exchange carries a reading, before the ethercat stage has published anything). A tactile
+/// stage process would publish that reading ORIENTATION_STALE, without gravity compensation,
+/// and the filter stage takes it as a force (it checks VALID only): on link 6 of the
+/// two-contact scene that is a contact of several newtons at the start, which these runs have
+/// never modelled and whose findings they do not claim.
 pub fn run(scene: &Scene) -> Result<Trace, LockstepError> {
     const DT_NS: u64 = 1_000_000;
     let mut sim = Sim::new(&scene.sim, scene.sim.file.seed).map_err(|e| cfg_err("sim", e))?;
@@ -338,9 +345,15 @@ pub fn run(scene: &Scene) -> Result<Trace, LockstepError> {
             *d = (*o).into();
         }
         let (answer, burst) = sim.step(&out, now);
-        // the tactile stages read the frames with the newest joint state they have (k-1)
+        // the tactile stages read the frames with the newest joint state they have (k-1), from
+        // the first one on (see [`run`])
         tactile_in.joint_state = last_js;
-        for f in burst.frames() {
+        let frames = if last_js.is_some() {
+            burst.frames()
+        } else {
+            &[]
+        };
+        for f in frames {
             if let Some(path) = tactile.iter_mut().find(|p| p.ids.contains(&f.id)) {
                 tactile_in.frame = Some(raw_frame(f));
                 path.stage.step(tick, &tactile_in, &mut tactile_out);

@@ -62,23 +62,7 @@ fn run() -> anyhow::Result<()> {
     let drives = sim.sim().drive_count();
     tracing::info!(%ns, seed, power = ?config.file.power.mode, drives, "sim ready");
     while ports.on_wake(stage.wait(None)?, &mut stage, &mut sim)? {}
-    let g = sim.sim().guard();
-    if g.violations() > 0 {
-        let (over_velocity, outside_range, position_jumps) =
-            (g.over_velocity, g.outside_range, g.position_jumps);
-        tracing::error!(
-            over_velocity,
-            outside_range,
-            position_jumps,
-            "drive guard: invalid drive outputs were sent"
-        );
-    }
-    if sim.bad_controls() > 0 {
-        tracing::warn!(
-            bad_controls = sim.bad_controls(),
-            "SimControl commands refused"
-        );
-    }
+    SimPorts::finish(&sim);
     stage.shutdown();
     Ok(())
 }
