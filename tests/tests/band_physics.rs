@@ -253,8 +253,8 @@ fn run(exp: &Experiment) -> Run {
         let (answer, burst) = sim.step(&out, now);
         // the tactile stage reads the frames with the newest joint state it has (cycle k-1),
         // from the first one on (as touchplan_experiment::lockstep::run: a reading before it
-        // would be published ORIENTATION_STALE, without gravity compensation, and filtered as
-        // a force)
+        // is published ORIENTATION_STALE, without gravity compensation, and the filter takes
+        // no force from it)
         tactile_in.joint_state = last_js;
         let frames = if last_js.is_some() {
             burst.frames()

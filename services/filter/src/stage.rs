@@ -76,8 +76,12 @@ impl ContactStage {
             let c = &mut msg.contacts[i];
             c.module = i as u32;
             let stale_ns = self.stale_ns;
+            // A wrench without a fresh link orientation (the tactile stage had no joint state
+            // yet, or an old one) is not gravity-compensated and its world direction is the
+            // sensor's: no force to act on, as stale as no sample.
             let fresh = m.newest.filter(|s| {
                 s.flags & TactileSample::VALID != 0
+                    && s.flags & TactileSample::ORIENTATION_STALE == 0
                     && now_ns.saturating_sub(s.header.t_produced_ns) <= stale_ns
             });
             let Some(s) = fresh else {
@@ -187,6 +191,27 @@ mod tests {
                 "eq. (35): 5 N - 2 N"
             );
         }
+    }
+
+    #[test]
+    fn a_wrench_without_a_fresh_orientation_is_no_force() {
+        let mut st =
+            ContactStage::new(&ContactFilterConfig::default(), 1, 12_000_000).expect("stage");
+        let js = JointState::default();
+        let mut s = sample([0.0, 9.0, 0.0], 0);
+        s.flags |= TactileSample::ORIENTATION_STALE;
+        st.hold(&s);
+        let (c, stale) = st.cycle(&js, 1_000_000);
+        assert!(stale);
+        assert_eq!(c.contacts[0].flags, Contact::STALE);
+        assert_eq!(c.contacts[0].force_p, [0.0; 3]);
+        // The first compensated one is taken (and warm-starts at its value).
+        let mut s = sample([0.0, 4.0, 0.0], 2_000_000);
+        s.flags |= TactileSample::GRAVITY_COMPENSATED;
+        st.hold(&s);
+        let (c, stale) = st.cycle(&js, 2_500_000);
+        assert!(!stale);
+        assert!((c.contacts[0].force_sen[1] - 4.0).abs() < 1e-9);
     }
 
     #[test]

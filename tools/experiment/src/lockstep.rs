@@ -244,10 +244,10 @@ fn distance_to_polyline(p: &Vector3<f64>, line: &[[f64; 3]]) -> f64 {
 ///
 /// The tactile stages get the CAN frames from the first joint state on (the sim's first
 /// exchange carries a reading, before the ethercat stage has published anything). A tactile
-/// stage process would publish that reading ORIENTATION_STALE, without gravity compensation,
-/// and the filter stage takes it as a force (it checks VALID only): on link 6 of the
-/// two-contact scene that is a contact of several newtons at the start, which these runs have
-/// never modelled and whose findings they do not claim.
+/// stage process publishes that reading ORIENTATION_STALE (without gravity compensation) and
+/// the filter takes no force from it (a stale contact for that cycle); before that rule it was
+/// filtered as a force, on link 6 of the two-contact scene several newtons at the start. These
+/// runs skip the reading instead of modelling the stale cycle.
 pub fn run(scene: &Scene) -> Result<Trace, LockstepError> {
     const DT_NS: u64 = 1_000_000;
     let mut sim = Sim::new(&scene.sim, scene.sim.file.seed).map_err(|e| cfg_err("sim", e))?;
