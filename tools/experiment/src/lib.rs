@@ -19,7 +19,9 @@
 //!
 //! The experiment file is `config/experiments/elastic_band.toml` ([`config`]).
 
+pub mod clock;
 pub mod config;
+pub mod findings;
 pub mod launch;
 pub mod lockstep;
 mod run;

@@ -3,6 +3,7 @@
 //! ```text
 //! touchplan-experiment elastic-band --out DIR [--controllers baseline,gradient,feedback]
 //!     [--experiment config/experiments/elastic_band.toml] [--duration S]
+//!     [--clock real-time|lockstep]
 //! ```
 //!
 //! Without `--experiment` it runs the configuration directory's experiment
@@ -55,6 +56,11 @@ enum Cmd {
         /// Skip the experiment file's two-contact scene (run in process after the pipeline runs).
         #[arg(long)]
         no_two_contacts: bool,
+        /// real-time: the stage processes at 1 kHz (the runtime's timing is part of the result);
+        /// lockstep: the stages' own cycle steps in this process, one virtual millisecond after
+        /// the other, as fast as they compute (the same numbers on any host).
+        #[arg(long, value_enum, default_value_t = touchplan_experiment::clock::Clock::RealTime)]
+        clock: touchplan_experiment::clock::Clock,
     },
 }
 
@@ -70,6 +76,7 @@ fn main() -> anyhow::Result<()> {
         pipeline_log,
         quiet,
         no_two_contacts,
+        clock,
     } = args.command;
     let cancel = Arc::new(AtomicBool::new(false));
     let sigfd = signals::termination_signalfd().context("signalfd")?;
@@ -103,6 +110,7 @@ fn main() -> anyhow::Result<()> {
     opts.pipeline_log = pipeline_log;
     opts.cancel = cancel;
     opts.two_contacts = !no_two_contacts;
+    opts.clock = clock;
     let t0 = Instant::now();
     let outcome = run(&opts)
         .with_context(|| format!("elastic-band experiment ({})", experiment.display()))?;

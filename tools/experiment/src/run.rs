@@ -92,6 +92,8 @@ pub struct Options {
     pub cancel: Arc<AtomicBool>,
     /// Run the experiment file's two-contact scene (in process) after the pipeline runs.
     pub two_contacts: bool,
+    /// Real time (the stage processes) or lockstep (the stages' steps in this process).
+    pub clock: crate::clock::Clock,
 }
 
 impl Options {
@@ -108,6 +110,7 @@ impl Options {
             pipeline_log: "warn".into(),
             cancel: Arc::new(AtomicBool::new(false)),
             two_contacts: true,
+            clock: crate::clock::Clock::RealTime,
         }
     }
 }
@@ -142,6 +145,8 @@ pub struct Outcome {
     pub loaded: Vec<Run>,
     /// The two-contact scene, if it ran.
     pub two_contacts: Option<crate::two_contacts::TwoContactsOutcome>,
+    /// Per controller in lockstep (empty in real time).
+    pub lockstep: Vec<crate::clock::LockstepResult>,
 }
 
 /// The `touchplan` binary: beside the current executable if it is there, else from `PATH`
@@ -210,6 +215,34 @@ pub fn run(opts: &Options) -> Result<Outcome, ExperimentError> {
         }
     }
     let goal = GoalFile::load(&wd.join(&cfg.goal))?;
+    std::fs::create_dir_all(&opts.out).map_err(io_err(&opts.out))?;
+    if opts.clock == crate::clock::Clock::Lockstep {
+        let out = opts.out.canonicalize().map_err(io_err(&opts.out))?;
+        let crate::clock::LockstepRuns {
+            runs: loaded,
+            traces,
+            results: lockstep,
+        } = crate::clock::run_lockstep(opts, &cfg, &controllers, duration)?;
+        let report = write_report_with(&loaded, &out, cfg.threshold_n)?;
+        let stiffness: Vec<_> = traces
+            .iter()
+            .zip(&loaded)
+            .map(|(t, r)| crate::clock::stiffness_of(t, &r.label))
+            .collect();
+        let two = finish_report(opts, &cfg, &out, &report, stiffness)?;
+        let md = out.join("report.md");
+        let mut text = std::fs::read_to_string(&md).map_err(io_err(&md))?;
+        text.push('\n');
+        text.push_str(&crate::clock::section(&lockstep));
+        std::fs::write(&md, text).map_err(io_err(&md))?;
+        return Ok(Outcome {
+            runs: Vec::new(),
+            report,
+            loaded,
+            two_contacts: two,
+            lockstep,
+        });
+    }
     let template_path = wd.join(&cfg.launch_template);
     let template = std::fs::read_to_string(&template_path).map_err(io_err(&template_path))?;
     std::fs::create_dir_all(&opts.out).map_err(io_err(&opts.out))?;
@@ -236,19 +269,39 @@ pub fn run(opts: &Options) -> Result<Outcome, ExperimentError> {
         .map(|r| load_run(&r.mcap, &r.controller))
         .collect::<Result<_, _>>()?;
     let report = write_report_with(&loaded, &out, cfg.threshold_n)?;
+    // the online stiffness estimate of every run (planner/status)
+    let stiffness = loaded
+        .iter()
+        .map(crate::stiffness::read)
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| ExperimentError::Options(e.to_string()))?;
+    let two = finish_report(opts, &cfg, &out, &report, stiffness)?;
+    Ok(Outcome {
+        runs: results,
+        report,
+        loaded,
+        two_contacts: two,
+        lockstep: Vec::new(),
+    })
+}
+
+/// The report's sections after the table and figures, whichever clock: the stiffness
+/// estimate against the scene's c_p, then the two-contact scene (in process) if it runs.
+fn finish_report(
+    opts: &Options,
+    cfg: &ExperimentConfig,
+    out: &Path,
+    report: &Report,
+    stiffness: Vec<crate::stiffness::StiffnessTrace>,
+) -> Result<Option<crate::two_contacts::TwoContactsOutcome>, ExperimentError> {
+    let wd = &opts.workdir;
     let md = out.join("report.md");
     {
-        // the online stiffness estimate of every run (planner/status), against the scene's c_p
-        let traces = loaded
-            .iter()
-            .map(crate::stiffness::read)
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| ExperimentError::Options(e.to_string()))?;
         let contacts: Vec<Option<f64>> = report.metrics.iter().map(|m| m.first_contact).collect();
         let scene = touchplan_sim::SimConfig::load_with_base(wd.join(&cfg.sim_config), wd)
             .map_err(|e| ExperimentError::Options(e.to_string()))?;
         let section = crate::stiffness::section(
-            &traces,
+            &stiffness,
             &contacts,
             scene.scene.band.stiffness_n_per_m,
             &scene.file.scene,
@@ -266,19 +319,14 @@ pub fn run(opts: &Options) -> Result<Outcome, ExperimentError> {
                 t.controllers.len()
             );
         }
-        let o = crate::two_contacts::run_two_contacts(t, &cfg.goal, wd, &out, cfg.threshold_n)?;
+        let o = crate::two_contacts::run_two_contacts(t, &cfg.goal, wd, out, cfg.threshold_n)?;
         let mut text = std::fs::read_to_string(&md).map_err(io_err(&md))?;
         text.push('\n');
         text.push_str(&o.markdown);
         std::fs::write(&md, text).map_err(io_err(&md))?;
         two = Some(o);
     }
-    Ok(Outcome {
-        runs: results,
-        report,
-        loaded,
-        two_contacts: two,
-    })
+    Ok(two)
 }
 
 struct RunSpec<'a> {

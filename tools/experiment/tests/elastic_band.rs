@@ -218,63 +218,13 @@ fn four_recordings_figures_and_a_report_with_a_row_per_controller() {
 #[test]
 fn the_papers_findings_hold() {
     let s = experiment();
-    let by = |name: &str| {
-        s.metrics
-            .iter()
-            .find(|m| m.label == name)
-            .expect("controller")
-    };
-    let (base, grad, fb) = (by("baseline"), by("gradient"), by("feedback"));
     let mut failed = Vec::new();
-    let mut check = |ok: bool, what: String| {
-        println!("{} {what}", if ok { "ok  " } else { "FAIL" });
-        if !ok {
-            failed.push(what);
+    for f in touchplan_experiment::findings::check(&s.metrics).expect("the paper's three runs") {
+        println!("{} {}", if f.ok { "ok  " } else { "FAIL" }, f.what);
+        if !f.ok {
+            failed.push(f.what);
         }
-    };
-    check(
-        base.peak_force > 20.0,
-        format!("baseline peak force {:.2} N > 20 N", base.peak_force),
-    );
-    for m in [grad, fb] {
-        check(
-            m.peak_force < 15.0,
-            format!("{} peak force {:.2} N < 15 N", m.label, m.peak_force),
-        );
-        check(
-            m.force_end > 0.5,
-            format!(
-                "{} force at the end {:.2} N > 0.5 N (contact not removed)",
-                m.label, m.force_end
-            ),
-        );
-        check(
-            m.max_deviation < 0.005,
-            format!(
-                "{} end-effector deviation {:.4} m < 0.005 m",
-                m.label, m.max_deviation
-            ),
-        );
     }
-    let sooner = match (fb.release_time, grad.release_time) {
-        (Some(f), Some(g)) => f < g,
-        (Some(_), None) => true,
-        _ => false,
-    };
-    check(
-        sooner,
-        format!(
-            "feedback below 10 N sooner after contact ({:?} s) than gradient ({:?} s)",
-            fb.release_time, grad.release_time
-        ),
-    );
-    check(
-        fb.peak_q_dot_sq > grad.peak_q_dot_sq,
-        format!(
-            "feedback peak q_dot^T q_dot {:.4} > gradient's {:.4} (peak joint speed {:.3} vs {:.3} rad/s)",
-            fb.peak_q_dot_sq, grad.peak_q_dot_sq, fb.peak_joint_speed, grad.peak_joint_speed
-        ),
-    );
     println!(
         "scene: {}; experiment {:.1} s",
         if s.scratch {
