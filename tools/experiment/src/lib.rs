@@ -27,6 +27,7 @@ pub mod lockstep;
 mod run;
 pub mod stiffness;
 pub mod two_contacts;
+pub mod validity;
 
 pub use config::{ConfigError, ControllerSpec, ExperimentConfig, GoalFile};
 pub use run::{ExperimentError, Options, Outcome, RunResult, resolve_touchplan, run};

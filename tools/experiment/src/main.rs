@@ -3,8 +3,11 @@
 //! ```text
 //! touchplan-experiment elastic-band --out DIR [--controllers baseline,gradient,feedback]
 //!     [--experiment config/experiments/elastic_band.toml] [--duration S]
-//!     [--clock real-time|lockstep]
+//!     [--clock real-time|lockstep] [--allow-invalid]
 //! ```
+//!
+//! Exit status 3: a real-time run was not valid (report.md's "Run validity": deadline misses,
+//! lost samples or stale tactile cycles past their limits), unless `--allow-invalid`.
 //!
 //! Without `--experiment` it runs the configuration directory's experiment
 //! ([`touchplan_ipc::cli::config_dir`]: `TOUCHPLAN_CONFIG_DIR`, `./config`, or beside the
@@ -61,6 +64,10 @@ enum Cmd {
         /// the other, as fast as they compute (the same numbers on any host).
         #[arg(long, value_enum, default_value_t = touchplan_experiment::clock::Clock::RealTime)]
         clock: touchplan_experiment::clock::Clock,
+        /// Exit 0 even when a real-time run was not valid (too many deadline misses, lost
+        /// samples or stale tactile cycles: report.md's "Run validity").
+        #[arg(long)]
+        allow_invalid: bool,
     },
 }
 
@@ -77,6 +84,7 @@ fn main() -> anyhow::Result<()> {
         quiet,
         no_two_contacts,
         clock,
+        allow_invalid,
     } = args.command;
     let cancel = Arc::new(AtomicBool::new(false));
     let sigfd = signals::termination_signalfd().context("signalfd")?;
@@ -145,5 +153,19 @@ fn main() -> anyhow::Result<()> {
         out.join("report.md").display(),
         t0.elapsed().as_secs_f64()
     );
-    Ok(())
+    let reasons: Vec<String> = outcome.validity.iter().flat_map(|v| v.reasons()).collect();
+    if reasons.is_empty() {
+        if !outcome.validity.is_empty() {
+            eprintln!("every run valid (report.md: Run validity)");
+        }
+        return Ok(());
+    }
+    eprintln!(
+        "NOT VALID: the host could not keep up, the numbers are not the controllers' alone          (--clock lockstep gives numbers that do not depend on the host):\n  {}",
+        reasons.join("\n  ")
+    );
+    if allow_invalid {
+        return Ok(());
+    }
+    std::process::exit(3)
 }

@@ -147,6 +147,8 @@ pub struct Outcome {
     pub two_contacts: Option<crate::two_contacts::TwoContactsOutcome>,
     /// Per controller in lockstep (empty in real time).
     pub lockstep: Vec<crate::clock::LockstepResult>,
+    /// Per controller in real time: whether the run is valid (empty in lockstep).
+    pub validity: Vec<crate::validity::Validity>,
 }
 
 /// The `touchplan` binary: beside the current executable if it is there, else from `PATH`
@@ -241,6 +243,7 @@ pub fn run(opts: &Options) -> Result<Outcome, ExperimentError> {
             loaded,
             two_contacts: two,
             lockstep,
+            validity: Vec::new(),
         });
     }
     let template_path = wd.join(&cfg.launch_template);
@@ -276,12 +279,23 @@ pub fn run(opts: &Options) -> Result<Outcome, ExperimentError> {
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| ExperimentError::Options(e.to_string()))?;
     let two = finish_report(opts, &cfg, &out, &report, stiffness)?;
+    let validity = results
+        .iter()
+        .map(|r| crate::validity::of(&r.controller, &r.mcap, &r.summary))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| ExperimentError::Options(e.to_string()))?;
+    let md = out.join("report.md");
+    let mut text = std::fs::read_to_string(&md).map_err(io_err(&md))?;
+    text.push('\n');
+    text.push_str(&crate::validity::section(&validity));
+    std::fs::write(&md, text).map_err(io_err(&md))?;
     Ok(Outcome {
         runs: results,
         report,
         loaded,
         two_contacts: two,
         lockstep: Vec::new(),
+        validity,
     })
 }
 

@@ -121,6 +121,8 @@ fn experiment() -> &'static Shared {
             .arg("--experiment")
             .arg(&exp)
             .args(["--controllers", "baseline,gradient,feedback,combined"])
+            // This test runs beside others: validity is checked below, not made the exit.
+            .arg("--allow-invalid")
             .output()
             .expect("run touchplan-experiment");
         let seconds = t0.elapsed().as_secs_f64();
@@ -128,6 +130,13 @@ fn experiment() -> &'static Shared {
         eprintln!("{}", String::from_utf8_lossy(&o.stderr));
         assert!(o.status.success(), "touchplan-experiment failed: {:?}", o.status);
         println!("{stdout}");
+        // Every run says whether it was valid, in report.md and on stderr, the same way.
+        let report = std::fs::read_to_string(out.join("report.md")).expect("report.md");
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(report.contains("## Run validity (real time)"), "{report}");
+        let invalid = report.contains("**Not valid:");
+        assert_eq!(invalid, stderr.contains("NOT VALID"), "{stderr}");
+        assert_eq!(!invalid, stderr.contains("every run valid"), "{stderr}");
         println!("experiment took {seconds:.1} s");
         let cfg = touchplan_experiment::ExperimentConfig::load(&exp).expect("experiment file");
         let runs: Vec<Run> = CONTROLLERS
