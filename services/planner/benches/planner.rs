@@ -47,7 +47,17 @@ fn bench(c: &mut Criterion) {
             b.iter(|| black_box(planner.step(black_box(&input))))
         });
     }
+    // the floor: FK + 3 x 9 Jacobian + weighted pseudoinverse + nullspace projection of a
+    // gradient, hand-written on 9-wide nalgebra types (no contact, no trajectory, no status)
+    let (planner, input) = setup("nullspace");
+    let mut reference = Reference::new(planner.chain().clone());
+    group.bench_function("reference_rmrc9", |b| {
+        b.iter(|| black_box(reference.step(black_box(&input.q))))
+    });
     group.finish();
+    if std::env::args().any(|a| a == "--profile-time") {
+        return; // profiling one case: no manual loops
+    }
 
     // single-step distributions (each sample includes the ~20-30 ns timer overhead); on a
     // loaded machine the median is robust where criterion's mean is not
@@ -69,6 +79,39 @@ fn bench(c: &mut Criterion) {
     });
 }
 
+/// A minimal RMRC step on the chain's own 9 joints (the floor a planner step is compared with).
+struct Reference {
+    chain: Chain,
+    frames: touchplan_kinematics::LinkFrames,
+}
+
+impl Reference {
+    fn new(chain: Chain) -> Self {
+        Self {
+            chain,
+            frames: Default::default(),
+        }
+    }
+
+    fn step(&mut self, q: &JointVector) -> nalgebra::SVector<f64, 9> {
+        use nalgebra::{Matrix3, SMatrix, SVector};
+        self.chain.forward_into(q, &mut self.frames);
+        let (w, j16) = self
+            .frames
+            .point_jacobian(&self.chain.tip(), &Vector3::zeros());
+        let j: SMatrix<f64, 3, 9> = j16.fixed_view::<3, 9>(0, 0).into_owned();
+        let w_inv = SVector::<f64, 9>::from_element(1.0);
+        let j_winv = SMatrix::<f64, 3, 9>::from_fn(|r, c| j[(r, c)] * w_inv[c]);
+        let a: Matrix3<f64> = j_winv * j.transpose();
+        let a_inv = a.try_inverse().unwrap_or_else(Matrix3::zeros);
+        let pinv: SMatrix<f64, 9, 3> = j_winv.transpose() * a_inv;
+        let v = (Vector3::new(0.5, 0.6, 0.8) - w) * 10.0;
+        let grad = SVector::<f64, 9>::from_fn(|i, _| 0.1 * (q[i] - 0.2));
+        let wg = w_inv.component_mul(&grad);
+        pinv * v - 0.05 * (wg - pinv * (j_winv * grad))
+    }
+}
+
 /// Where the time of a step goes: the building blocks on their own.
 fn parts(planner: &Planner, input: &PlannerInput) {
     use touchplan_planner::framework::{ContactProjection, SystemInputs, joint_velocity};
@@ -84,6 +127,12 @@ fn parts(planner: &Planner, input: &PlannerInput) {
         black_box(Resolved::new(black_box(&jw), &w_inv, &d).expect("regular"));
     });
     let r = Resolved::new(&jw, &w_inv, &d).expect("regular");
+    println!(
+        "at this configuration: sigma_min {:.4} (damping threshold {}), lambda^2 {:e}",
+        r.sigma_min(),
+        d.threshold,
+        r.lambda_sq()
+    );
     let a = jw * jw.transpose();
     report("sym3_min_eigenvalue (only near singularities)", || {
         black_box(sym3_min_eigenvalue(black_box(&a)));
