@@ -2,7 +2,7 @@
 
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
-use crate::{MAX_JOINTS, PositionJacobian};
+use crate::{JointVector, MAX_JOINTS, PositionJacobian};
 
 /// A frame rigidly attached to a moving link of a [`Chain`](crate::Chain).
 ///
@@ -171,5 +171,30 @@ impl LinkFrames {
             jac.fixed_view_mut::<3, 1>(0, i).copy_from(&col);
         }
         (p, jac)
+    }
+
+    /// [`point`](Self::point) and `J^T v` for the [`jacobian`](Self::jacobian) `J` of that
+    /// point and a 3-D vector `v` (e.g. a force or a direction), without forming `J`: one
+    /// entry per joint before `link.index`, zero beyond (the chain's own dof, not
+    /// [`MAX_JOINTS`]).
+    #[inline]
+    pub fn point_jacobian_transpose_mul(
+        &self,
+        link: &LinkRef,
+        p_local: &Vector3<f64>,
+        v: &Vector3<f64>,
+    ) -> (Vector3<f64>, JointVector) {
+        let p = self.point(link, p_local);
+        let mut out = JointVector::zeros();
+        let n = link.index.min(self.dof);
+        for i in 0..n {
+            let col = if self.prismatic & (1 << i) != 0 {
+                self.axes[i]
+            } else {
+                self.axes[i].cross(&(p - self.translations[i + 1]))
+            };
+            out[i] = col.dot(v);
+        }
+        (p, out)
     }
 }

@@ -59,6 +59,8 @@ fn bench(c: &mut Criterion) {
         return; // profiling one case: no manual loops
     }
 
+    interleaved();
+
     // single-step distributions (each sample includes the ~20-30 ns timer overhead); on a
     // loaded machine the median is robust where criterion's mean is not
     for kind in ["nullspace", "baseline"] {
@@ -77,6 +79,53 @@ fn bench(c: &mut Criterion) {
         black_box(frames.point_jacobian(&tip, &Vector3::zeros()));
         black_box(frames.point_jacobian(&contact, &Vector3::zeros()));
     });
+}
+
+/// The cases in turn, a batch of 1000 calls each per round, 300 rounds: every case sees the
+/// same load of a shared machine. Prints per case the median and the best batch (per call) and
+/// the median of the per-round ratio to the hand-written floor.
+fn interleaved() {
+    const BATCH: u32 = 1000;
+    const ROUNDS: usize = 300;
+    let (mut nullspace, input) = setup("nullspace");
+    let (mut baseline, _) = setup("baseline");
+    let mut reference = Reference::new(nullspace.chain().clone());
+    let mut times = [[0.0f64; ROUNDS]; 3];
+    for round in 0..ROUNDS {
+        let batch = |f: &mut dyn FnMut()| {
+            let t0 = Instant::now();
+            for _ in 0..BATCH {
+                f();
+            }
+            t0.elapsed().as_nanos() as f64 / f64::from(BATCH)
+        };
+        times[0][round] = batch(&mut || {
+            black_box(nullspace.step(black_box(&input)));
+        });
+        times[1][round] = batch(&mut || {
+            black_box(baseline.step(black_box(&input)));
+        });
+        times[2][round] = batch(&mut || {
+            black_box(reference.step(black_box(&input.q)));
+        });
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    for (k, name) in ["nullspace", "baseline", "reference_rmrc9"]
+        .iter()
+        .enumerate()
+    {
+        let mut v = times[k].to_vec();
+        let best = v.iter().copied().fold(f64::INFINITY, f64::min);
+        let mut ratio: Vec<f64> = (0..ROUNDS).map(|r| times[k][r] / times[2][r]).collect();
+        println!(
+            "interleaved {name}: median {:.0} ns, best batch {best:.0} ns per call, {:.2}x the floor (median of rounds)",
+            median(&mut v),
+            median(&mut ratio)
+        );
+    }
 }
 
 /// A minimal RMRC step on the chain's own 9 joints (the floor a planner step is compared with).

@@ -53,6 +53,8 @@ pub struct JointLimitCost {
     upper: JointVector,
     /// 1 for joints with a finite, positive range, else 0.
     active: JointVector,
+    /// The chain's dof: `active` is 0 from here on.
+    dof: usize,
 }
 
 impl JointLimitCost {
@@ -67,6 +69,7 @@ impl JointLimitCost {
             lower: lower.component_mul(&active),
             upper: upper.component_mul(&active),
             active,
+            dof: dof.min(crate::types::MAX_JOINTS),
         }
     }
 
@@ -94,22 +97,25 @@ impl JointLimitCost {
     }
 
     /// `dl_lim/dq^T`: the joint-limit part of `dH/dq^T`, eq. (9) (weighted by `eps_lim`).
+    /// Over the chain's dof only (zero beyond).
     pub fn gradient(&self, q: &JointVector) -> JointVector {
-        JointVector::from_fn(|i, _| {
+        let mut out = JointVector::zeros();
+        for i in 0..self.dof {
             if self.active[i] == 0.0 {
-                return 0.0;
+                continue;
             }
             let (lo, hi) = (self.lower[i], self.upper[i]);
             let range = hi - lo;
-            match self.kind {
+            out[i] = match self.kind {
                 JointLimitKind::MidRange => 2.0 * (q[i] - 0.5 * (lo + hi)) / (range * range),
                 JointLimitKind::Barrier => {
                     let qi = q[i].clamp(lo + 1e-3 * range, hi - 1e-3 * range);
                     let (a, b) = (hi - qi, qi - lo);
                     range * range * (b - a) / (4.0 * a * a * b * b)
                 }
-            }
-        })
+            };
+        }
+        out
     }
 }
 

@@ -24,11 +24,12 @@ use crate::types::JointVector;
 /// assert_eq!(nullspace_scale(&v, &limits), 0.5);
 /// ```
 pub fn nullspace_scale(v: &JointVector, limits: &JointVector) -> f64 {
+    // finite test without a branch per entry: `x * 0` is 0 for a finite `x`, NaN otherwise
+    if v.iter().fold(0.0, |acc, x| acc + x * 0.0) != 0.0 {
+        return 0.0;
+    }
     let mut s: f64 = 1.0;
     for (vi, li) in v.iter().zip(limits.iter()) {
-        if !vi.is_finite() {
-            return 0.0;
-        }
         if *li > 0.0 && vi.abs() > *li {
             s = s.min(li / vi.abs());
         }

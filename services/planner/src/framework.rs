@@ -118,7 +118,26 @@ impl ContactProjection {
         direction: &Vector3<f64>,
         q_dot_task: &JointVector,
     ) -> Self {
-        let g: JointVector = j_p.transpose() * direction;
+        Self::from_g(
+            resolved,
+            j_w,
+            &(j_p.transpose() * direction),
+            direction,
+            q_dot_task,
+        )
+    }
+
+    /// [`Self::new`] from `g = J_p^T F_hat_p` (e.g. from
+    /// `LinkFrames::point_jacobian_transpose_mul`, which does not form `J_p`).
+    #[inline]
+    pub fn from_g(
+        resolved: &Resolved,
+        j_w: &PositionJacobian,
+        g: &JointVector,
+        direction: &Vector3<f64>,
+        q_dot_task: &JointVector,
+    ) -> Self {
+        let g = *g;
         let jw_g: Vector3<f64> = j_w * g;
         let n_g = resolved.project(&g);
         let t_g = resolved.apply_pinv(&jw_g);

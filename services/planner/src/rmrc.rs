@@ -125,10 +125,16 @@ pub enum RmrcError {
 /// `N_w`, computed once per cycle and then applied to any number of vectors.
 #[derive(Clone, Copy, Debug)]
 pub struct Resolved {
+    /// Columns `>= n` have `W^-1 = 0` (inactive joints): the chain's own dof in the planner.
+    /// Every product below runs over the first `n` columns only, which is exact (the rest
+    /// of `J W^-1` and the rows of `J_w#` beyond are zero).
+    n: usize,
     w_inv: JointVector,
     /// `J W^-1` (3 x n).
     j_winv: PositionJacobian,
-    pinv: PseudoInverse,
+    /// `(J W^-1 J^T + lambda^2 I)^-1`: `J_w# = (J W^-1)^T` times this, applied as two thin
+    /// products (`3 x 3`, then `n x 3`) instead of forming the `n x 3` matrix.
+    a_inv: Matrix3<f64>,
     /// `J W^-1 J^T` (undamped).
     a: Matrix3<f64>,
     lambda_sq: f64,
@@ -142,6 +148,7 @@ impl Resolved {
     /// cheap test "`J W^-1 J^T - epsilon^2 I` is positive definite" fails, i.e. when damping may
     /// be needed; the 3 x 3 inverse is explicit (adjugate of the symmetric positive definite
     /// matrix).
+    #[inline]
     pub fn new(
         jacobian: &PositionJacobian,
         w_inv: &JointVector,
@@ -178,29 +185,32 @@ impl Resolved {
             0.0
         };
         let damped = a + Matrix3::from_diagonal_element(lambda_sq);
-        let a_inv = spd3_inverse(&damped).ok_or(RmrcError::Singular {
+        // ok_or_else: the eigenvalue only on the error path (it cost ~60 ns per cycle as ok_or)
+        let a_inv = spd3_inverse(&damped).ok_or_else(|| RmrcError::Singular {
             sigma_min: sym3_min_eigenvalue(&a).max(0.0).sqrt(),
         })?;
-        let mut pinv = PseudoInverse::zeros();
-        for c in 0..n {
-            let (x, y, z) = (j_winv[(0, c)], j_winv[(1, c)], j_winv[(2, c)]);
-            for k in 0..3 {
-                pinv[(c, k)] = x * a_inv[(0, k)] + y * a_inv[(1, k)] + z * a_inv[(2, k)];
-            }
-        }
-        // a non-finite J makes `a` non-finite, which spd3_inverse refuses: pinv is finite here
+        // a non-finite J makes `a` non-finite, which spd3_inverse refuses: J_w# is finite here
         Ok(Self {
+            n,
             w_inv: *w_inv,
             j_winv,
-            pinv,
+            a_inv,
             a,
             lambda_sq,
         })
     }
 
-    /// The weighted (damped) pseudoinverse `J_w#`.
-    pub fn pinv(&self) -> &PseudoInverse {
-        &self.pinv
+    /// The weighted (damped) pseudoinverse `J_w# = W^-1 J^T (J W^-1 J^T + lambda^2 I)^-1`
+    /// (formed on demand; [`Self::apply_pinv`] is cheaper per vector).
+    pub fn pinv(&self) -> PseudoInverse {
+        let mut pinv = PseudoInverse::zeros();
+        for c in 0..self.n {
+            let col = self.j_winv.column(c);
+            for k in 0..3 {
+                pinv[(c, k)] = col.dot(&self.a_inv.column(k));
+            }
+        }
+        pinv
     }
 
     /// The diagonal of `W^-1`.
@@ -208,29 +218,67 @@ impl Resolved {
         &self.w_inv
     }
 
-    /// `J_w# v`.
+    /// The number of leading columns in use: entries of joint vectors at and beyond it are
+    /// zero in every result (the chain's dof when all its joints are active).
+    pub fn width(&self) -> usize {
+        self.n
+    }
+
+    /// `J_w# v = (J W^-1)^T ((J W^-1 J^T + lambda^2 I)^-1 v)`.
+    #[inline]
     pub fn apply_pinv(&self, v: &Vector3<f64>) -> JointVector {
-        self.pinv * v
+        self.back(&(self.a_inv * v))
+    }
+
+    /// `(J W^-1)^T u`, over the columns in use.
+    #[inline]
+    fn back(&self, u: &Vector3<f64>) -> JointVector {
+        let mut out = JointVector::zeros();
+        for c in 0..self.n {
+            out[c] =
+                self.j_winv[(0, c)] * u.x + self.j_winv[(1, c)] * u.y + self.j_winv[(2, c)] * u.z;
+        }
+        out
+    }
+
+    /// `J W^-1 g` (3-D), over the columns in use.
+    #[inline]
+    fn j_winv_times(&self, g: &JointVector) -> Vector3<f64> {
+        let (mut x, mut y, mut z) = (0.0, 0.0, 0.0);
+        for c in 0..self.n {
+            x += self.j_winv[(0, c)] * g[c];
+            y += self.j_winv[(1, c)] * g[c];
+            z += self.j_winv[(2, c)] * g[c];
+        }
+        Vector3::new(x, y, z)
     }
 
     /// `N_w g = W^-1 g - J_w# (J W^-1 g)`, the nullspace projection of a joint-space covector
-    /// (eq. (8), see the module docs for the factor order).
+    /// (eq. (8), see the module docs for the factor order). Entries of `g` at and beyond
+    /// [`width`](Self::width) (inactive joints) are ignored; those of the result are zero.
+    #[inline]
     pub fn project(&self, g: &JointVector) -> JointVector {
-        let wg = self.w_inv.component_mul(g);
-        wg - self.pinv * (self.j_winv * g)
+        let u = self.a_inv * self.j_winv_times(g);
+        let mut out = JointVector::zeros();
+        for c in 0..self.n {
+            let back =
+                self.j_winv[(0, c)] * u.x + self.j_winv[(1, c)] * u.y + self.j_winv[(2, c)] * u.z;
+            out[c] = self.w_inv[c] * g[c] - back;
+        }
+        out
     }
 
     /// The explicit `N_w = (I - J_w# J) W^-1` (for tests and diagnostics; [`Self::project`] is
     /// cheaper per vector).
     pub fn nullspace(&self) -> JointMatrix {
-        JointMatrix::from_diagonal(&self.w_inv) - self.pinv * self.j_winv
+        JointMatrix::from_diagonal(&self.w_inv) - self.pinv() * self.j_winv
     }
 
     /// The paper's literal `W^-1 (I - J_w# J)` for the Jacobian `jacobian` this solution was
     /// formed for (for the test that shows why it is not used: it does not annihilate `J` for
     /// `W != I`).
     pub fn nullspace_literal(&self, jacobian: &PositionJacobian) -> JointMatrix {
-        let inner = JointMatrix::identity() - self.pinv * jacobian;
+        let inner = JointMatrix::identity() - self.pinv() * jacobian;
         JointMatrix::from_diagonal(&self.w_inv) * inner
     }
 
@@ -407,7 +455,7 @@ mod tests {
             if let Some(p) = prev {
                 assert!((r.pinv() - p).norm() < 0.1, "jump at s = {s}");
             }
-            prev = Some(*r.pinv());
+            prev = Some(r.pinv());
         }
         assert!(max_norm < bound, "max |J#| = {max_norm} (bound {bound})");
         assert!(max_norm > 5.0, "the damped band was crossed");

@@ -40,7 +40,7 @@ pub use error::PlannerError;
 pub use io::*;
 
 use nalgebra::Vector3;
-use touchplan_kinematics::{Chain, JointKind, LinkRef};
+use touchplan_kinematics::{Chain, JointKind, LinkFrames, LinkRef};
 
 use crate::combined::Relaxation;
 use crate::config::{ControllerKind, PlannerConfig};
@@ -91,6 +91,13 @@ pub struct Planner {
     /// Per slot, the cover point the stiffness estimate follows (link, point in its frame).
     estimate_point: [Option<(LinkRef, Vector3<f64>)>; MAX_CONTACTS],
     last_q: Option<JointVector>,
+    /// Forward kinematics of this cycle and of the last one (`frames[1 - current]` holds
+    /// those at `last_q` while it is `Some`): a step computes FK once.
+    frames: [LinkFrames; 2],
+    /// Per slot, the stiffness estimate's point at `last_q` (link, point, world position).
+    estimate_world: [Option<step::WorldPoint>; MAX_CONTACTS],
+    /// The buffer the next step writes.
+    current: usize,
     /// Per slot, the combined controller's task-space input of the last cycle (held while the
     /// slot's data are stale).
     relax_hold: [Vector3<f64>; MAX_CONTACTS],
@@ -229,6 +236,9 @@ impl Planner {
             last_link: [None; MAX_CONTACTS],
             estimate_point: [None; MAX_CONTACTS],
             last_q: None,
+            frames: [LinkFrames::default(); 2],
+            estimate_world: [None; MAX_CONTACTS],
+            current: 0,
             relax_hold: [Vector3::zeros(); MAX_CONTACTS],
             trajectory: Trajectory::hold(start),
             waypoints,

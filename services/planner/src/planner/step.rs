@@ -1,23 +1,54 @@
 //! [`Planner::step`]: one 1 kHz cycle (see the module docs of [`crate::planner`]).
 
 use nalgebra::Vector3;
+use touchplan_kinematics::LinkRef;
 
 use super::*;
 use crate::config::ControllerKind;
 use crate::extensions::nullspace_scale;
 use crate::feedback::guarded_reciprocal;
 use crate::framework::{ContactProjection, SystemInputs, joint_velocity};
-use crate::gradient::add_elastic_gradient;
 use crate::rmrc::{Resolved, drift_compensated};
 use crate::types::{JointVector, MAX_CONTACTS};
 
 /// Slot-local results carried from the first to the second pass of a step.
 #[derive(Clone, Copy)]
 struct Pending {
-    projection: ContactProjection,
+    /// The parts of the slot's [`ContactProjection`] the second pass uses (not all of it:
+    /// three joint vectors fewer to copy).
+    projection: Projected,
     u_n: f64,
     /// The stiffness `c` used this cycle.
     c: f64,
+}
+
+/// What the second pass of a step needs of a slot's [`ContactProjection`].
+#[derive(Clone, Copy)]
+struct Projected {
+    k_n: f64,
+    k_t: f64,
+    x_dot_d_eff: f64,
+    jw_g: Vector3<f64>,
+}
+
+/// The first `n` entries of `v` are finite (a branch-free test: `x * 0` is 0 for a finite `x`,
+/// NaN otherwise, and NaN survives the sum).
+#[inline]
+fn all_finite(v: &JointVector, n: usize) -> bool {
+    v.iter().take(n).fold(0.0, |acc, x| acc + x * 0.0) == 0.0
+}
+
+/// A point fixed on a link (the link, the point in its frame) and where it is in the world.
+pub(super) type WorldPoint = (LinkRef, Vector3<f64>, Vector3<f64>);
+
+/// The world position of `point` on `link` if `known` is that point.
+#[inline]
+fn same_point(
+    known: &Option<WorldPoint>,
+    link: &LinkRef,
+    point: &Vector3<f64>,
+) -> Option<Vector3<f64>> {
+    known.and_then(|(l, p, w)| (l == *link && p == *point).then_some(w))
 }
 
 impl Planner {
@@ -41,7 +72,11 @@ impl Planner {
         let q = input.q.component_mul(&self.mask);
         let q_dot_meas = input.q_dot.component_mul(&self.mask);
 
-        let frames = self.chain.forward(&q);
+        // into the buffer not holding the last cycle's frames (no 2 KiB copy, and those frames
+        // stay for the stiffness estimate below)
+        let cur = self.current;
+        self.chain.forward_into(&q, &mut self.frames[cur]);
+        let frames = &self.frames[cur];
         let (w, j_w) = frames.point_jacobian(&self.chain.tip(), &Vector3::zeros());
         let resolved = match Resolved::new(&j_w, &self.w_inv, &s.damping) {
             Ok(r) => r,
@@ -60,13 +95,15 @@ impl Planner {
             grad += self.joint_limits.gradient(&q) * s.eps_lim;
         }
         if s.eps_coll > 0.0 && !self.collision.is_empty() {
-            grad += self.collision.gradient(&frames) * s.eps_coll;
+            grad += self.collision.gradient(frames) * s.eps_coll;
         }
 
         let feedback = !matches!(s.kind, ControllerKind::Baseline | ControllerKind::Gradient);
         let mut reports = [ContactReport::default(); MAX_CONTACTS];
         let mut pending: [Option<Pending>; MAX_CONTACTS] = [None; MAX_CONTACTS];
         let mut contact_forces: [Option<Vector3<f64>>; MAX_CONTACTS] = [None; MAX_CONTACTS];
+        // per slot, a contact point computed this cycle: (link, point in its frame, world)
+        let mut world: [Option<WorldPoint>; MAX_CONTACTS] = [None; MAX_CONTACTS];
         let mut inputs = SystemInputs::default();
         let (mut active, mut stale) = (0u8, 0u8);
 
@@ -96,7 +133,8 @@ impl Planner {
                 }
                 ContactState::Absent => None,
             };
-            let force = f_p.map_or(0.0, |f| f.norm());
+            // |F_p| from the input itself: through the `Option` it was a store-forwarding stall
+            let force = if f_p.is_some() { c.force.norm() } else { 0.0 };
             report.force = force;
             if force > 0.0 {
                 active += 1;
@@ -107,8 +145,11 @@ impl Planner {
             };
             if s.kind == ControllerKind::Gradient {
                 if let Some(f) = f_p.filter(|_| force > 0.0) {
-                    let j_p = frames.jacobian(&link, &point);
-                    add_elastic_gradient(&mut grad, &j_p, &f, s.eps_e); // eq. (14)
+                    // eq. (14) as in crate::gradient::add_elastic_gradient, J_p^T without J_p
+                    let (r_p, jt_f) =
+                        frames.point_jacobian_transpose_mul(&link, &point, &(f * s.eps_e));
+                    world[i] = Some((link, point, r_p));
+                    grad -= jt_f;
                 }
                 continue;
             }
@@ -127,8 +168,10 @@ impl Planner {
             let Some(dir) = ctl.direction() else {
                 continue;
             };
-            let j_p = frames.jacobian(&link, &point);
-            let p = ContactProjection::new(&resolved, &j_w, &j_p, &dir, &q_task);
+            // g = J_p^T F_hat_p over the joints before the contact link, without J_p
+            let (r_p, g) = frames.point_jacobian_transpose_mul(&link, &point, &dir);
+            world[i] = Some((link, point, r_p));
+            let p = ContactProjection::from_g(&resolved, &j_w, &g, &dir, &q_task);
             ctl.integrate(p.contact_velocity(&q_dot_meas), dt);
             let demand = ctl.demand(p.x_dot_d_eff); // eq. (31) times k
             report.x_dot_d_eff = p.x_dot_d_eff;
@@ -157,7 +200,12 @@ impl Planner {
                 ControllerKind::Baseline | ControllerKind::Gradient => {}
             }
             pending[i] = Some(Pending {
-                projection: p,
+                projection: Projected {
+                    k_n: p.k_n,
+                    k_t: p.k_t,
+                    x_dot_d_eff: p.x_dot_d_eff,
+                    jw_g: p.jw_g,
+                },
                 u_n,
                 c: c_used,
             });
@@ -220,7 +268,7 @@ impl Planner {
             }
             q_dot *= velocity_scale;
         }
-        if !q_dot.iter().all(|x| x.is_finite()) {
+        if !all_finite(&q_dot, dof) {
             self.trajectory.restore_clock(saved_clock);
             self.controllers = saved_controllers;
             self.last_q_dot = JointVector::zeros();
@@ -230,21 +278,29 @@ impl Planner {
         self.last_q_dot = q_dot;
         self.relax_hold = relax;
         // the online stiffness estimate (crate::stiffness): the displacement of the cover point
-        // in contact (the module's, eq. (7), where reported) since the last cycle
-        let previous = self
-            .last_q
-            .filter(|_| self.estimate_point.iter().any(Option::is_some))
-            .map(|q0| self.chain.forward(&q0));
+        // in contact (the module's, eq. (7), where reported) since the last cycle; the frames
+        // at the last cycle's `q` are still in the other buffer (`last_q` is `Some` only then)
+        // (or the point itself, kept from then when it is the same point of the same link)
+        let previous = self.last_q.map(|_| &self.frames[1 - cur]);
+        let mut kept = [None; MAX_CONTACTS];
         for (i, report) in reports.iter_mut().enumerate() {
-            let (Some((link, point)), Some(prev)) = (self.estimate_point[i], previous.as_ref())
-            else {
+            let Some((link, point)) = self.estimate_point[i] else {
                 continue;
             };
-            let d = frames.point(&link, &point) - prev.point(&link, &point);
-            self.estimators[i].update(&d, contact_forces[i].as_ref(), dt);
+            let now =
+                same_point(&world[i], &link, &point).unwrap_or_else(|| frames.point(&link, &point));
+            kept[i] = Some((link, point, now));
+            let Some(prev) = previous else {
+                continue;
+            };
+            let before = same_point(&self.estimate_world[i], &link, &point)
+                .unwrap_or_else(|| prev.point(&link, &point));
+            self.estimators[i].update(&(now - before), contact_forces[i].as_ref(), dt);
             report.stiffness = self.estimators[i].stiffness();
         }
+        self.estimate_world = kept;
         self.last_q = Some(q);
+        self.current = 1 - cur;
         PlannerOutput {
             q_dot,
             q_cmd: self.q_cmd,
