@@ -202,6 +202,28 @@ fn parts(planner: &Planner, input: &PlannerInput) {
     report("N_w g", || {
         black_box(r.project(black_box(&qt)));
     });
+    let cfg = PlannerConfig::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/planner/default.toml"),
+    )
+    .expect("config");
+    let filter = cfg.stiffness.filter_spec().design().expect("filter");
+    let mut est =
+        touchplan_planner::stiffness::StiffnessEstimator::new(cfg.stiffness.settings(), filter);
+    let f = Vector3::new(0.0, 0.0, 4.0);
+    report("StiffnessEstimator::update", || {
+        est.update(black_box(&Vector3::new(1e-5, 0.0, 2e-5)), Some(&f), 1e-3);
+    });
+    let mut traj = *planner.trajectory();
+    report("Trajectory advance + sample", || {
+        traj.advance(black_box(1e-6));
+        black_box(traj.sample());
+    });
+    let mut quiet = planner.clone();
+    let mut absent = *input;
+    absent.contacts[0].state = touchplan_planner::ContactState::Absent;
+    report("step without contact", || {
+        black_box(quiet.step(black_box(&absent)));
+    });
 }
 
 fn report(name: &str, mut f: impl FnMut()) {

@@ -24,8 +24,8 @@ use crate::types::JointVector;
 /// assert_eq!(nullspace_scale(&v, &limits), 0.5);
 /// ```
 pub fn nullspace_scale(v: &JointVector, limits: &JointVector) -> f64 {
-    // finite test without a branch per entry: `x * 0` is 0 for a finite `x`, NaN otherwise
-    if v.iter().fold(0.0, |acc, x| acc + x * 0.0) != 0.0 {
+    // one test for all entries, without a branch per entry
+    if v.iter().fold(false, |bad, x| bad | !x.is_finite()) {
         return 0.0;
     }
     let mut s: f64 = 1.0;

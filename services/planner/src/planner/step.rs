@@ -31,11 +31,10 @@ struct Projected {
     jw_g: Vector3<f64>,
 }
 
-/// The first `n` entries of `v` are finite (a branch-free test: `x * 0` is 0 for a finite `x`,
-/// NaN otherwise, and NaN survives the sum).
+/// The first `n` entries of `v` are finite (one test, not a branch per entry).
 #[inline]
 fn all_finite(v: &JointVector, n: usize) -> bool {
-    v.iter().take(n).fold(0.0, |acc, x| acc + x * 0.0) == 0.0
+    !v.iter().take(n).fold(false, |bad, x| bad | !x.is_finite())
 }
 
 /// A point fixed on a link (the link, the point in its frame) and where it is in the world.
@@ -59,7 +58,7 @@ impl Planner {
         let s = self.settings;
         let nan3 = Vector3::from_element(f64::NAN);
         let dof = self.dof;
-        if (0..dof).any(|i| !input.q[i].is_finite() || !input.q_dot[i].is_finite()) {
+        if !(all_finite(&input.q, dof) && all_finite(&input.q_dot, dof)) {
             return self.fault_output(Fault::BadJointState, nan3);
         }
         if !(input.dt > 0.0 && input.dt <= s.max_dt) {
