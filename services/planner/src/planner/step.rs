@@ -104,6 +104,7 @@ impl Planner {
         // per slot, a contact point computed this cycle: (link, point in its frame, world)
         let mut world: [Option<WorldPoint>; MAX_CONTACTS] = [None; MAX_CONTACTS];
         let mut inputs = SystemInputs::default();
+        let mut n_u = JointVector::zeros();
         let (mut active, mut stale) = (0u8, 0u8);
 
         for i in 0..MAX_CONTACTS {
@@ -185,6 +186,7 @@ impl Planner {
                 ControllerKind::Nullspace | ControllerKind::Combined => {
                     u_n = demand * guarded_reciprocal(p.k_n, s.k_min);
                     inputs.u_n_q += p.g * u_n; // eqs. (18), (22)
+                    n_u += p.n_g * u_n; // N_w u_n,q, by linearity from N_w g
                 }
                 ControllerKind::Taskspace => {
                     let u_t = demand * guarded_reciprocal(p.k_t, s.k_min);
@@ -213,7 +215,7 @@ impl Planner {
         // IV-E.3: nullspace velocity limitation, whole vector scaled, direction kept
         let mut scale = 1.0;
         if s.limiter && matches!(s.kind, ControllerKind::Nullspace | ControllerKind::Combined) {
-            scale = nullspace_scale(&resolved.project(&inputs.u_n_q), &s.limits_n);
+            scale = nullspace_scale(&n_u, &s.limits_n);
         }
         inputs.u_n_q *= scale;
         for (report, p) in reports.iter_mut().zip(pending.iter()) {
