@@ -75,3 +75,41 @@ fn point_jacobian_agrees_with_separate_calls() {
     assert_eq!(jac, f.jacobian(&link, &p));
     assert!((pt - f.isometry(&link).transform_point(&p.into()).coords).norm() < 1e-14);
 }
+
+#[test]
+fn jacobian_transpose_product_matches_the_jacobian() {
+    for (chain, links) in [
+        (common::default_model(), ["link2", "tactile_link4", "tool0"]),
+        (common::arm7(), ["link3", "sensor5", "ee_link"]),
+    ] {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        for _ in 0..50 {
+            let q = common::random_q(&chain, &mut rng);
+            let f = chain.forward(&q);
+            for name in links {
+                let link = chain.link(name).expect("link");
+                let p = Vector3::new(
+                    rng.random_range(-0.2..0.2),
+                    rng.random_range(-0.2..0.2),
+                    rng.random_range(-0.2..0.2),
+                );
+                let v = Vector3::new(
+                    rng.random_range(-5.0..5.0),
+                    rng.random_range(-5.0..5.0),
+                    rng.random_range(-5.0..5.0),
+                );
+                let (pt, jt_v) = f.point_jacobian_transpose_mul(&link, &p, &v);
+                let (pj, jac) = f.point_jacobian(&link, &p);
+                assert_eq!(pt, pj);
+                let reference = jac.transpose() * v;
+                assert!(
+                    (jt_v - reference).amax() <= 1e-12 * reference.amax().max(1.0),
+                    "{name}: {jt_v:?} vs {reference:?}"
+                );
+                for i in link.index.min(chain.dof())..MAX_JOINTS {
+                    assert_eq!(jt_v[i], 0.0, "{name}: entry {i}");
+                }
+            }
+        }
+    }
+}

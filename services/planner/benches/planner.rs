@@ -90,8 +90,8 @@ fn interleaved() {
     let (mut nullspace, input) = setup("nullspace");
     let (mut baseline, _) = setup("baseline");
     let mut reference = Reference::new(nullspace.chain().clone());
-    let mut times = [[0.0f64; ROUNDS]; 3];
-    for round in 0..ROUNDS {
+    let mut times = vec![[0.0f64; 3]; ROUNDS];
+    for t in times.iter_mut() {
         let batch = |f: &mut dyn FnMut()| {
             let t0 = Instant::now();
             for _ in 0..BATCH {
@@ -99,13 +99,13 @@ fn interleaved() {
             }
             t0.elapsed().as_nanos() as f64 / f64::from(BATCH)
         };
-        times[0][round] = batch(&mut || {
+        t[0] = batch(&mut || {
             black_box(nullspace.step(black_box(&input)));
         });
-        times[1][round] = batch(&mut || {
+        t[1] = batch(&mut || {
             black_box(baseline.step(black_box(&input)));
         });
-        times[2][round] = batch(&mut || {
+        t[2] = batch(&mut || {
             black_box(reference.step(black_box(&input.q)));
         });
     }
@@ -117,9 +117,9 @@ fn interleaved() {
         .iter()
         .enumerate()
     {
-        let mut v = times[k].to_vec();
+        let mut v: Vec<f64> = times.iter().map(|t| t[k]).collect();
         let best = v.iter().copied().fold(f64::INFINITY, f64::min);
-        let mut ratio: Vec<f64> = (0..ROUNDS).map(|r| times[k][r] / times[2][r]).collect();
+        let mut ratio: Vec<f64> = times.iter().map(|t| t[k] / t[2]).collect();
         println!(
             "interleaved {name}: median {:.0} ns, best batch {best:.0} ns per call, {:.2}x the floor (median of rounds)",
             median(&mut v),

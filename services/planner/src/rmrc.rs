@@ -55,6 +55,15 @@
 //! 3 x 3 inverse is explicit on fixed-size types (adjugate of the symmetric positive definite
 //! matrix, refused when it is not positive definite).
 //!
+//! # Cost: the chain's own dof
+//!
+//! Joint vectors have the capacity `MAX_JOINTS` = 16; a 9-DOF chain uses 9 entries. [`Resolved`]
+//! keeps `J W^-1` (3 x n) and the 3 x 3 inverse `A^-1 = (J W^-1 J^T + lambda^2 I)^-1` and never
+//! forms `J_w#` (n x 3) or `N_w` (n x n): `J_w# v = (J W^-1)^T (A^-1 v)` and
+//! `N_w g = W^-1 g - (J W^-1)^T (A^-1 (J W^-1 g))` are thin products over the first
+//! [`Resolved::width`] columns only (exact: `W^-1` is zero beyond). The results agree with the
+//! explicit 16-wide products to rounding (`tests::thin_products_match_the_explicit_16_wide_matrices`).
+//!
 //! # Example
 //!
 //! ```
@@ -399,6 +408,51 @@ mod tests {
             // the paper's literal factor order leaks into task space for W != I
             assert!((j * r.nullspace_literal(&j)).norm() > 1e-6);
         }
+    }
+
+    /// The explicit formulation (16 x 3 `J_w#`, 16 x 16 `N_w` from nalgebra's own products and
+    /// 3 x 3 inverse) against the thin products over the dof, damped and undamped.
+    #[test]
+    fn thin_products_match_the_explicit_16_wide_matrices() {
+        let mut rng = Lcg::new(11);
+        let mut damped = 0;
+        for k in 0..400 {
+            let dof = 3 + k % 14; // 3..=16
+            let mut j = random_jacobian(&mut rng, dof);
+            if k % 3 == 0 {
+                // nearly singular: the third row almost a combination of the others
+                let (a, b) = (rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0));
+                let eps = rng.uniform(0.0, 0.05);
+                for c in 0..dof {
+                    j[(2, c)] = a * j[(0, c)] + b * j[(1, c)] + eps * rng.uniform(-1.0, 1.0);
+                }
+            }
+            let w_inv = random_weights(&mut rng, dof);
+            let d = Damping {
+                threshold: 0.1,
+                lambda_max: 0.1,
+            };
+            let r = Resolved::new(&j, &w_inv, &d).expect("damped");
+            damped += usize::from(r.lambda_sq() > 0.0);
+            let winv = JointMatrix::from_diagonal(&w_inv);
+            let a = j * winv * j.transpose() + Matrix3::from_diagonal_element(r.lambda_sq());
+            let pinv: PseudoInverse = winv * j.transpose() * a.try_inverse().unwrap();
+            let n = winv - pinv * j * winv;
+            let v = Vector3::new(
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+            );
+            let g = JointVector::from_fn(|i, _| if i < dof { rng.uniform(-1.0, 1.0) } else { 0.0 });
+            let close =
+                |x: &JointVector, y: &JointVector| (x - y).amax() <= 1e-12 * y.amax().max(1.0);
+            assert!(close(&r.apply_pinv(&v), &(pinv * v)), "case {k}: J_w# v");
+            assert!(close(&r.project(&g), &(n * g)), "case {k}: N_w g");
+            assert!((r.pinv() - pinv).amax() <= 1e-12 * pinv.amax().max(1.0));
+            assert!((r.nullspace() - n).amax() <= 1e-12 * n.amax().max(1.0));
+            assert_eq!(r.width(), dof);
+        }
+        assert!(damped > 50, "{damped} damped cases");
     }
 
     #[test]

@@ -128,7 +128,7 @@ fn scenarios() -> Vec<(String, String)> {
         "combined",
     ] {
         out.push((
-            format!("{kind}"),
+            kind.to_string(),
             format!("controller = \"{kind}\"\n{contacts}"),
         ));
         out.push((
