@@ -47,7 +47,19 @@ fn bench(c: &mut Criterion) {
             b.iter(|| black_box(planner.step(black_box(&input))))
         });
     }
+    // the floor: FK + 3 x 9 Jacobian + weighted pseudoinverse + nullspace projection of a
+    // gradient, hand-written on 9-wide nalgebra types (no contact, no trajectory, no status)
+    let (planner, input) = setup("nullspace");
+    let mut reference = Reference::new(planner.chain().clone());
+    group.bench_function("reference_rmrc9", |b| {
+        b.iter(|| black_box(reference.step(black_box(&input.q))))
+    });
     group.finish();
+    if std::env::args().any(|a| a == "--profile-time") {
+        return; // profiling one case: no manual loops
+    }
+
+    interleaved();
 
     // single-step distributions (each sample includes the ~20-30 ns timer overhead); on a
     // loaded machine the median is robust where criterion's mean is not
@@ -69,6 +81,86 @@ fn bench(c: &mut Criterion) {
     });
 }
 
+/// The cases in turn, a batch of 1000 calls each per round, 300 rounds: every case sees the
+/// same load of a shared machine. Prints per case the median and the best batch (per call) and
+/// the median of the per-round ratio to the hand-written floor.
+fn interleaved() {
+    const BATCH: u32 = 1000;
+    const ROUNDS: usize = 300;
+    let (mut nullspace, input) = setup("nullspace");
+    let (mut baseline, _) = setup("baseline");
+    let mut reference = Reference::new(nullspace.chain().clone());
+    let mut times = vec![[0.0f64; 3]; ROUNDS];
+    for t in times.iter_mut() {
+        let batch = |f: &mut dyn FnMut()| {
+            let t0 = Instant::now();
+            for _ in 0..BATCH {
+                f();
+            }
+            t0.elapsed().as_nanos() as f64 / f64::from(BATCH)
+        };
+        t[0] = batch(&mut || {
+            black_box(nullspace.step(black_box(&input)));
+        });
+        t[1] = batch(&mut || {
+            black_box(baseline.step(black_box(&input)));
+        });
+        t[2] = batch(&mut || {
+            black_box(reference.step(black_box(&input.q)));
+        });
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    for (k, name) in ["nullspace", "baseline", "reference_rmrc9"]
+        .iter()
+        .enumerate()
+    {
+        let mut v: Vec<f64> = times.iter().map(|t| t[k]).collect();
+        let best = v.iter().copied().fold(f64::INFINITY, f64::min);
+        let mut ratio: Vec<f64> = times.iter().map(|t| t[k] / t[2]).collect();
+        println!(
+            "interleaved {name}: median {:.0} ns, best batch {best:.0} ns per call, {:.2}x the floor (median of rounds)",
+            median(&mut v),
+            median(&mut ratio)
+        );
+    }
+}
+
+/// A minimal RMRC step on the chain's own 9 joints (the floor a planner step is compared with).
+struct Reference {
+    chain: Chain,
+    frames: touchplan_kinematics::LinkFrames,
+}
+
+impl Reference {
+    fn new(chain: Chain) -> Self {
+        Self {
+            chain,
+            frames: Default::default(),
+        }
+    }
+
+    fn step(&mut self, q: &JointVector) -> nalgebra::SVector<f64, 9> {
+        use nalgebra::{Matrix3, SMatrix, SVector};
+        self.chain.forward_into(q, &mut self.frames);
+        let (w, j16) = self
+            .frames
+            .point_jacobian(&self.chain.tip(), &Vector3::zeros());
+        let j: SMatrix<f64, 3, 9> = j16.fixed_view::<3, 9>(0, 0).into_owned();
+        let w_inv = SVector::<f64, 9>::from_element(1.0);
+        let j_winv = SMatrix::<f64, 3, 9>::from_fn(|r, c| j[(r, c)] * w_inv[c]);
+        let a: Matrix3<f64> = j_winv * j.transpose();
+        let a_inv = a.try_inverse().unwrap_or_else(Matrix3::zeros);
+        let pinv: SMatrix<f64, 9, 3> = j_winv.transpose() * a_inv;
+        let v = (Vector3::new(0.5, 0.6, 0.8) - w) * 10.0;
+        let grad = SVector::<f64, 9>::from_fn(|i, _| 0.1 * (q[i] - 0.2));
+        let wg = w_inv.component_mul(&grad);
+        pinv * v - 0.05 * (wg - pinv * (j_winv * grad))
+    }
+}
+
 /// Where the time of a step goes: the building blocks on their own.
 fn parts(planner: &Planner, input: &PlannerInput) {
     use touchplan_planner::framework::{ContactProjection, SystemInputs, joint_velocity};
@@ -84,6 +176,12 @@ fn parts(planner: &Planner, input: &PlannerInput) {
         black_box(Resolved::new(black_box(&jw), &w_inv, &d).expect("regular"));
     });
     let r = Resolved::new(&jw, &w_inv, &d).expect("regular");
+    println!(
+        "at this configuration: sigma_min {:.4} (damping threshold {}), lambda^2 {:e}",
+        r.sigma_min(),
+        d.threshold,
+        r.lambda_sq()
+    );
     let a = jw * jw.transpose();
     report("sym3_min_eigenvalue (only near singularities)", || {
         black_box(sym3_min_eigenvalue(black_box(&a)));
@@ -103,6 +201,28 @@ fn parts(planner: &Planner, input: &PlannerInput) {
     });
     report("N_w g", || {
         black_box(r.project(black_box(&qt)));
+    });
+    let cfg = PlannerConfig::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/planner/default.toml"),
+    )
+    .expect("config");
+    let filter = cfg.stiffness.filter_spec().design().expect("filter");
+    let mut est =
+        touchplan_planner::stiffness::StiffnessEstimator::new(cfg.stiffness.settings(), filter);
+    let f = Vector3::new(0.0, 0.0, 4.0);
+    report("StiffnessEstimator::update", || {
+        est.update(black_box(&Vector3::new(1e-5, 0.0, 2e-5)), Some(&f), 1e-3);
+    });
+    let mut traj = *planner.trajectory();
+    report("Trajectory advance + sample", || {
+        traj.advance(black_box(1e-6));
+        black_box(traj.sample());
+    });
+    let mut quiet = planner.clone();
+    let mut absent = *input;
+    absent.contacts[0].state = touchplan_planner::ContactState::Absent;
+    report("step without contact", || {
+        black_box(quiet.step(black_box(&absent)));
     });
 }
 

@@ -24,11 +24,12 @@ use crate::types::JointVector;
 /// assert_eq!(nullspace_scale(&v, &limits), 0.5);
 /// ```
 pub fn nullspace_scale(v: &JointVector, limits: &JointVector) -> f64 {
+    // one test for all entries, without a branch per entry
+    if v.iter().fold(false, |bad, x| bad | !x.is_finite()) {
+        return 0.0;
+    }
     let mut s: f64 = 1.0;
     for (vi, li) in v.iter().zip(limits.iter()) {
-        if !vi.is_finite() {
-            return 0.0;
-        }
         if *li > 0.0 && vi.abs() > *li {
             s = s.min(li / vi.abs());
         }
