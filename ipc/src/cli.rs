@@ -206,8 +206,36 @@ pub fn init_logging(format: LogFormat, level: &str, stage: &str) {
     if result.is_ok() {
         tracing::debug!(stage, "logging ready");
     }
-    // iceoryx2 logs through its own logger: keep it to warnings and above.
+    // iceoryx2's own lines (warnings and above) go through tracing, in the stage's format (a
+    // raw line in a JSON log would break it), target `iceoryx2`, its origin as a field.
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Warn);
+    iceoryx2::prelude::set_logger(&IOX_TO_TRACING);
+}
+
+/// iceoryx2's logger, forwarding to tracing.
+struct IoxToTracing;
+
+static IOX_TO_TRACING: IoxToTracing = IoxToTracing;
+
+impl iceoryx2_log::Log for IoxToTracing {
+    fn log(
+        &self,
+        level: iceoryx2_log::LogLevel,
+        origin: std::fmt::Arguments,
+        message: std::fmt::Arguments,
+    ) {
+        use iceoryx2_log::LogLevel as L;
+        match level {
+            L::Trace | L::Debug => {
+                tracing::debug!(target: "iceoryx2", origin = %origin, "{message}")
+            }
+            L::Info => tracing::info!(target: "iceoryx2", origin = %origin, "{message}"),
+            L::Warn => tracing::warn!(target: "iceoryx2", origin = %origin, "{message}"),
+            L::Error | L::Fatal => {
+                tracing::error!(target: "iceoryx2", origin = %origin, "{message}")
+            }
+        }
+    }
 }
 
 /// tracing-subscriber's JSON lines with a top-level `stage` field.

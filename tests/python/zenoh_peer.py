@@ -138,12 +138,21 @@ class Peer:
         stamp = Time(sec=now // 1_000_000_000, nanosec=now % 1_000_000_000)
         msg = PointStamped(header=Header(stamp=stamp, frame_id="base_link"), point=Point(x=x, y=y, z=z))
         goal_id = now  # the bridge takes the stamp (ns) as the goal id
-        payload = self.store.serialize_cdr(msg, "geometry_msgs/msg/PointStamped")
+        payload = bytes(self.store.serialize_cdr(msg, "geometry_msgs/msg/PointStamped"))
         t_sent = time.monotonic()
-        self.session.put(key, bytes(payload))
+        # A command, not a sample: blocking congestion control and a high priority (Zenoh's
+        # default for a put drops it when the link is congested, as it may be right after this
+        # peer was stopped), sent again while not even the bridge's `relayed` came back.
+        put = lambda: self.session.put(key, payload, congestion_control=zenoh.CongestionControl.BLOCK,
+                                       priority=zenoh.Priority.INTERACTIVE_HIGH)
+        put()
+        attempts, last_put = 1, time.monotonic()
         got = {}
         deadline = time.monotonic() + 30.0
         while time.monotonic() < deadline and "done" not in got:
+            if not got and time.monotonic() - last_put > 2.0 and attempts < 5:
+                put()
+                attempts, last_put = attempts + 1, time.monotonic()
             with self.lock:
                 for a in self.acks:
                     if a.get("goal_id") == goal_id:
@@ -153,7 +162,7 @@ class Peer:
             if "rejected" in got:
                 break
             time.sleep(0.01)
-        return {"key": key, "token": token, "goal_id": goal_id, "acks_s": got}
+        return {"key": key, "token": token, "goal_id": goal_id, "acks_s": got, "attempts": attempts}
 
     def report(self):
         with self.lock:

@@ -337,6 +337,12 @@ ros2 = "/goal_point"
         Duration::from_secs(40),
     );
     eprintln!("remote goal: {goal}");
+    if let Some(b) = bridge_status(&p.node, &ns) {
+        eprintln!(
+            "bridge: {} remote writes ({} rejected), {} goals relayed, {} acks",
+            b.remote_writes, b.rejected, b.goals_relayed, b.acks
+        );
+    }
     assert!(goal["acks_s"]["accepted"].is_number(), "{goal:#}");
     assert!(goal["acks_s"]["done"].is_number(), "{goal:#}");
     let done = until(Duration::from_secs(5), || {

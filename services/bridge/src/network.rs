@@ -448,7 +448,9 @@ fn serve(s: &NetSetup, session: &zenoh::Session, mut d: Declared) {
                 let r = session
                     .put(ack_key(&s.namespace, goal_id), json)
                     .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
-                    .congestion_control(s.congestion)
+                    // ahead of the samples in Zenoh's own queues, never dropped by it
+                    .priority(zenoh::qos::Priority::InteractiveHigh)
+                    .congestion_control(zenoh::qos::CongestionControl::Block)
                     .wait();
                 match r {
                     Ok(()) => {

@@ -2,6 +2,8 @@
 //! [`OutQueue::offer`] never blocks: when an output already has `queue` samples waiting (the
 //! network or a peer is slow, or absent), the sample is dropped and counted for each of the
 //! output's keys. The stage thread, and so the pipeline, never waits for the network.
+//! Acknowledgements have a queue of their own that the network thread empties first: a
+//! client's answer never waits behind the samples a slow link has backed up.
 
 use crate::counters::Counters;
 use std::sync::Arc;
@@ -36,6 +38,7 @@ pub enum Job {
 #[derive(Clone)]
 pub struct OutQueue {
     tx: SyncSender<Job>,
+    ack_tx: SyncSender<Job>,
     waiting: Arc<Vec<AtomicUsize>>,
     caps: Arc<Vec<usize>>,
     /// Counter index of each output's first key, and its key count.
@@ -46,13 +49,32 @@ pub struct OutQueue {
 /// The receiving side (the network thread).
 pub struct OutReceiver {
     rx: Receiver<Job>,
+    ack_rx: Receiver<Job>,
     waiting: Arc<Vec<AtomicUsize>>,
 }
 
+/// How often a wait for samples looks for an acknowledgement in between.
+const ACK_POLL: std::time::Duration = std::time::Duration::from_millis(1);
+
 impl OutReceiver {
     /// The next job within `timeout`.
+    /// Acknowledgements first: one waiting is taken before any sample.
     pub fn next(&self, timeout: std::time::Duration) -> Option<Job> {
-        self.rx.recv_timeout(timeout).ok()
+        let end = std::time::Instant::now() + timeout;
+        loop {
+            if let Ok(a) = self.ack_rx.try_recv() {
+                return Some(a);
+            }
+            let left = end.saturating_duration_since(std::time::Instant::now());
+            match self.rx.recv_timeout(left.min(ACK_POLL)) {
+                Ok(j) => return Some(j),
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                    return self.ack_rx.try_recv().ok();
+                }
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) if left.is_zero() => return None,
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+            }
+        }
     }
 
     /// A sample job of `output` is done (published or given up).
@@ -76,20 +98,26 @@ pub fn out_queue(
     keys: Vec<(usize, usize)>,
     counters: Arc<Counters>,
 ) -> (OutQueue, OutReceiver) {
-    let total: usize = caps.iter().sum::<usize>() + ACK_QUEUE;
-    let (tx, rx) = sync_channel(total);
-    // One more slot for the acknowledgements.
+    let total: usize = caps.iter().sum::<usize>();
+    let (tx, rx) = sync_channel(total.max(1));
+    let (ack_tx, ack_rx) = sync_channel(ACK_QUEUE);
+    // One more waiting count for the acknowledgements.
     let waiting: Arc<Vec<AtomicUsize>> =
         Arc::new((0..=caps.len()).map(|_| AtomicUsize::new(0)).collect());
     (
         OutQueue {
             tx,
+            ack_tx,
             waiting: waiting.clone(),
             caps: Arc::new(caps),
             keys: Arc::new(keys),
             counters,
         },
-        OutReceiver { rx, waiting },
+        OutReceiver {
+            rx,
+            ack_rx,
+            waiting,
+        },
     )
 }
 
@@ -142,7 +170,7 @@ impl OutQueue {
             self.counters.acks_dropped.fetch_add(1, Ordering::Relaxed);
             return false;
         }
-        match self.tx.try_send(Job::Ack { goal_id, json }) {
+        match self.ack_tx.try_send(Job::Ack { goal_id, json }) {
             Ok(()) => true,
             Err(_) => {
                 self.waiting[slot].fetch_sub(1, Ordering::AcqRel);
@@ -186,5 +214,28 @@ mod tests {
         assert!(q.offer(0, &s));
         assert!(!q.offer(0, &s));
         assert!(q.ack(1, "{}".into()));
+    }
+
+    #[test]
+    fn an_acknowledgement_overtakes_the_samples_waiting() {
+        let counters = Arc::new(Counters::new([("joint_state:json".into(), 0.0)]));
+        let (q, rx) = out_queue(vec![8], vec![(0, 1)], counters);
+        let t = registry::info(&topics::JOINT_STATE).expect("registry");
+        let s = RawSample::new(t, &JointState::default()).expect("sample");
+        for _ in 0..8 {
+            assert!(q.offer(0, &s));
+        }
+        assert!(q.ack(7, "{}".into()));
+        let d = std::time::Duration::from_millis(10);
+        assert!(matches!(rx.next(d), Some(Job::Ack { goal_id: 7, .. })));
+        rx.ack_done();
+        for _ in 0..8 {
+            assert!(matches!(rx.next(d), Some(Job::Sample { output: 0, .. })));
+            rx.done(0);
+        }
+        // Nothing left: the wait ends at its timeout.
+        let t0 = std::time::Instant::now();
+        assert!(rx.next(d).is_none());
+        assert!(t0.elapsed() >= d);
     }
 }

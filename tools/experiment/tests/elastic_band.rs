@@ -198,9 +198,14 @@ fn four_recordings_figures_and_a_report_with_a_row_per_controller() {
         let rows: Vec<&str> = text
             .lines()
             .filter(|l| {
+                // the metrics table's rows: a number in the second column (the validity
+                // table's rows name their controller too)
                 CONTROLLERS
                     .iter()
                     .any(|c| l.starts_with(&format!("| {c} |")))
+                    && l.split('|')
+                        .nth(2)
+                        .is_some_and(|v| v.trim().parse::<f64>().is_ok())
             })
             .collect();
         assert_eq!(rows.len(), CONTROLLERS.len(), "{what}:\n{text}");
