@@ -5,6 +5,13 @@
 //! CLOCK_MONOTONIC of the same host), so an old command replayed from a service's history never
 //! energizes anything. `energize = 0` cuts at once. [`PowerMode::AlwaysOn`] energizes it
 //! permanently (sim + ethercat without a supervisor).
+//!
+//! The relay is hardware that hears every refresh when it is sent; the sim process that models
+//! it may be late to read them (a busy host). So the gaps are judged by the refreshes' own
+//! stamps: a batch of refreshes read late, each within the timeout of the one before, kept the
+//! relay energized throughout; a gap between two stamps longer than the timeout is a lapse
+//! (the relay dropped in between, and the later refresh energizes it again, as a real one
+//! would); the check against the clock ([`Relay::check`]) comes after the batch.
 
 use touchplan_ipc::{PowerCommand, RelayState};
 
@@ -60,9 +67,19 @@ impl Relay {
             } else {
                 cmd.timeout_ns
             };
-            if self.require_refresh && now_ns.saturating_sub(stamp) > timeout {
-                // Already expired when it arrived (e.g. an old sample from the history).
-                return self.check(now_ns);
+            if self.require_refresh && self.energized && stamp > self.last_refresh_ns {
+                if stamp - self.last_refresh_ns > self.timeout_ns {
+                    // Sent too late after the previous one: the relay dropped in between.
+                    self.energized = false;
+                    self.reason = RelayState::CUT_TIMEOUT;
+                    self.last_refresh_ns = stamp;
+                    self.timeout_ns = timeout;
+                    return true;
+                }
+            } else if self.require_refresh && now_ns.saturating_sub(stamp) > timeout {
+                // Already expired when it arrived (e.g. an old sample from the history): it
+                // energizes nothing (the clock's check comes after the batch).
+                return false;
             }
             if stamp >= self.last_refresh_ns {
                 self.last_refresh_ns = stamp;
@@ -139,6 +156,30 @@ mod tests {
         assert!(r.command(&cmd(1, 40_000_000, 20_000_000), 40_000_000));
         assert!(r.command(&cmd(0, 41_000_000, 0), 41_000_000));
         assert_eq!(r.state().reason, RelayState::CUT_COMMANDED);
+    }
+
+    #[test]
+    fn refreshes_read_late_in_a_batch_kept_it_on_a_gap_between_them_did_not() {
+        let mut r = Relay::new(&PowerConfig::default());
+        let to = 25_000_000;
+        assert!(r.command(&cmd(1, 0, to), 0));
+        // The model stalled 40 ms: the refreshes sent every 5 ms meanwhile come in one batch.
+        for k in 1..=8u64 {
+            assert!(
+                !r.command(&cmd(1, k * 5_000_000, to), 40_000_000),
+                "refresh {k}"
+            );
+        }
+        assert!(!r.check(40_000_000));
+        assert!(r.energized(), "the refreshes were on time: no lapse");
+        // A gap of 30 ms between two stamps: dropped in between, energized by the late one.
+        assert!(r.command(&cmd(1, 70_000_000, to), 70_000_000));
+        assert!(!r.energized());
+        assert_eq!(r.state().reason, RelayState::CUT_TIMEOUT);
+        assert!(r.command(&cmd(1, 75_000_000, to), 75_000_000));
+        assert!(r.energized());
+        // No refresh for longer than the timeout by the clock: dropped.
+        assert!(r.check(75_000_000 + to + 1));
     }
 
     #[test]
