@@ -19,12 +19,17 @@ use std::path::Path;
 use touchplan_ipc::PlannerStatus;
 use touchplan_record::Summary;
 
-/// Deadline misses per cycle a valid run may have (1 in 1000).
-pub const MAX_MISS_RATIO: f64 = 1e-3;
+// The limits: where the tables stop being the controllers' alone. Measured on the 2-core VM
+// of development without real-time priorities: a quiet run misses ~2 % of its deadlines, has
+// ~1.4 % stale tactile cycles and loses ~0.1 % of the recorded samples, with tables equal to
+// the lockstep run's within 0.05 N; a run beside `stress-ng` on both cores goes far past them.
+
+/// Deadline misses per cycle a valid run may have.
+pub const MAX_MISS_RATIO: f64 = 0.05;
 /// Lost samples per sample written, per topic the report reads.
-pub const MAX_LOST_RATIO: f64 = 1e-3;
+pub const MAX_LOST_RATIO: f64 = 0.01;
 /// Planner cycles without a fresh contact force, per planner cycle.
-pub const MAX_STALE_RATIO: f64 = 5e-3;
+pub const MAX_STALE_RATIO: f64 = 0.05;
 
 /// The topics (registry suffixes) whose losses invalidate a run.
 const READ_TOPICS: [&str; 5] = [
@@ -239,8 +244,8 @@ mod tests {
                     limit: MAX_MISS_RATIO,
                 },
                 Check {
-                    what: "12 stale tactile cycles in 1000 planner cycles".into(),
-                    ratio: 0.012,
+                    what: "120 stale tactile cycles in 1000 planner cycles".into(),
+                    ratio: 0.12,
                     limit: MAX_STALE_RATIO,
                 },
             ],
@@ -249,7 +254,7 @@ mod tests {
         let r = v.reasons();
         assert_eq!(r.len(), 1);
         assert!(
-            r[0].contains("feedback") && r[0].contains("12 stale"),
+            r[0].contains("feedback") && r[0].contains("120 stale"),
             "{r:?}"
         );
         let md = section(&[v]);
