@@ -157,6 +157,14 @@ impl Sandbox {
         pid
     }
 
+    /// The pid of the spawned process `name`, while it is a child of the sandbox.
+    pub fn child_pid(&self, name: &str) -> Option<u32> {
+        self.children
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, c)| c.id())
+    }
+
     /// Sends SIGTERM to a spawned process and waits (at most `timeout`) for its exit status.
     pub fn terminate(&mut self, name: &str, timeout: Duration) -> Option<std::process::ExitStatus> {
         let idx = self.children.iter().position(|(n, _)| n == name)?;
@@ -219,6 +227,18 @@ impl Drop for Sandbox {
 }
 
 pub use touchplan_ipc::testing::until;
+
+/// CPU time a process used so far (user + system, all its threads; s), from `/proc`.
+pub fn cpu_seconds(pid: u32) -> Option<f64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The fields after the command name (which is in parentheses and may hold spaces).
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let (utime, stime): (f64, f64) = (f.get(11)?.parse().ok()?, f.get(12)?.parse().ok()?);
+    // SAFETY: sysconf has no failure mode for this name.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    Some((utime + stime) / hz.max(1.0))
+}
 
 pub mod bridge;
 pub mod failover;

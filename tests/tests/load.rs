@@ -16,7 +16,7 @@ use std::time::Duration;
 use touchplan_tests::failover::{
     Baseline, Failovers, GOAL_ID, Load, can_use_fifo, failover_launch,
 };
-use touchplan_tests::{Pipeline, STAGES, Sandbox};
+use touchplan_tests::{Pipeline, STAGES, Sandbox, cpu_seconds};
 
 fn rounds() -> usize {
     std::env::var("TOUCHPLAN_FAULT_ROUNDS")
@@ -43,6 +43,10 @@ fn run(label: &str, rt: Option<(u8, usize)>, load: bool) {
     // (0) just below its priority: a VM can stall even a real-time thread for longer than the
     // relay's margin (host preemption); then a lapse is the host's, not the supervisor's.
     let baseline = rt.map(|_| Baseline::start(84, 0, Duration::from_millis(5)));
+    // The supervisor's own CPU time meanwhile: a real-time thread of ours that spun would get
+    // its CPU throttled (the kernel's 95 % real-time share) and stall the baseline too.
+    let sup = p.sb.child_pid("supervisor").expect("the supervisor");
+    let (cpu0, wall0) = (cpu_seconds(sup), std::time::Instant::now());
     let r = Failovers {
         rounds: n,
         client_stays: false,
@@ -50,6 +54,10 @@ fn run(label: &str, rt: Option<(u8, usize)>, load: bool) {
     }
     .run(&mut p);
     eprintln!("{}", r.summary(label));
+    let sup_share = cpu_seconds(sup)
+        .zip(cpu0)
+        .map_or(0.0, |(c1, c0)| (c1 - c0) / wall0.elapsed().as_secs_f64());
+    eprintln!("the supervisor used {:.1} % of one CPU", sup_share * 100.0);
     if let Some(b) = baseline {
         let (worst, samples) = b.finish();
         eprintln!(
@@ -58,7 +66,7 @@ fn run(label: &str, rt: Option<(u8, usize)>, load: bool) {
             worst as f64 / 1e6
         );
         // The relay lapses when a refresh comes later than timeout - refresh = 90 ms.
-        if r.power_lapsed() && worst > 90_000_000 {
+        if r.power_lapsed() && worst > 90_000_000 && sup_share < 0.5 {
             eprintln!(
                 "NOTICE: {label}: power lapsed, but this host stalled a real-time thread {:.1} ms \
                  in the same run (more than the dead-man's 90 ms margin): the host's limit, not \
