@@ -13,6 +13,9 @@
 //! - [`cia402`]: the drive state machine, main-device side;
 //! - [`cycle`]: one cycle as a pure struct (deadline, hold, limits, mapping, bus loss and the
 //!   enable inhibit after it);
+//! - [`stage`]: the stage's logic per tick, two halves around the bus exchange (the cycle, the
+//!   power-on after a bus loss, the heartbeat's error code and state), no clock, no iceoryx2;
+//! - [`ports`]: the stage binary's wiring: cycle timer, backend, subscriptions, publications;
 //! - [`clock`]: the cycle timer, steerable to follow the distributed clock;
 //! - [`errors`]: the heartbeat's error codes;
 //! - [`backend`]: the bus behind one trait: `sim` (iceoryx2, protocol in [`backend::sim`]) and
@@ -26,4 +29,6 @@ pub mod cycle;
 pub mod errors;
 pub mod limits;
 pub mod pdo;
+pub mod ports;
+pub mod stage;
 pub mod startup;

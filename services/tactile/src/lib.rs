@@ -58,6 +58,7 @@ pub mod contact_point;
 pub mod frame;
 pub mod module;
 pub mod ports;
+pub mod setup;
 pub mod sim;
 pub mod source;
 pub mod stage;

@@ -11,30 +11,20 @@ use clap::Parser;
 use std::path::PathBuf;
 use touchplan_ipc::exit::ConfigContext;
 use touchplan_ipc::{Stage, cli::CommonArgs, cli::default_config, monotonic_ns};
-use touchplan_kinematics::Chain;
-use touchplan_tactile::ports::{Source, SourceKind, TactilePorts};
-use touchplan_tactile::{Module, stage::TactileStage};
+use touchplan_tactile::ports::{SourceArgs, TactilePorts};
+use touchplan_tactile::{setup::Setup, stage::TactileStage};
 
 #[global_allocator]
 static ALLOC: touchplan_ipc::alloc::CyclicAlloc = touchplan_ipc::alloc::CyclicAlloc;
 
+/// Tactile stage: CAN frames -> wrench on the cover (eqs. 1-5)
 #[derive(Parser)]
-#[command(
-    version,
-    about = "Tactile stage: CAN frames -> wrench on the cover (eqs. 1-5)"
-)]
+#[command(version)]
 struct Args {
     #[command(flatten)]
     common: CommonArgs,
-    /// Where the frames come from.
-    #[arg(long, value_enum, default_value_t = SourceKind::Sim)]
-    source: SourceKind,
-    /// SocketCAN interface (with --source socketcan).
-    #[arg(long, default_value = "can0")]
-    interface: String,
-    /// candump -L log (with --source replay).
-    #[arg(long)]
-    replay: Option<PathBuf>,
+    #[command(flatten)]
+    frames: SourceArgs,
     /// Robot model (for link 4's orientation in gravity compensation).
     #[arg(long, default_value_os_t = default_config("config/robot/crops9.urdf"))]
     urdf: PathBuf,
@@ -56,36 +46,19 @@ fn run() -> anyhow::Result<()> {
     let ns = args.common.namespace()?;
     let config =
         (args.common.config.clone()).unwrap_or_else(|| default_config("config/tactile/link4.toml"));
-    let module = Module::load(&config)
-        .with_context(|| format!("loading {}", config.display()))
-        .config_error()?;
-    let chain = Chain::from_urdf_file(&args.urdf, "base_link", "tool0")
-        .with_context(|| format!("loading {}", args.urdf.display()))
-        .config_error()?;
-    let frame = &module.config().frame;
-    let link = chain.link(frame).with_context(|| {
-        format!(
-            "{}: frame = {frame:?} is not a link of {}",
-            config.display(),
-            args.urdf.display()
-        )
-    });
-    let (link, js_max_age_ns) = (
-        link.config_error()?,
-        (args.joint_state_max_age_ms * 1e6) as u64,
-    );
-    let source = Source::of(args.source, &args.interface, args.replay.as_deref());
-    let source = source.context("--source replay needs --replay FILE")?;
+    let setup = Setup::load(&config, &args.urdf).config_error()?;
+    let source = (args.frames.source()).context("--source replay needs --replay FILE")?;
     let mut stage = Stage::builder("tactile").namespace(ns.clone()).create()?;
     let mut ports = TactilePorts::open(&stage, &ns, &source)?;
     // A warm standby waits here until the supervisor promotes it (its twin died).
     if stage.standby()? {
         ports.open_outputs(&mut stage, &ns)?;
-        let start = monotonic_ns();
+        let js_max_age_ns = (args.joint_state_max_age_ms * 1e6) as u64;
+        let (module, id, start) = (&setup.module, args.module_id, monotonic_ns());
         let mut tactile =
-            TactileStage::new(&module, args.module_id, chain, link, js_max_age_ns, start);
+            TactileStage::new(module, id, setup.chain, setup.link, js_max_age_ns, start);
         stage.ready()?;
-        tracing::info!(source = ?args.source, config = %config.display(), "tactile stage ready");
+        tracing::info!(source = ?args.frames.kind, config = %config.display(), "tactile stage ready");
         while ports.on_wake(
             stage.wait(Some(ports.deadline(&tactile)))?,
             &mut stage,

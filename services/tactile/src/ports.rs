@@ -41,6 +41,28 @@ pub enum Source {
     Replay(PathBuf),
 }
 
+/// The stage's command-line flags that choose the frame source (`--source`, `--interface`,
+/// `--replay`), for `#[command(flatten)]`.
+#[derive(Clone, Debug, clap::Args)]
+pub struct SourceArgs {
+    /// Where the frames come from.
+    #[arg(long = "source", value_enum, default_value_t = SourceKind::Sim)]
+    pub kind: SourceKind,
+    /// SocketCAN interface (with --source socketcan).
+    #[arg(long, default_value = "can0")]
+    pub interface: String,
+    /// candump -L log (with --source replay).
+    #[arg(long)]
+    pub replay: Option<PathBuf>,
+}
+
+impl SourceArgs {
+    /// The source the flags name (`None`: `--source replay` without `--replay FILE`).
+    pub fn source(&self) -> Option<Source> {
+        Source::of(self.kind, &self.interface, self.replay.as_deref())
+    }
+}
+
 impl Source {
     /// The source `kind` names: the sim bus, SocketCAN `interface`, or the log `replay`
     /// (`None`: `--source replay` without `--replay FILE`).
