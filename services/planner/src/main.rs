@@ -1,5 +1,5 @@
-//! `touchplan-planner`: the planner stage. Woken by the contact force of cycle k (with the joint
-//! state of cycle k), it runs one planner step (RMRC eq. (8) with the configured tactile
+//! `touchplan-planner`: the planner stage. Woken by the joint state of cycle k (with the newest
+//! contact force, computed in parallel by the filter), it runs one planner step (RMRC eq. (8) with the configured tactile
 //! controller) and publishes the joint command of cycle k and a planner status. The step is
 //! `touchplan_planner::stage::PlannerStage`, the wiring `touchplan_planner::ports`.
 #![forbid(unsafe_code)]
@@ -32,9 +32,6 @@ struct Args {
     /// Tip link of the chain (the end effector).
     #[arg(long, default_value = "tool0")]
     tip: String,
-    /// How long after a cycle's start to wait for its contact force before stepping without it.
-    #[arg(long, default_value_t = 500)]
-    contact_wait_us: u64,
 }
 
 fn main() -> std::process::ExitCode {
@@ -55,14 +52,14 @@ fn run() -> anyhow::Result<()> {
     let planner = Planner::new(chain, &config).with_context(|| format!("{}", path.display()));
     let mut planner = PlannerStage::new(planner.config_error()?, limits, &config);
     let mut stage = Stage::builder("planner").namespace(ns.clone()).create()?;
-    let mut ports = ports::PlannerPorts::open(stage.node(), &ns, args.contact_wait_us * 1_000)?;
+    let mut ports = ports::PlannerPorts::open(stage.node(), &ns)?;
     // A warm standby waits here until the supervisor promotes it (its twin died).
     if stage.standby()? {
         ports.open_outputs(&mut stage, &ns)?;
         stage.ready()?;
         let (controller, dof) = (planner.planner().mode(), planner.planner().chain().dof());
         tracing::info!(config = %path.display(), ?controller, dof, "planner stage ready");
-        while ports.on_wake(stage.wait(ports.deadline())?, &mut stage, &mut planner)? {}
+        while ports.on_wake(stage.wait(None)?, &mut stage, &mut planner)? {}
     }
     stage.shutdown();
     Ok(())

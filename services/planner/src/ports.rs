@@ -2,10 +2,14 @@
 //! publishers, and the wake handling of the binary (which joint state to step with which
 //! contact force, and when to give up waiting for it). The logic is [`PlannerStage`]'s.
 //!
-//! Woken by the contact force of cycle k (with the joint state of cycle k), or by the cycle
-//! event. If the contact force of a cycle does not come within `contact_wait_ns` of the
-//! cycle's start (the filter stage is slow or gone), the stage steps anyway with the contacts
-//! marked stale. A new cycle before the old one's contact steps the old one stale first.
+//! Woken by the cycle event: it steps with the joint state of cycle k and the newest contact
+//! force the filter has published. The filter is woken by the same event and computes in
+//! parallel (on the other CPU, or after the planner on the same one: `config/launch/target.toml`
+//! gives it the lower priority); the planner never waits for it, so the filter's wake-up is
+//! not on the path tick -> command (issue 20). How old the force is stays visible:
+//! `PlannerStatus.contact_cycle` (the force's cycle, usually k-1) and `contact_age_ns` (its
+//! tactile sample's age); [`PlannerStage`] takes one more than `[contact]
+//! max_force_lag_cycles` behind as stale.
 //!
 //! Reads are trusted ([`Trust`]: samples only from the producer stage's instance per
 //! `supervisor/roster`). `PlannerStatus.compute_ns` is measured here, around the step.
@@ -36,11 +40,10 @@ pub struct PlannerPorts {
     kept: Subscriber<ActiveGoal>,
     trust: Trust,
     cycle: Listener<Service>,
-    contact_event: Listener<Service>,
     outputs: Option<Outputs>,
-    contact_wait_ns: u64,
-    /// The joint state of the newest cycle still waiting for its contact force.
-    pending: Option<JointState>,
+    /// The newest contact force (kept across cycles: the filter publishes one per cycle, which
+    /// the planner may read before or after its step).
+    newest_contact: Option<ContactForce>,
     inputs: PlannerInputs,
     out: PlannerOutputs,
     last_stale_steps: u64,
@@ -48,9 +51,8 @@ pub struct PlannerPorts {
 }
 
 impl PlannerPorts {
-    /// The subscriptions (before the standby); wait `contact_wait_ns` after a cycle's start
-    /// for its contact force.
-    pub fn open(node: &IoxNode, ns: &Namespace, contact_wait_ns: u64) -> Result<Self, StageError> {
+    /// The subscriptions (before the standby).
+    pub fn open(node: &IoxNode, ns: &Namespace) -> Result<Self, StageError> {
         Ok(Self {
             joint_state: topics::JOINT_STATE.subscriber(node, ns, 1)?,
             contact: topics::CONTACT_FORCE.subscriber(node, ns, 4)?,
@@ -58,10 +60,8 @@ impl PlannerPorts {
             kept: topics::KEPT_GOAL.subscriber(node, ns, 4)?,
             trust: Trust::open(node, ns)?,
             cycle: topics::CYCLE.listener(node, ns)?,
-            contact_event: topics::CONTACT_FORCE_EVENT.listener(node, ns)?,
             outputs: None,
-            contact_wait_ns,
-            pending: None,
+            newest_contact: None,
             inputs: PlannerInputs::default(),
             out: PlannerOutputs::default(),
             last_stale_steps: 0,
@@ -69,8 +69,8 @@ impl PlannerPorts {
         })
     }
 
-    /// The publishers, once promoted (`stage.standby()` returned true), and the listeners
-    /// attached to the stage's waiter.
+    /// The publishers, once promoted (`stage.standby()` returned true), and the cycle
+    /// listener attached to the stage's waiter.
     pub fn open_outputs(&mut self, stage: &mut Stage, ns: &Namespace) -> Result<(), StageError> {
         let node = stage.node();
         self.outputs = Some(Outputs {
@@ -79,14 +79,7 @@ impl PlannerPorts {
             active_goal: topics::ACTIVE_GOAL.publisher(node, ns)?,
         });
         stage.attach(&self.cycle)?;
-        stage.attach(&self.contact_event)?;
         Ok(())
-    }
-
-    /// The deadline of the next wait: the pending cycle's give-up time.
-    pub fn deadline(&self) -> Option<u64> {
-        self.pending
-            .map(|js| js.header.t_cycle_ns + self.contact_wait_ns)
     }
 
     /// Handles one wake: steps the cycles that are due, offers the goals that came, sets the
@@ -113,38 +106,19 @@ impl PlannerPorts {
                 tracing::info!(sig, "terminating");
                 return Ok(false);
             }
-            Wake::Ready(_) => {
-                // Every wake (an event or the heartbeat tick) drains both listeners and looks at
+            Wake::Ready(_) | Wake::Deadline => {
+                // Every wake (the event or the heartbeat tick) drains the listener and looks at
                 // the inputs: a lost event wake-up (iceoryx2 0.10, ipc/tests/lost_wakeup.rs)
                 // costs one heartbeat period at most.
                 drain(&self.cycle)?;
-                drain(&self.contact_event)?;
-                if let Some(js) = self.joint_state.latest_trusted(&self.trust)? {
-                    if let Some(old) = self.pending.take() {
-                        // A new cycle before the old one's contact: step the old one stale.
-                        self.step(planner, &old, None)?;
-                    }
-                    self.pending = Some(js);
-                }
                 if let Some(cf) = self.contact.latest_trusted(&self.trust)? {
-                    let js = match self.pending {
-                        Some(js) if js.header.cycle == cf.header.cycle => Some(js),
-                        _ => self
-                            .joint_state
-                            .latest_trusted(&self.trust)?
-                            .filter(|js| js.header.cycle == cf.header.cycle),
-                    };
-                    if let Some(js) = js {
-                        self.step(planner, &js, Some(&cf))?;
-                        self.pending = None;
-                        stage.end_cycle(started, js.header.cycle, false);
-                    }
+                    self.newest_contact = Some(cf);
                 }
-            }
-            Wake::Deadline => {
-                if let Some(js) = self.pending.take() {
-                    self.step(planner, &js, None)?;
-                    stage.end_cycle(started, js.header.cycle, true);
+                if let Some(js) = self.joint_state.latest_trusted(&self.trust)? {
+                    let contact = self.newest_contact;
+                    self.step(planner, &js, contact.as_ref())?;
+                    // a step without a fresh force missed its input
+                    stage.end_cycle(started, js.header.cycle, self.out.stale);
                 }
             }
         }

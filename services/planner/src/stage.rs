@@ -1,6 +1,6 @@
 //! The planner stage's cycle, without processes: [`PlannerStage`] implements
-//! [`CycleStep`]: the joint state of cycle k and its contact force (or none: stale) in, the
-//! joint command of cycle k, the planner status and a changed active goal out.
+//! [`CycleStep`]: the joint state of cycle k and the newest contact force (or none: stale) in,
+//! the joint command of cycle k, the planner status and a changed active goal out.
 //!
 //! The binary (`services/planner/src/main.rs`) wires ports to it ([`crate::ports`]); the
 //! in-process runs (the lockstep experiment, `tests/tests/band_physics.rs`) call the same
@@ -12,7 +12,12 @@
 //! - The first step starts the planner from the measured joint state (no velocity jump when
 //!   (re)starting mid-motion) and then resumes the goal an earlier instance followed
 //!   ([`PlannerInputs::kept`], read by the runner only while [`PlannerStage::started`] is false).
-//! - Without the cycle's contact force the step keeps the trajectory, marks every contact stale
+//! - The contact force is the newest the filter has published: the filter computes it from the
+//!   same joint states in parallel, off the critical path (its output is low-pass filtered at
+//!   10 Hz, 82 ms of group delay: a cycle of extra age changes nothing the planner can feel), so
+//!   it is usually that of cycle k-1 (`PlannerStatus.contact_cycle`; `contact_age_ns` is the age
+//!   of the tactile sample behind it). One more than `[contact] max_force_lag_cycles` behind the
+//!   joint state, or none, is stale: the step keeps the trajectory, marks every contact stale
 //!   (the status says `CONTACT_STALE`) and invents no force.
 //! - Goals ([`TaskGoal`]) are offered between steps ([`PlannerStage::offer`]), as they arrive.
 //!
@@ -33,7 +38,8 @@ use touchplan_ipc::{
 pub struct PlannerInputs {
     /// The joint state of cycle k.
     pub joint_state: JointState,
-    /// The contact force of the same cycle; `None`: it did not come in time (a stale step).
+    /// The newest contact force (usually of cycle k-1); `None`, or older than
+    /// `[contact] max_force_lag_cycles`: a stale step.
     pub contacts: Option<ContactForce>,
     /// The goal an earlier instance followed (the supervisor's `supervisor/active_goal`), taken
     /// at the first step only.
@@ -73,6 +79,7 @@ pub struct PlannerStage {
     goals: GoalFollower,
     last_cycle: Option<u64>,
     stale_steps: u64,
+    max_force_lag: u64,
 }
 
 /// The joint positions and velocities of a joint state (entries beyond its count zero).
@@ -97,6 +104,7 @@ impl PlannerStage {
             planner,
             last_cycle: None,
             stale_steps: 0,
+            max_force_lag: config.contact.max_force_lag_cycles,
         }
     }
 
@@ -259,7 +267,8 @@ impl CycleStep for PlannerStage {
         self.last_cycle = Some(k);
         self.input.q = q;
         self.input.q_dot = q_dot;
-        let contacts = inputs.contacts.as_ref();
+        let contacts = (inputs.contacts.as_ref())
+            .filter(|cf| k.saturating_sub(cf.header.cycle) <= self.max_force_lag);
         let (stale, newest_source) = self.contact_inputs(contacts);
         let o = self.planner.step(&self.input);
         self.goals.after_step(&self.planner);
@@ -398,6 +407,36 @@ mod tests {
         }
         assert_eq!(s.last_cycle(), Some(19));
         assert_eq!(s.stale_steps(), 0);
+    }
+
+    #[test]
+    fn the_newest_contact_force_is_used_until_it_lags_more_than_the_limit() {
+        let mut s = stage();
+        let mut out = PlannerOutputs::default();
+        let lag = s.max_force_lag;
+        assert_eq!(lag, 3, "config/planner/default.toml");
+        // the filter's force of cycle 9, used at cycles 10 (lag 1, the usual) .. 9 + lag
+        let cf = contact(9, Contact::VALID, [0.0, 0.0, 2.0], 8_700_000);
+        for k in 10..=9 + lag + 1 {
+            let inputs = PlannerInputs {
+                joint_state: joint_state(&s, k),
+                contacts: Some(cf),
+                kept: None,
+            };
+            s.step(now(k), &inputs, &mut out);
+            let st = out.status.expect("a status");
+            if k - 9 <= lag {
+                assert_eq!(st.flags & PlannerStatus::CONTACT_STALE, 0, "cycle {k}");
+                assert_eq!(st.contact_cycle, 9, "the force's own cycle");
+                assert_eq!(st.contact_age_ns, k * 1_000_000 - 8_700_000);
+                assert!(!out.stale);
+            } else {
+                assert_ne!(st.flags & PlannerStatus::CONTACT_STALE, 0, "cycle {k}");
+                assert_eq!(st.contact_cycle, 0, "no force used");
+                assert!(out.stale);
+            }
+        }
+        assert_eq!(s.stale_steps(), 1);
     }
 
     #[test]

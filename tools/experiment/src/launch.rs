@@ -138,7 +138,7 @@ args = ["--source", "sim", "--config", "config/tactile/link4.toml"]
 [[stage]]
 name = "planner"
 command = "touchplan-planner"
-args = ["--config=config/planner/default.toml", "--contact-wait-us", "300"]
+args = ["--config=config/planner/default.toml", "--tip", "tool0"]
 "#;
 
     fn args(t: &Table, name: &str) -> Vec<String> {
@@ -171,7 +171,7 @@ args = ["--config=config/planner/default.toml", "--contact-wait-us", "300"]
         assert_eq!(args(&t, "sim"), ["--config", "p/sim.toml"]);
         assert_eq!(
             args(&t, "planner"),
-            ["--config=p/feedback.toml", "--contact-wait-us", "300"]
+            ["--config=p/feedback.toml", "--tip", "tool0"]
         );
         assert_eq!(
             args(&t, "tactile"),

@@ -3,13 +3,14 @@
 //! time everywhere, so the numbers do not depend on how busy the host is).
 //!
 //! ```text
-//! ethercat Cycle::prepare(k, command k-1) -> ProcessDataOut k
+//! ethercat EthercatStage::prepare(k, command k-1) -> ProcessDataOut k
 //!   -> touchplan_sim::Sim::step (drives, bands, tactile sensor models) -> ProcessDataIn k + CAN
-//!   -> ethercat Cycle::finish -> JointState k
+//!   -> ethercat EthercatStage::step -> JointState k
 //! CAN frames -> per module (by CAN id) tactile TactileStage::step (orientation from the
 //!   newest joint state) -> TactileSample
-//! filter ContactStage::step(JointState k, newest samples) -> ContactForce k   (eq. (35))
-//! planner PlannerStage::step(JointState k, ContactForce k) -> JointCommand k -> applied at k+1
+//! planner PlannerStage::step(JointState k, ContactForce k-1) -> JointCommand k -> applied at k+1
+//! filter ContactStage::step(JointState k, newest samples) -> ContactForce k   (eq. (35)),
+//!   in parallel with the planner (off the critical path: the planner of cycle k+1 uses it)
 //! ```
 //!
 //! The tactile, filter and planner steps are the stages' own [`CycleStep`] implementations,
@@ -24,15 +25,16 @@
 use crate::config::GoalFile;
 use nalgebra::Vector3;
 use std::path::Path;
-use touchplan_drive::{AxisInputs, AxisOutputs};
+use touchplan_drive::AxisOutputs;
 use touchplan_ethercat::backend::ExchangeStatus;
 use touchplan_ethercat::config::EthercatConfig;
-use touchplan_ethercat::cycle::{Cycle, CycleConfig};
+use touchplan_ethercat::cycle::CycleConfig;
+use touchplan_ethercat::stage::{BusReading, EthercatOutputs, EthercatStage};
 use touchplan_filter::ContactFilterConfig;
 use touchplan_filter::stage::{ContactStage, FilterInputs, FilterOutputs};
 use touchplan_ipc::cycle::{CycleStep, CycleTime, Stamp};
 use touchplan_ipc::{
-    JointCommand, JointState, MAX_CONTACTS, MAX_JOINTS, MAX_WAYPOINTS, PowerCommand,
+    ContactForce, JointCommand, JointState, MAX_CONTACTS, MAX_JOINTS, MAX_WAYPOINTS, PowerCommand,
     ProcessDataOut, SimControl, TactileSample, TaskGoal,
 };
 use touchplan_kinematics::JointVector;
@@ -255,9 +257,11 @@ pub fn run(scene: &Scene) -> Result<Trace, LockstepError> {
         .ethercat
         .joint_limits()
         .map_err(|e| cfg_err("ethercat", e))?;
-    let mut cycle = Cycle::new(&CycleConfig::from_config(&scene.ethercat, &limits))
+    let mut ecat = EthercatStage::new(&CycleConfig::from_config(&scene.ethercat, &limits))
         .map_err(|e| cfg_err("ethercat cycle", e))?;
-    let n = cycle.len();
+    let n = ecat.len();
+    let mut reading = BusReading::default();
+    let mut ecat_out = EthercatOutputs::default();
     let chain = scene.sim.chain.clone();
     let tip = chain.tip();
     let mut tactile = Vec::new();
@@ -287,6 +291,7 @@ pub fn run(scene: &Scene) -> Result<Trace, LockstepError> {
     let mut filter_out = FilterOutputs::default();
     let mut planner_in = PlannerInputs::default();
     let mut planner_out = PlannerOutputs::default();
+    let mut newest_contact: Option<ContactForce> = None;
 
     let mut outputs = [AxisOutputs::default(); MAX_JOINTS];
     let mut command: Option<JointCommand> = None;
@@ -334,7 +339,7 @@ pub fn run(scene: &Scene) -> Result<Trace, LockstepError> {
                 next_event += 1;
             }
         }
-        cycle.prepare(k, command.as_ref(), &mut outputs);
+        ecat.prepare(tick, command.as_ref(), 0, &mut outputs);
         let mut out = ProcessDataOut {
             count: n as u32,
             ..Default::default()
@@ -372,26 +377,28 @@ pub fn run(scene: &Scene) -> Result<Trace, LockstepError> {
                 newest[s.module as usize] = Some(s);
             }
         }
-        let mut inputs = [AxisInputs::default(); MAX_JOINTS];
-        for (i, d) in inputs.iter_mut().zip(&answer.drives[..n]) {
+        for (i, d) in reading.inputs.iter_mut().zip(&answer.drives[..n]) {
             *i = (*d).into();
         }
-        let status = ExchangeStatus {
+        reading.status = ExchangeStatus {
             working_counter_ok: true,
             powered: answer.flags & touchplan_ipc::ProcessDataIn::POWERED != 0,
         };
-        let mut js = cycle.finish(k, now, &inputs[..n], status);
+        ecat.step(tick, &reading, &mut ecat_out);
+        let mut js = ecat_out.joint_state;
         js_stamp.stamp(&mut js, tick);
         last_js = Some(js);
+        // planner stage, woken by cycle k, with the newest contact force: the filter's of cycle
+        // k-1 (the filter is woken by the same cycle and computes in parallel, after the
+        // planner where they share a CPU; the planner does not wait for it)
+        planner_in.joint_state = js;
+        planner_in.contacts = newest_contact;
+        planner.step(tick, &planner_in, &mut planner_out);
         // filter stage, woken by cycle k
         filter_in.joint_state = js;
         filter_in.samples = newest;
         filter.step(tick, &filter_in, &mut filter_out);
-        let cf = filter_out.contact_force;
-        // planner stage, woken by the contact force of cycle k
-        planner_in.joint_state = js;
-        planner_in.contacts = Some(cf);
-        planner.step(tick, &planner_in, &mut planner_out);
+        newest_contact = Some(filter_out.contact_force);
         let (Some(mut cmd), Some(o)) = (planner_out.command, planner_out.planner) else {
             continue;
         };

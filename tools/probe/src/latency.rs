@@ -52,7 +52,7 @@ pub const HOPS: [(&str, &str); 6] = [
     ("process_data_out->process_data_in", "sim"),
     ("process_data_in->joint_state", "ethercat"),
     ("joint_state->contact_force", "filter"),
-    ("contact_force->joint_command", "planner"),
+    ("joint_state->joint_command", "planner"),
     ("joint_command->applied", "ethercat"),
 ];
 /// The end-to-end latencies, all from the tick of cycle k (keys of the JSON output).

@@ -205,6 +205,7 @@ fn rt_apply(fifo: Option<u8>, cpu: Option<usize>) -> anyhow::Result<touchplan_ip
         cpu_affinity: cpu.into_iter().collect(),
         mlockall: fifo.is_some(),
         cpu_dma_latency_us: None,
+        spin_us: None,
     };
     rt.apply().context("applying --fifo/--cpu")
 }

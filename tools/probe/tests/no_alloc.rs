@@ -72,7 +72,18 @@ impl Feed {
         m.contact_force(&cf);
         m.process_data_in(&pdi);
         m.heartbeat(&hb);
-        m.planner_status(seq, t0 + 210_000);
+        // the planner stepped with the contact force of the cycle before (the filter runs in
+        // parallel), every 50th cycle without one
+        let mut ps = PlannerStatus {
+            header: h(210_000),
+            contact_cycle: k - 1,
+            ..Default::default()
+        };
+        if k.is_multiple_of(50) {
+            ps.flags = PlannerStatus::CONTACT_STALE;
+            ps.contact_cycle = 0;
+        }
+        m.planner_status(&ps);
         m.advance();
     }
 }
@@ -111,11 +122,21 @@ fn matching_allocates_nothing_per_sample() {
     assert!((p50(hop(1)) - 40_000.0).abs() < 400.0);
     assert!((p50(hop(2)) - 20_000.0).abs() < 200.0);
     assert!((p50(hop(3)) - 40_000.0).abs() < 400.0);
-    assert!((p50(hop(4)) - 80_000.0).abs() < 800.0);
+    // the planner's hop from the joint state (it does not wait for the contact force)
+    assert!((p50(hop(4)) - 120_000.0).abs() < 1_200.0);
     // Applied at the next tick's process data out: 1 ms + 20 us - 200 us.
     assert!((p50(hop(5)) - 820_000.0).abs() < 8_000.0);
     assert!((p50(m.headline()) - 200_000.0).abs() < 2_000.0);
     assert!((p50(&m.tactile_age) - 2_120_000.0).abs() < 20_000.0);
+    // the force the planner used: the cycle before's, 1 ms - 120 us + 210 us old
+    assert!((p50(&m.force_age) - 1_090_000.0).abs() < 11_000.0);
+    let [l0, l1, l2, l3, stale] = m.force_lag;
+    assert_eq!((l0, l2, l3), (0, 0, 0));
+    assert!(
+        l1 > 19_000 && stale > 390 && stale < 420,
+        "{:?}",
+        m.force_lag
+    );
     // Process data out dropped every 97th cycle: those hops are unmatched, the rest count.
     assert!(hop(0).count() > 20_000 && hop(0).count() < 20_500);
     assert!(m.commands.applied_next_cycle > 20_000);

@@ -102,6 +102,10 @@ pub struct ContactConfig {
     pub k_min: f64,
     /// Feedforward variant.
     pub feedforward: FeedforwardMode,
+    /// The planner steps on the joint state of cycle k with the newest contact force the filter
+    /// has published (computed in parallel, off the critical path: usually that of cycle k-1);
+    /// one older than this many cycles is stale (the filter is late or gone).
+    pub max_force_lag_cycles: u64,
 }
 
 impl Default for ContactConfig {
@@ -114,6 +118,7 @@ impl Default for ContactConfig {
             epsilon_e: 1.0,
             k_min: 1e-3,
             feedforward: FeedforwardMode::Continuous,
+            max_force_lag_cycles: 3,
         }
     }
 }

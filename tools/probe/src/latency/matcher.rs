@@ -6,8 +6,8 @@ use crate::hist::Histogram;
 use serde::Serialize;
 use touchplan_ipc::registry::{self, TOPIC_COUNT};
 use touchplan_ipc::{
-    Contact, ContactForce, Header, Heartbeat, JointCommand, JointState, ProcessDataIn,
-    ProcessDataOut, STAGE_NAME_LEN, TactileSample, read_name, topics,
+    Contact, ContactForce, Header, Heartbeat, JointCommand, JointState, PlannerStatus,
+    ProcessDataIn, ProcessDataOut, STAGE_NAME_LEN, TactileSample, read_name, topics,
 };
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -170,6 +170,13 @@ pub struct Matcher {
     pub end_to_end: [Histogram; 4],
     /// Age of the newest tactile sample a contact force used (ns).
     pub tactile_age: Histogram,
+    /// Age of the contact force the planner stepped with: its planner status's publication
+    /// minus the contact force's (ns). The filter computes in parallel (issue 20): the planner
+    /// uses the newest force, usually that of the cycle before.
+    pub force_age: Histogram,
+    /// Planner steps by how many cycles their contact force was behind the joint state: 0, 1,
+    /// 2, 3 or more, and without a force (stale).
+    pub force_lag: [u64; 5],
     /// Per registry topic ([`registry::TOPICS`] order).
     pub topics: [TopicCounter; TOPIC_COUNT],
     /// Joint-command outcomes.
@@ -204,6 +211,8 @@ impl Matcher {
             hops: std::array::from_fn(|_| Histogram::new()),
             end_to_end: std::array::from_fn(|_| Histogram::new()),
             tactile_age: Histogram::new(),
+            force_age: Histogram::new(),
+            force_lag: [0; 5],
             topics: [TopicCounter::default(); TOPIC_COUNT],
             commands: CommandCounts::default(),
             late: 0,
@@ -372,10 +381,23 @@ impl Matcher {
         }
     }
 
-    /// A planner status (rate and gaps only).
-    pub fn planner_status(&mut self, seq: u64, t_produced_ns: u64) {
-        if self.fresh(t_produced_ns) {
-            self.topics[self.idx.planner_status].see(seq, t_produced_ns);
+    /// A planner status: the age and lag of the contact force its step used.
+    pub fn planner_status(&mut self, ps: &PlannerStatus) {
+        let h = ps.header;
+        if !self.fresh(h.t_produced_ns) {
+            return;
+        }
+        self.topics[self.idx.planner_status].see(h.seq, h.t_produced_ns);
+        if ps.flags & PlannerStatus::CONTACT_STALE != 0 || ps.contact_cycle == 0 {
+            self.force_lag[4] += 1;
+            return;
+        }
+        let lag = h.cycle.saturating_sub(ps.contact_cycle);
+        self.force_lag[(lag as usize).min(3)] += 1;
+        let c = ps.contact_cycle;
+        let s = self.ring[(c as usize) % RING];
+        if s.cycle == c && s.cf != 0 {
+            self.force_age.record(h.t_produced_ns.saturating_sub(s.cf));
         }
     }
 
@@ -393,7 +415,7 @@ impl Matcher {
         }
         let i = self.idx;
         type Handler = fn(&mut Matcher, &registry::RawSample);
-        let matched: [(usize, Handler); 7] = [
+        let matched: [(usize, Handler); 8] = [
             (i.joint_state, |m, s| typed(m, s, Matcher::joint_state)),
             (i.process_data_out, |m, s| {
                 typed(m, s, Matcher::process_data_out)
@@ -404,6 +426,9 @@ impl Matcher {
             (i.tactile, |m, s| typed(m, s, Matcher::tactile)),
             (i.contact_force, |m, s| typed(m, s, Matcher::contact_force)),
             (i.joint_command, |m, s| typed(m, s, Matcher::joint_command)),
+            (i.planner_status, |m, s| {
+                typed(m, s, Matcher::planner_status)
+            }),
             (i.heartbeat, |m, s| typed(m, s, Matcher::heartbeat)),
         ];
         match matched.iter().find(|(k, _)| *k == index) {
@@ -568,7 +593,7 @@ impl Matcher {
         rec(h1, d(s.pdi, s.pdo_out));
         rec(h2, d(s.js, s.pdi));
         rec(h3, d(s.cf, s.js));
-        rec(h4, d(s.jc, s.cf));
+        rec(h4, d(s.jc, s.js));
         rec(h5, applied_t.and_then(|a| d(a, s.jc)));
         let [e0, e1, e2, e3] = &mut self.end_to_end;
         rec(e0, d(s.js, s.t_cycle));

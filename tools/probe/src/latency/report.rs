@@ -112,6 +112,12 @@ pub struct LatencyReport {
     /// Age of the newest valid tactile sample in a contact force (its publication minus the
     /// tactile sample's): sensor-rate staleness, not a hop.
     pub tactile_age: LatencyStats,
+    /// Age of the contact force the planner stepped with (its status's publication minus the
+    /// force's): the filter runs in parallel, so usually one cycle.
+    pub force_age: LatencyStats,
+    /// Planner steps by the lag of their contact force behind the joint state, in cycles:
+    /// `[0, 1, 2, 3 or more, none (stale)]`.
+    pub force_lag: [u64; 5],
     /// Per topic.
     pub topics: Vec<TopicStats>,
     /// Joint-command outcomes.
@@ -188,6 +194,8 @@ impl Matcher {
                 .map(|(n, h)| LatencyStats::of(n, None, h))
                 .collect(),
             tactile_age: LatencyStats::of("tactile_sample->contact_force", None, &self.tactile_age),
+            force_age: LatencyStats::of("contact_force->planner_step", None, &self.force_age),
+            force_lag: self.force_lag,
             topics: TOPICS
                 .iter()
                 .enumerate()

@@ -40,6 +40,11 @@ pub fn print_table(r: &LatencyReport) {
         );
     }
     row(&r.tactile_age, "  (age, not a hop)");
+    row(&r.force_age, "  (age at use, not a hop)");
+    let [l0, l1, l2, l3, stale] = r.force_lag;
+    println!(
+        "planner steps by their contact force's lag: k {l0}, k-1 {l1}, k-2 {l2}, older {l3}, none (stale) {stale}"
+    );
     println!(
         "applied = the {} of the exchange that applied the command",
         r.applied_source.replace('_', " ")
