@@ -23,6 +23,11 @@ pub struct RtSettings {
     /// the CPUs out of deep idle states, as cyclictest does); none = leave it.
     #[serde(default)]
     pub cpu_dma_latency_us: Option<u32>,
+    /// Poll without blocking for up to this many microseconds before every blocking wait
+    /// (`touchplan_ipc::waiter`, "The optional spin before blocking": its CPU cost); for stages
+    /// on isolated CPUs only. Passed to a stage as `TOUCHPLAN_SPIN_US`; none or 0 = no spin.
+    #[serde(default)]
+    pub spin_us: Option<u32>,
 }
 
 /// Holds a `/dev/cpu_dma_latency` request while alive (the kernel drops it on close).

@@ -226,6 +226,11 @@ impl StageBuilder {
         let mut waiter = Waiter::new()?;
         let hb_timer = PeriodicTimer::new(self.heartbeat_period)?;
         let hb_token = waiter.attach(&hb_timer)?;
+        // The spin before blocking of the launch file (`rt.spin_us`); a standby spins only once
+        // promoted (it would burn its CPU in the standby wait).
+        if promotion.is_none() {
+            waiter.set_spin_ns(crate::waiter::spin_from_env());
+        }
         let mut beat = Heartbeat::default();
         if promotion.is_some() {
             write_name(&mut beat.stage, &format!("{}{STANDBY_SUFFIX}", self.name));
@@ -424,6 +429,7 @@ impl Stage {
         // The signalfd stays attached and open (a second SIGUSR1 wakes nobody's token).
         self.promotion = Some(fd);
         self.standing_by = false;
+        self.waiter.set_spin_ns(crate::waiter::spin_from_env());
         Ok(true)
     }
 
@@ -467,6 +473,16 @@ impl Stage {
     pub fn shutdown(&mut self) {
         self.state = StageState::Stopping;
         let _ = self.send_heartbeat();
+        if self.waiter.spin_ns() > 0 {
+            let c = self.waiter.spin_counters();
+            tracing::info!(
+                spin_us = self.waiter.spin_ns() / 1_000,
+                caught = c.caught,
+                blocked = c.blocked,
+                spun_ms = c.spun_ns / 1_000_000,
+                "spin before blocking"
+            );
+        }
     }
 }
 

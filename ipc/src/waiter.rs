@@ -5,10 +5,45 @@
 //! iceoryx2 `Listener` (through [`FileDescriptorBased`]), a [`crate::PeriodicTimer`], a CAN
 //! socket. Termination signals arrive through a `signalfd` (see [`crate::signals`]), so a
 //! SIGTERM is seen at the next wait, whenever it arrived, and never kills a stage half-way.
+//!
+//! ## The optional spin before blocking
+//!
+//! A wake-up through the kernel costs what the machine's scheduling latency costs (here ~88 us
+//! at p99 for an iceoryx2 event, against 1.9 us for a busy round trip). A stage pinned to a CPU
+//! of its own may trade CPU time for it: with a spin of `S` us (`rt.spin_us` of the stage in the
+//! launch file; the supervisor passes it as [`SPIN_ENV`], [`spin_from_env`]), every
+//! [`Waiter::wait`] first polls its descriptors without blocking for up to `S` us (never past
+//! the wait's deadline) and blocks only if nothing came. An event that arrives within the spin
+//! is seen without a wake-up at all.
+//!
+//! The cost: up to `S` us of one CPU per wait, all of it when the event comes later than the
+//! spin. A stage that waits once per 1 ms cycle for an event that comes `t` us after it starts
+//! waiting spends `min(S, t)` us per cycle: the ethercat stage waiting for the simulator's
+//! answer (`t` ~20-60 us) gets it at that cost; a stage that waits a whole period for its next
+//! cycle spends the whole `S` every cycle (`S` = 100 us: 10 % of a CPU) for nothing. Off by
+//! default; only for stages on isolated CPUs (a spinning SCHED_FIFO thread starves everything
+//! below it on its CPU for the spin's length).
 
 use crate::time::{monotonic_ns, timespec_of};
 use iceoryx2::prelude::FileDescriptorBased;
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
+
+/// The environment variable with a stage's spin before blocking, in microseconds (see the
+/// module docs); unset or 0: no spin.
+pub const SPIN_ENV: &str = "TOUCHPLAN_SPIN_US";
+
+/// The longest spin a waiter takes from [`SPIN_ENV`] (one 1 kHz period).
+pub const MAX_SPIN_US: u64 = 1_000;
+
+/// The spin of [`SPIN_ENV`] in ns (0 when unset or not a number; at most [`MAX_SPIN_US`]), for
+/// [`Waiter::set_spin_ns`]: the [`crate::Stage`] helper sets it on its waiter (once promoted,
+/// for a standby), a stage's other waiters where they wait within a cycle.
+pub fn spin_from_env() -> u64 {
+    std::env::var(SPIN_ENV)
+        .ok()
+        .and_then(|v| v.trim().parse::<u64>().ok())
+        .map_or(0, |us| us.min(MAX_SPIN_US) * 1_000)
+}
 
 /// At most this many attachments (bits of a [`Ready`] set).
 pub const MAX_ATTACHMENTS: usize = 60;
@@ -79,6 +114,19 @@ pub struct Waiter {
     deadline: OwnedFd,
     next_token: u8,
     events: [libc::epoll_event; 64],
+    spin_ns: u64,
+    spins: SpinCounters,
+}
+
+/// What the spins of a waiter did (see the module docs).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SpinCounters {
+    /// Waits that found their event while spinning (no wake-up through the kernel).
+    pub caught: u64,
+    /// Waits whose spin ran out: they blocked after it.
+    pub blocked: u64,
+    /// Time spent spinning, ns.
+    pub spun_ns: u64,
 }
 
 impl Waiter {
@@ -122,9 +170,27 @@ impl Waiter {
             deadline,
             next_token: 0,
             events: [libc::epoll_event { events: 0, u64: 0 }; 64],
+            spin_ns: 0,
+            spins: SpinCounters::default(),
         };
         w.add(tfd, DEADLINE_TOKEN)?;
         Ok(w)
+    }
+
+    /// Spins up to `spin_ns` before blocking in every wait (see the module docs; 0, the
+    /// default: never).
+    pub fn set_spin_ns(&mut self, spin_ns: u64) {
+        self.spin_ns = spin_ns;
+    }
+
+    /// The spin before blocking, ns (0: none).
+    pub fn spin_ns(&self) -> u64 {
+        self.spin_ns
+    }
+
+    /// What the spins did so far.
+    pub fn spin_counters(&self) -> SpinCounters {
+        self.spins
     }
 
     fn add(&mut self, fd: RawFd, token: u64) -> Result<(), WaitError> {
@@ -212,6 +278,24 @@ impl Waiter {
                 self.arm_deadline(at)?;
             }
             None => self.disarm_deadline()?,
+        }
+        if self.spin_ns > 0 {
+            let start = monotonic_ns();
+            let until = deadline_ns.map_or(start + self.spin_ns, |d| d.min(start + self.spin_ns));
+            loop {
+                if let Some(w) = self.poll(0)? {
+                    self.spins.caught += 1;
+                    self.spins.spun_ns += monotonic_ns().saturating_sub(start);
+                    return Ok(w);
+                }
+                let now = monotonic_ns();
+                if now >= until {
+                    self.spins.blocked += 1;
+                    self.spins.spun_ns += now.saturating_sub(start);
+                    break;
+                }
+                std::hint::spin_loop();
+            }
         }
         loop {
             if let Some(w) = self.poll(-1)? {

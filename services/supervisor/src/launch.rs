@@ -402,6 +402,19 @@ impl Launch {
                     "must be 1..=99",
                 ));
             }
+            let max_spin = touchplan_ipc::waiter::MAX_SPIN_US;
+            if s.rt.spin_us.is_some_and(|us| u64::from(us) > max_spin) {
+                return Err(bad(
+                    format!("stage[{i}].rt.spin_us"),
+                    "must be at most 1000 (one cycle; a spin is for the wait within a cycle)",
+                ));
+            }
+            if s.rt.spin_us.is_some_and(|us| us > 0) && s.rt.cpu_affinity.is_empty() {
+                return Err(bad(
+                    format!("stage[{i}].rt.spin_us"),
+                    "needs rt.cpu_affinity (a spinning stage belongs on a CPU of its own)",
+                ));
+            }
         }
         if launch
             .rt
@@ -590,6 +603,28 @@ mod tests {
             "{e}"
         );
         let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn a_spin_needs_a_cpu_of_its_own_and_at_most_a_cycle() {
+        let stage =
+            |rt: &str| format!("[[stage]]\nname = \"a\"\ncommand = \"x\"\nrt = {{ {rt} }}\n");
+        let l = Launch::parse(
+            &stage("cpu_affinity = [1], spin_us = 50"),
+            Path::new("l.toml"),
+        );
+        assert_eq!(l.expect("valid").stages[0].rt.spin_us, Some(50));
+        for (rt, why) in [
+            ("spin_us = 50", "needs rt.cpu_affinity"),
+            ("cpu_affinity = [1], spin_us = 1001", "at most 1000"),
+        ] {
+            let e = Launch::parse(&stage(rt), Path::new("l.toml")).expect_err(rt);
+            let msg = e.to_string();
+            assert!(
+                msg.contains("stage[0].rt.spin_us") && msg.contains(why),
+                "{msg}"
+            );
+        }
     }
 
     #[test]

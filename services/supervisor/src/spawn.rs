@@ -168,6 +168,11 @@ pub fn spawn_as(
     if standby {
         cmd.env(touchplan_ipc::STANDBY_ENV, "1");
     }
+    // The stage's spin before blocking (a standby spins only once promoted).
+    match spec.rt.spin_us {
+        Some(us) if us > 0 => cmd.env(touchplan_ipc::waiter::SPIN_ENV, us.to_string()),
+        _ => cmd.env_remove(touchplan_ipc::waiter::SPIN_ENV),
+    };
     cmd.args(&spec.args)
         .env("TOUCHPLAN_NAMESPACE", &common.namespace)
         .env("TOUCHPLAN_LOG", &common.log_level)

@@ -79,6 +79,8 @@ impl SimBackend {
         let subscriber = topics::PROCESS_DATA_IN.subscriber(node, ns, 2)?;
         let listener = topics::PROCESS_DATA_IN_EVENT.listener(node, ns)?;
         let mut waiter = Waiter::without_signals()?;
+        // the wait for the answer is within the cycle: the stage's spin (rt.spin_us) applies
+        waiter.set_spin_ns(touchplan_ipc::waiter::spin_from_env());
         let token = waiter.attach(&listener)?;
         Ok(Self {
             publisher,
