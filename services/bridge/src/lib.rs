@@ -19,7 +19,8 @@
 //!   [`network`]: the Zenoh side; [`rate`]: rate limits by sample stamps;
 //! - [`inbound`]: goals checked like local ones; [`acks`]: the planner's answers relayed back;
 //! - [`ros2`]: CDR, the ROS 2 messages, REP 2011 type hashes, rmw_zenoh's keys and tokens;
-//! - [`counters`]: published, dropped and refused, into `bridge/status`.
+//! - [`counters`]: published, dropped and refused, into `bridge/status`;
+//! - [`run`]: the process from its configuration to its end (the binary calls it).
 
 pub mod acks;
 pub mod config;
@@ -29,5 +30,6 @@ pub mod network;
 pub mod outbound;
 pub mod rate;
 pub mod ros2;
+pub mod run;
 pub mod session;
 pub mod stage;

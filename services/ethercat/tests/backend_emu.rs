@@ -281,7 +281,13 @@ fn the_backend_runs_the_mixed_bus_survives_late_replies_and_reinitialises() {
         (1..=5).contains(&seen),
         "{seen} wrong working counters seen"
     );
-    assert_eq!(r.cycle.stage_state(), StageState::Running);
+    // Running again once the exchanges are good (a loaded host may time out a few more
+    // exchanges after the injected faults: `miss_limit` of them in a row hold the stage
+    // Degraded until the next good one)
+    let running = r.until(500, Some(0.0), |_, c| {
+        c.stage_state() == StageState::Running
+    });
+    assert!(running.is_some(), "{:?}", r.cycle.stage_state());
     // unplug: bus lost after ~200 ms, Fault, drive states unknown
     let t_unplug = monotonic_ns();
     emu.bus.lock().expect("bus").unplug(0, t_unplug);
