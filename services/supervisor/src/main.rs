@@ -13,6 +13,8 @@
 //! - `touchplan iox2-config [PATH]`: the iceoryx2 configuration file for `iox2` and other
 //!   clients (`touchplan_supervisor::iox2_config`).
 //! - `touchplan experiment ...`: runs `touchplan-experiment` (the paper's experiments).
+//! - `touchplan replay REC.mcap --stage STAGE [--command EXE]`: runs `touchplan-replay` (a
+//!   recording's inputs of one stage fed to it or its replacement in lockstep, outputs compared).
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
@@ -143,6 +145,14 @@ enum Cmd {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
+    /// Feed a recording's inputs of one stage to it, or to the executable that replaces it, in
+    /// lockstep, and compare its outputs (`touchplan-replay`, e.g. `REC.mcap --stage planner`).
+    #[command(disable_help_flag = true)]
+    Replay {
+        /// Arguments of `touchplan-replay`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
 }
 
 #[derive(clap::Subcommand)]
@@ -264,6 +274,9 @@ fn run() -> anyhow::Result<()> {
             "touchplan experiment",
             rest,
         ),
+        Cmd::Replay { args: rest } => {
+            run_tool(&args.common, "touchplan-replay", "touchplan replay", rest)
+        }
     };
     match result {
         // The reader of our output went away (`touchplan status | head -1`): nothing failed.

@@ -2,7 +2,9 @@
 //! robot runs) or lockstep (the stages' own cycle steps one virtual millisecond after the
 //! other in this process: [`crate::lockstep`]).
 //!
-//! In lockstep nothing that affects a result reads the wall clock, so a run gives the same
+//! Each lockstep run is recorded to `DIR/<controller>.mcap` ([`crate::recording`]: the
+//! recorder's channels, every message at its virtual time), which `touchplan replay` feeds to a
+//! stage. In lockstep nothing that affects a result reads the wall clock, so a run gives the same
 //! numbers on any host, however busy, on one CPU or many: the report's tables are identical
 //! from run to run, and so is the digest of every cycle's record ([`Digest`]) that the report
 //! ends with. A run goes as fast as the stages compute. What it does not show is the runtime's
@@ -103,8 +105,16 @@ pub(crate) fn run_lockstep(
         }
         let scene = Scene::load(wd, &cfg.sim_config, &c.planner_config, &cfg.goal, duration)
             .map_err(|e| ExperimentError::Options(format!("{}: {e}", c.name)))?;
+        let files = crate::recording::SceneFiles {
+            root: wd.to_path_buf(),
+            controller: c.name.clone(),
+            planner_config: wd.join(&c.planner_config),
+            sim_config: wd.join(&cfg.sim_config),
+            goal: wd.join(&cfg.goal),
+        };
+        let mcap = opts.out.join(format!("{}.mcap", c.name));
         let t0 = Instant::now();
-        let trace = crate::lockstep::run(&scene)
+        let trace = crate::recording::run_recorded(&scene, &files, &mcap)
             .map_err(|e| ExperimentError::Options(format!("{}: {e}", c.name)))?;
         let wall_s = t0.elapsed().as_secs_f64();
         let r = LockstepResult {

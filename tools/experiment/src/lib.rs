@@ -24,6 +24,7 @@ pub mod config;
 pub mod findings;
 pub mod launch;
 pub mod lockstep;
+pub mod recording;
 mod run;
 pub mod stiffness;
 pub mod two_contacts;

@@ -30,7 +30,10 @@ use touchplan_ethercat::config::EthercatConfig;
 use touchplan_ethercat::cycle::{Cycle, CycleConfig};
 use touchplan_filter::ContactFilterConfig;
 use touchplan_filter::stage::{ContactStage, FilterInputs, FilterOutputs};
+use touchplan_ipc::Contract;
 use touchplan_ipc::cycle::{CycleStep, CycleTime, Stamp};
+use touchplan_ipc::registry::{self, RawSample, topics};
+use touchplan_ipc::services::Topic;
 use touchplan_ipc::{
     JointCommand, JointState, MAX_CONTACTS, MAX_JOINTS, MAX_WAYPOINTS, PowerCommand,
     ProcessDataOut, SimControl, TactileSample, TaskGoal,
@@ -235,6 +238,13 @@ pub fn task_goal(waypoints: &[[f64; 3]], durations: &[f64], max_speed: f64) -> T
     g
 }
 
+/// Hands `v` to `tap` as a sample of `topic`.
+fn emit<T: Contract>(tap: &mut dyn FnMut(RawSample), topic: &Topic<T>, v: &T) {
+    if let Some(s) = registry::info(topic).and_then(|t| RawSample::new(t, v)) {
+        tap(s);
+    }
+}
+
 fn distance_to_polyline(p: &Vector3<f64>, line: &[[f64; 3]]) -> f64 {
     touchplan_report::metrics::polyline_distance([p.x, p.y, p.z], line)
 }
@@ -249,6 +259,14 @@ fn distance_to_polyline(p: &Vector3<f64>, line: &[[f64; 3]]) -> f64 {
 /// filtered as a force, on link 6 of the two-contact scene several newtons at the start. These
 /// runs skip the reading instead of modelling the stale cycle.
 pub fn run(scene: &Scene) -> Result<Trace, LockstepError> {
+    run_tapped(scene, &mut |_| {})
+}
+
+/// [`run`], handing every message to `tap` as its publisher would send it (stamped with the
+/// virtual time, in the order of the cycle: the supervisor's power refresh, sim commands, the
+/// tactile samples, the joint state, the contact force, the joint command, the planner status,
+/// a changed active goal, the goal): the lockstep recording ([`crate::recording`]).
+pub fn run_tapped(scene: &Scene, tap: &mut dyn FnMut(RawSample)) -> Result<Trace, LockstepError> {
     const DT_NS: u64 = 1_000_000;
     let mut sim = Sim::new(&scene.sim, scene.sim.file.seed).map_err(|e| cfg_err("sim", e))?;
     let limits = scene
@@ -281,6 +299,10 @@ pub fn run(scene: &Scene) -> Result<Trace, LockstepError> {
     let mut planner = PlannerStage::new(planner, limits, &scene.planner);
     // the stamps of the publishers of the joint state, the command and the goal
     let (mut js_stamp, mut cmd_stamp, mut goal_stamp) = (Stamp::new(), Stamp::new(), Stamp::new());
+    // and of the contact force, the status, the active goal, the power refresh, sim commands
+    let (mut cf_stamp, mut status_stamp, mut active_stamp) =
+        (Stamp::new(), Stamp::new(), Stamp::new());
+    let (mut power_stamp, mut control_stamp) = (Stamp::new(), Stamp::new());
     let mut tactile_in = TactileInputs::default();
     let mut tactile_out = TactileOutputs::default();
     let mut filter_in = FilterInputs::default();
@@ -322,7 +344,8 @@ pub fn run(scene: &Scene) -> Result<Trace, LockstepError> {
                 timeout_ns: 50_000_000,
                 ..Default::default()
             };
-            p.header.t_produced_ns = now;
+            power_stamp.stamp(&mut p, tick);
+            emit(tap, &topics::POWER_COMMAND, &p);
             sim.power_command(&p, now);
         }
         if let Some(g) = goal_k {
@@ -330,7 +353,10 @@ pub fn run(scene: &Scene) -> Result<Trace, LockstepError> {
                 if (k - g) as f64 * 1e-3 < e.after_goal_s {
                     break;
                 }
-                sim.control(&e.control).map_err(|e| cfg_err("event", e))?;
+                let mut c = e.control;
+                control_stamp.stamp(&mut c, tick);
+                emit(tap, &topics::SIM_CONTROL, &c);
+                sim.control(&c).map_err(|e| cfg_err("event", e))?;
                 next_event += 1;
             }
         }
@@ -359,6 +385,7 @@ pub fn run(scene: &Scene) -> Result<Trace, LockstepError> {
                 path.stage.step(tick, &tactile_in, &mut tactile_out);
                 if let Some(mut s) = tactile_out.sample {
                     path.stamp.stamp(&mut s, tick);
+                    emit(tap, &topics::TACTILE, &s);
                     newest[s.module as usize] = Some(s);
                 }
             }
@@ -369,6 +396,7 @@ pub fn run(scene: &Scene) -> Result<Trace, LockstepError> {
             path.stage.step(tick, &tactile_in, &mut tactile_out);
             if let Some(mut s) = tactile_out.stale {
                 path.stamp.stamp(&mut s, tick);
+                emit(tap, &topics::TACTILE, &s);
                 newest[s.module as usize] = Some(s);
             }
         }
@@ -382,12 +410,15 @@ pub fn run(scene: &Scene) -> Result<Trace, LockstepError> {
         };
         let mut js = cycle.finish(k, now, &inputs[..n], status);
         js_stamp.stamp(&mut js, tick);
+        emit(tap, &topics::JOINT_STATE, &js);
         last_js = Some(js);
         // filter stage, woken by cycle k
         filter_in.joint_state = js;
         filter_in.samples = newest;
         filter.step(tick, &filter_in, &mut filter_out);
-        let cf = filter_out.contact_force;
+        let mut cf = filter_out.contact_force;
+        cf_stamp.stamp(&mut cf, tick);
+        emit(tap, &topics::CONTACT_FORCE, &cf);
         // planner stage, woken by the contact force of cycle k
         planner_in.joint_state = js;
         planner_in.contacts = Some(cf);
@@ -396,6 +427,15 @@ pub fn run(scene: &Scene) -> Result<Trace, LockstepError> {
             continue;
         };
         cmd_stamp.stamp(&mut cmd, tick);
+        emit(tap, &topics::JOINT_COMMAND, &cmd);
+        if let Some(mut st) = planner_out.status {
+            status_stamp.stamp(&mut st, tick);
+            emit(tap, &topics::PLANNER_STATUS, &st);
+        }
+        if let Some(mut a) = planner_out.active_goal {
+            active_stamp.stamp(&mut a, tick);
+            emit(tap, &topics::ACTIVE_GOAL, &a);
+        }
         command = Some(cmd);
         if enabled_at.is_none() && js.flags & JointState::ENABLED != 0 {
             enabled_at = Some(k);
@@ -410,6 +450,7 @@ pub fn run(scene: &Scene) -> Result<Trace, LockstepError> {
                 scene.planner.trajectory.max_speed,
             );
             goal_stamp.stamp(&mut g, tick);
+            emit(tap, &topics::TASK_GOAL, &g);
             match planner.offer(&g) {
                 Offer::Accepted(_) => {}
                 Offer::Refused(code, why) => {
@@ -420,7 +461,10 @@ pub fn run(scene: &Scene) -> Result<Trace, LockstepError> {
                 }
                 Offer::AlreadyHandled => return Err(cfg_err("goal", "handled before")),
             }
-            let _ = planner.take_goal_change();
+            if let Some(mut a) = planner.take_goal_change() {
+                active_stamp.stamp(&mut a, tick);
+                emit(tap, &topics::ACTIVE_GOAL, &a);
+            }
             goal_k = Some(k);
             line.push(o.w_d.into());
             line.extend(scene.goal.waypoints.iter().copied());

@@ -2,8 +2,10 @@
 //! stages' own cycle steps on one virtual clock. Run twice on this host as it is, and once
 //! beside a CPU load on every core (busy threads in this process, as many as there are CPUs):
 //! report.md identical byte for byte (tables, stiffness, the per-run digests of every cycle's
-//! numbers), the digests equal, and the paper's findings hold on the lockstep runs (over the
-//! experiment's full duration: a shortened one ends before the feedback controller's release).
+//! numbers), the digests equal, the recordings (`DIR/<controller>.mcap`) identical message for
+//! message (topic, times, payload; the first differing message named), and the paper's
+//! findings hold on the lockstep runs (over the experiment's full duration: a shortened one
+//! ends before the feedback controller's release).
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -82,5 +84,78 @@ fn lockstep_runs_are_identical_on_a_busy_host_and_keep_the_papers_findings() {
         failed.is_empty(),
         "findings not reproduced in lockstep: {failed:#?}"
     );
+    for ctl in ["baseline", "gradient", "feedback"] {
+        let rec = |d: &str| dir.join(d).join(format!("{ctl}.mcap"));
+        let ma = messages(&rec("a"));
+        check_recording(ctl, &ma);
+        same_messages(&format!("{ctl}: a/b"), &ma, &messages(&rec("b")));
+        same_messages(&format!("{ctl}: a/c (CPU load)"), &ma, &messages(&rec("c")));
+        eprintln!(
+            "{ctl}.mcap: {} messages, identical in the three runs",
+            ma.len()
+        );
+    }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// One message: channel topic, log time, publish time, payload.
+type Msg = (String, u64, u64, Vec<u8>);
+
+fn messages(path: &Path) -> Vec<Msg> {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    mcap::MessageStream::new(&bytes)
+        .expect("an MCAP file")
+        .map(|m| {
+            let m = m.expect("a message");
+            (
+                m.channel.topic.clone(),
+                m.log_time,
+                m.publish_time,
+                m.data.into_owned(),
+            )
+        })
+        .collect()
+}
+
+/// The recorder's channels of the planner's path, every message at its virtual time.
+fn check_recording(ctl: &str, msgs: &[Msg]) {
+    for topic in [
+        "ethercat/joint_state",
+        "filter/contact_force",
+        "tactile/sample",
+        "planner/joint_command",
+        "planner/status",
+        "planner/goal",
+    ] {
+        let n = msgs.iter().filter(|m| m.0 == topic).count();
+        assert!(n > 0, "{ctl}.mcap has no {topic} message");
+    }
+    for (topic, log, publish, data) in msgs
+        .iter()
+        .filter(|m| m.0 != "/tf" && !m.0.starts_with("/robot"))
+    {
+        let v: serde_json::Value = serde_json::from_slice(data).expect("JSON");
+        let t = v["header"]["t_produced_ns"].as_u64().expect("a stamp");
+        assert!(
+            *log == t && *publish == t && t % 1_000_000 == 0,
+            "{ctl}: {topic} at log {log} publish {publish}, stamped {t}: not its virtual time"
+        );
+    }
+}
+
+fn same_messages(what: &str, a: &[Msg], b: &[Msg]) {
+    if let Some((i, (x, y))) = a.iter().zip(b).enumerate().find(|(_, (x, y))| x != y) {
+        panic!(
+            "{what}: message {i} differs first: {} at {} ns ({} bytes) against {} at {} ns ({} bytes):\n{}\n{}",
+            x.0,
+            x.1,
+            x.3.len(),
+            y.0,
+            y.1,
+            y.3.len(),
+            String::from_utf8_lossy(&x.3),
+            String::from_utf8_lossy(&y.3)
+        );
+    }
+    assert_eq!(a.len(), b.len(), "{what}: message counts differ");
 }

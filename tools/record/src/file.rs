@@ -1,9 +1,12 @@
 //! The MCAP file: schemas and channels from the topic registry, the recording's context as
-//! attachments and metadata, and the writer thread that turns queued samples into messages.
+//! attachments and metadata ([`SampleFile`]), and the writer thread that turns queued samples
+//! into messages.
 //!
-//! Log times are wall-clock nanoseconds (since 1970): the sample's `header.t_produced_ns`
-//! (CLOCK_MONOTONIC, kept as it is in the payload) moved by the wall-clock offset measured at
-//! the start (metadata `clock_offset_ns`); `publish_time` is the receive time, moved the same.
+//! The recorder's log times are wall-clock nanoseconds (since 1970): the sample's
+//! `header.t_produced_ns` (CLOCK_MONOTONIC, kept as it is in the payload) moved by the
+//! wall-clock offset measured at the start (metadata `clock_offset_ns`); `publish_time` is the
+//! receive time, moved the same. A [`SampleFile`] written by an in-process run takes the times
+//! it is given (the lockstep experiment's: the virtual clock, offset 0).
 
 use crate::context::{self, Context};
 use crate::recorder::RecordError;
@@ -173,66 +176,105 @@ pub(crate) fn add_channels(
     Ok(ids)
 }
 
-/// What the writer thread needs besides the queue.
-pub(crate) struct WriteJob {
-    pub writer: McapWriter,
-    pub ids: ChannelIds,
-    pub clock: WallClock,
-    pub transforms: Option<Transforms>,
-    /// Frame transforms for every this many joint states.
-    pub tf_every: u64,
+/// An MCAP file of samples as the recorder writes it: schemas and channels from the topic
+/// registry (JSON messages), the context's attachments and metadata, the URDF message once at
+/// the first sample and frame transforms every `tf_every`-th joint state. The recorder's writer
+/// thread writes through it; so do in-process runs that make their own samples (the lockstep
+/// experiment: log and publish times the virtual clock's), so that both give the same file.
+///
+/// ```no_run
+/// use touchplan_ipc::{JointState, Namespace, registry};
+/// use touchplan_record::context::ContextBuilder;
+/// use touchplan_record::file::SampleFile;
+/// # fn main() -> Result<(), Box<dyn std::error::Error>> {
+/// let ns = Namespace::new("touchplan")?;
+/// let ctx = ContextBuilder::default().build(ns.as_str())?;
+/// let topics: Vec<_> = registry::TOPICS.iter().collect();
+/// let mut f = SampleFile::create("run.mcap".as_ref(), &ns, &topics, &ctx, true, 10, 0)?;
+/// let js = registry::info(&touchplan_ipc::topics::JOINT_STATE).expect("registered");
+/// let sample = registry::RawSample::new(js, &JointState::default()).expect("its type");
+/// f.write(&sample, 1_000_000, 1_000_000)?;
+/// let written = f.finish()?;
+/// assert_eq!(written.per_topic[js.index()], 1);
+/// # Ok(()) }
+/// ```
+pub struct SampleFile {
+    writer: McapWriter,
+    path: std::path::PathBuf,
+    ids: ChannelIds,
+    transforms: Option<Transforms>,
+    tf_every: u64,
+    urdf_pending: Option<u16>,
+    buf: Vec<u8>,
+    joint_states: u64,
+    written: Written,
 }
 
-/// What the writer thread wrote.
-pub(crate) struct Written {
-    /// Messages per registry topic (by index).
-    pub per_topic: Vec<u64>,
-    /// Frame-transform messages.
-    pub transforms: u64,
-    /// URDF messages (one with a robot model).
-    pub urdf: u64,
-}
+impl SampleFile {
+    /// Creates `path` (and its directory) and writes the context (attachments, the `touchplan`
+    /// metadata record, dated `now_wall_ns`) and a channel per topic of `topics` (frame
+    /// transforms and the URDF too with a robot model in `ctx`); zstd chunks if `compress`.
+    pub fn create(
+        path: &Path,
+        ns: &Namespace,
+        topics: &[&'static TopicInfo],
+        ctx: &Context,
+        compress: bool,
+        tf_every: u64,
+        now_wall_ns: u64,
+    ) -> Result<Self, RecordError> {
+        let mut writer = open_writer(path, compress)?;
+        write_context(&mut writer, path, ctx, now_wall_ns)?;
+        let ids = add_channels(&mut writer, path, ns, topics, ctx)?;
+        Ok(Self {
+            writer,
+            path: path.to_path_buf(),
+            urdf_pending: ids.urdf,
+            ids,
+            transforms: ctx.robot.clone().map(Transforms::new),
+            tf_every: tf_every.max(1),
+            buf: Vec::with_capacity(4096),
+            joint_states: 0,
+            written: Written {
+                per_topic: vec![0; TOPICS.len()],
+                transforms: 0,
+                urdf: 0,
+            },
+        })
+    }
 
-/// The writer thread: every queued sample becomes a message; every `tf_every`-th joint state
-/// also a frame-transforms message.
-pub(crate) fn write_loop(
-    mut job: WriteJob,
-    path: &Path,
-    rx: Receiver<Envelope>,
-) -> Result<Written, RecordError> {
-    let mut written = Written {
-        per_topic: vec![0; TOPICS.len()],
-        transforms: 0,
-        urdf: 0,
-    };
-    let mut urdf_pending = job.ids.urdf;
-    let mut buf = Vec::with_capacity(4096);
-    let mut joint_states = 0u64;
-    let bad = |t: &TopicInfo, e: serde_json::Error| RecordError::Mcap {
-        path: path.to_path_buf(),
-        reason: format!("{}: {e}", t.key),
-    };
-    for env in rx {
-        let t = env.sample.topic();
-        let Some(channel_id) = job.ids.topics[t.index()] else {
-            continue;
+    /// The file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Writes `sample` as a message of its topic's channel (sequence its `header.seq`), at
+    /// `log_time` and `publish_time` (ns, the file's clock); a topic without a channel is
+    /// skipped. The URDF message goes out before the first message, frame transforms after
+    /// every `tf_every`-th joint state (at its times).
+    pub fn write(
+        &mut self,
+        sample: &RawSample,
+        log_time: u64,
+        publish_time: u64,
+    ) -> Result<(), RecordError> {
+        let t = sample.topic();
+        let Some(channel_id) = self.ids.topics[t.index()] else {
+            return Ok(());
         };
-        buf.clear();
-        env.sample.write_json(&mut buf).map_err(|e| bad(t, e))?;
-        let h = env.sample.header();
-        let stamp = if h.t_produced_ns != 0 {
-            h.t_produced_ns
-        } else {
-            env.recv_ns
+        let path = self.path.as_path();
+        let bad = |e: serde_json::Error| RecordError::Mcap {
+            path: path.to_path_buf(),
+            reason: format!("{}: {e}", t.key),
         };
-        let log_time = job.clock.of(stamp);
-        let publish_time = job.clock.of(env.recv_ns).max(log_time);
+        self.buf.clear();
+        sample.write_json(&mut self.buf).map_err(bad)?;
+        let h = sample.header();
         // The URDF once, at the time of the first message: the recording opens in 3D with the
         // same layout as the live view (its URDF layer reads this topic).
-        if let (Some(id), Some(tfs)) = (urdf_pending.take(), &job.transforms) {
-            let msg = serde_json::to_vec(&context::urdf_message(&tfs.robot().urdf))
-                .map_err(|e| bad(t, e))?;
-            job.writer
+        if let (Some(id), Some(tfs)) = (self.urdf_pending.take(), &self.transforms) {
+            let msg = serde_json::to_vec(&context::urdf_message(&tfs.robot().urdf)).map_err(bad)?;
+            self.writer
                 .write_to_known_channel(
                     &MessageHeader {
                         channel_id: id,
@@ -243,9 +285,9 @@ pub(crate) fn write_loop(
                     &msg,
                 )
                 .map_err(mcap_err(path))?;
-            written.urdf += 1;
+            self.written.urdf += 1;
         }
-        job.writer
+        self.writer
             .write_to_known_channel(
                 &MessageHeader {
                     channel_id,
@@ -253,34 +295,76 @@ pub(crate) fn write_loop(
                     log_time,
                     publish_time,
                 },
-                &buf,
+                &self.buf,
             )
             .map_err(mcap_err(path))?;
-        written.per_topic[t.index()] += 1;
+        self.written.per_topic[t.index()] += 1;
         if let (Some(tf_id), Some(tfs), Some(js)) =
-            (job.ids.tf, &job.transforms, env.sample.get::<JointState>())
+            (self.ids.tf, &self.transforms, sample.get::<JointState>())
         {
-            joint_states += 1;
-            if (joint_states - 1).is_multiple_of(job.tf_every.max(1))
+            self.joint_states += 1;
+            if (self.joint_states - 1).is_multiple_of(self.tf_every)
                 && let Some(v) = tfs.of(&js, log_time)
             {
-                buf.clear();
-                serde_json::to_writer(&mut buf, &v).map_err(|e| bad(t, e))?;
-                job.writer
+                self.buf.clear();
+                serde_json::to_writer(&mut self.buf, &v).map_err(bad)?;
+                self.writer
                     .write_to_known_channel(
                         &MessageHeader {
                             channel_id: tf_id,
-                            sequence: written.transforms as u32,
+                            sequence: self.written.transforms as u32,
                             log_time,
                             publish_time,
                         },
-                        &buf,
+                        &self.buf,
                     )
                     .map_err(mcap_err(path))?;
-                written.transforms += 1;
+                self.written.transforms += 1;
             }
         }
+        Ok(())
     }
-    job.writer.finish().map_err(mcap_err(path))?;
-    Ok(written)
+
+    /// Messages written so far per registry topic (by index).
+    pub fn written(&self) -> &Written {
+        &self.written
+    }
+
+    /// Writes the summary section and closes the file.
+    pub fn finish(mut self) -> Result<Written, RecordError> {
+        self.writer.finish().map_err(mcap_err(&self.path))?;
+        Ok(self.written)
+    }
+}
+
+/// What a [`SampleFile`] wrote.
+#[derive(Debug, Clone, Default)]
+pub struct Written {
+    /// Messages per registry topic (by index).
+    pub per_topic: Vec<u64>,
+    /// Frame-transform messages.
+    pub transforms: u64,
+    /// URDF messages (one with a robot model).
+    pub urdf: u64,
+}
+
+/// The writer thread: every queued sample becomes a message (log time its `header.t_produced_ns`
+/// or else the receive time, publish time the receive time, both on the wall clock).
+pub(crate) fn write_loop(
+    mut file: SampleFile,
+    clock: WallClock,
+    rx: Receiver<Envelope>,
+) -> Result<Written, RecordError> {
+    for env in rx {
+        let h = env.sample.header();
+        let stamp = if h.t_produced_ns != 0 {
+            h.t_produced_ns
+        } else {
+            env.recv_ns
+        };
+        let log_time = clock.of(stamp);
+        let publish_time = clock.of(env.recv_ns).max(log_time);
+        file.write(&env.sample, log_time, publish_time)?;
+    }
+    file.finish()
 }

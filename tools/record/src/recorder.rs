@@ -11,10 +11,9 @@
 //! the sample and counts it ("dropped") instead of waiting: disk I/O never stalls the receiving.
 
 use crate::context::{ContextBuilder, ContextError, wall_clock_offset_ns};
-use crate::file::{self, Envelope, WallClock, WriteJob, Written};
+use crate::file::{self, Envelope, WallClock, Written};
 use crate::receive::{RxConfig, RxStats, receive_loop};
 use crate::summary::{ChannelStats, Summary};
-use crate::tf::Transforms;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -208,26 +207,24 @@ impl RecorderBuilder {
             .insert("clock_offset_ns".into(), clock.offset_ns.to_string());
         ctx.metadata
             .insert("start_time_ns".into(), start_wall.to_string());
-        let mut writer = file::open_writer(&path, self.compress)?;
-        file::write_context(&mut writer, &path, &ctx, start_wall)?;
-        let ids = file::add_channels(&mut writer, &path, &self.namespace, &self.topics, &ctx)?;
-        let job = WriteJob {
-            writer,
-            ids,
-            clock,
-            transforms: ctx.robot.clone().map(Transforms::new),
-            tf_every: self.tf_every,
-        };
+        let sample_file = file::SampleFile::create(
+            &path,
+            &self.namespace,
+            &self.topics,
+            &ctx,
+            self.compress,
+            self.tf_every,
+            start_wall,
+        )?;
 
         let (tx, rx) = sync_channel::<Envelope>(self.queue);
         let stop = Arc::new(AtomicBool::new(false));
         let live: Arc<Vec<AtomicU64>> =
             Arc::new(TOPICS.iter().map(|_| AtomicU64::new(0)).collect());
 
-        let wpath = path.clone();
         let writer_thread = std::thread::Builder::new()
             .name("record-writer".into())
-            .spawn(move || file::write_loop(job, &wpath, rx))
+            .spawn(move || file::write_loop(sample_file, clock, rx))
             .map_err(|e| RecordError::Thread(e.to_string()))?;
 
         let (ready_tx, ready_rx) = sync_channel::<Result<(), String>>(1);
