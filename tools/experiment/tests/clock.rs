@@ -137,7 +137,7 @@ fn check_recording(ctl: &str, msgs: &[Msg]) {
         let v: serde_json::Value = serde_json::from_slice(data).expect("JSON");
         let t = v["header"]["t_produced_ns"].as_u64().expect("a stamp");
         assert!(
-            *log == t && *publish == t && t % 1_000_000 == 0,
+            *log == t && *publish == t && t.is_multiple_of(1_000_000),
             "{ctl}: {topic} at log {log} publish {publish}, stamped {t}: not its virtual time"
         );
     }
