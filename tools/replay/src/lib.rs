@@ -95,6 +95,8 @@ pub struct Options {
     pub command: Option<PathBuf>,
     /// Its arguments.
     pub args: Vec<String>,
+    /// Its working directory (None: the replay's).
+    pub workdir: Option<PathBuf>,
     /// The replay's recording (None: `<rec>.replay-<stage>.mcap`).
     pub out: Option<PathBuf>,
     /// The planner configuration (None: the recording's, else the planner's default).
@@ -117,6 +119,7 @@ impl Options {
             stage,
             command: None,
             args: Vec::new(),
+            workdir: None,
             out: None,
             planner_config: None,
             urdf: None,
@@ -158,6 +161,8 @@ pub struct Outcome {
     pub comparison: compare::Comparison,
     /// Things worth saying that are not faults.
     pub notes: Vec<String>,
+    /// The sandbox a replacing executable ran in (removed when the replay returns).
+    pub sandbox: Option<touchplan_ipc::IoxSettings>,
 }
 
 fn json_by_cycle<T: touchplan_ipc::Contract + touchplan_ipc::HasHeader>(
@@ -203,6 +208,7 @@ pub fn replay(opts: &Options) -> Result<Outcome, ReplayError> {
         planner_info(&touchplan_ipc::topics::ACTIVE_GOAL),
     ];
     let mut notes = Vec::new();
+    let mut sandbox = None;
     let (replaced_by, sink) = match &opts.command {
         None => {
             let (mut stage, what) = planner::shipped_stage(opts, &feed.recording)?;
@@ -224,7 +230,15 @@ pub fn replay(opts: &Options) -> Result<Outcome, ReplayError> {
             ctx.metadata.insert("replay_command".into(), what.clone());
             let file = SampleFile::create(&out, &ns, &topics, &ctx, true, 10, 0)?;
             let mut sink = planner::Sink::new(file);
-            let n = planner::run_process(&feed, exe, &opts.args, opts.waits, &mut sink)?;
+            let n = planner::run_process(
+                &feed,
+                exe,
+                &opts.args,
+                opts.workdir.as_deref(),
+                opts.waits,
+                &mut sink,
+            )?;
+            sandbox = n.sandbox;
             for g in n.unacknowledged_goals {
                 notes.push(format!(
                     "goal {g}: the stage did not acknowledge it on planner/active_goal within {:.1} s \
@@ -266,6 +280,7 @@ pub fn replay(opts: &Options) -> Result<Outcome, ReplayError> {
         wall: t0.elapsed(),
         comparison,
         notes,
+        sandbox,
     })
 }
 

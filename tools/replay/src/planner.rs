@@ -365,18 +365,21 @@ pub struct Waits {
 pub struct ProcessNotes {
     /// Goals the stage did not acknowledge in time.
     pub unacknowledged_goals: Vec<u64>,
+    /// The sandbox the stage ran in (removed by now).
+    pub sandbox: Option<touchplan_ipc::IoxSettings>,
 }
 
 fn port<E: std::fmt::Display>(what: &'static str) -> impl Fn(E) -> ReplayError {
     move |e| ReplayError::Stage(format!("{what}: {e}"))
 }
 
-/// The executable `exe args` in a sandbox of its own, fed the schedule in lockstep across
+/// The executable `exe args` (in `workdir`, None: this one's) in a sandbox of its own, fed the schedule in lockstep across
 /// processes (see the module documentation).
 pub fn run_process(
     feed: &Feed,
     exe: &Path,
     args: &[String],
+    workdir: Option<&Path>,
     waits: Waits,
     sink: &mut Sink,
 ) -> Result<ProcessNotes, ReplayError> {
@@ -403,9 +406,12 @@ pub fn run_process(
     let status = (topics::PLANNER_STATUS.subscriber(&node, &ns, 16)).map_err(port("status"))?;
     let active = (topics::ACTIVE_GOAL.subscriber(&node, &ns, 8)).map_err(port("active goal"))?;
     let beats = (topics::HEARTBEAT.subscriber(&node, &ns, 256)).map_err(port("heartbeats"))?;
-    let mut stage = StageProcess::spawn(exe, args, &sandbox, "warn")?;
+    let mut stage = StageProcess::spawn(exe, args, workdir, &sandbox, "warn")?;
     crate::process::wait_ready(&beats, &mut stage, &roster, waits.ready)?;
-    let mut notes = ProcessNotes::default();
+    let mut notes = ProcessNotes {
+        sandbox: Some(sandbox.settings.clone()),
+        ..Default::default()
+    };
     // The outputs received so far, each at the virtual time of its cycle.
     let mut time_of = std::collections::BTreeMap::<u64, u64>::new();
     let drain = |sink: &mut Sink,

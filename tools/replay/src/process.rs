@@ -64,15 +64,20 @@ pub struct StageProcess {
 
 impl StageProcess {
     /// Starts `exe args` in `sandbox` (its environment: namespace, root, prefix; log level
-    /// `log`), stdin closed, in a process group of its own, SIGTERM when the replay dies.
+    /// `log`), in `workdir` (None: the replay's), stdin closed, in a process group of its own,
+    /// SIGTERM when the replay dies.
     pub fn spawn(
         exe: &Path,
         args: &[String],
+        workdir: Option<&Path>,
         sandbox: &Sandbox,
         log: &str,
     ) -> Result<Self, ReplayError> {
         use std::os::unix::process::CommandExt;
         let mut cmd = Command::new(exe);
+        if let Some(d) = workdir {
+            cmd.current_dir(d);
+        }
         cmd.args(args)
             .env("TOUCHPLAN_IOX2_ROOT", &sandbox.settings.root)
             .env("TOUCHPLAN_IOX2_PREFIX", &sandbox.settings.prefix)

@@ -57,6 +57,27 @@ fn recording() -> &'static Path {
     })
 }
 
+/// The sandbox of a replay across processes is gone (iceoryx2 root and shared memory).
+fn sandbox_removed(out: &touchplan_replay::Outcome) {
+    let sb = out.sandbox.as_ref().expect("a sandbox");
+    assert!(!sb.root.exists(), "{} left behind", sb.root.display());
+    assert!(
+        sb.shm_files().is_empty(),
+        "left behind: {:?}",
+        sb.shm_files()
+    );
+}
+
+/// Options replaying the recording into the workspace binary `exe` (the replay's recording
+/// `out` in the test directory, removed when the second value drops).
+fn across(out: &str, exe: &str) -> (Options, Cleanup) {
+    let mut o = Options::new(recording(), StageKind::Planner);
+    let out_path = dir().join(out);
+    o.out = Some(out_path.clone());
+    o.command = Some(touchplan_tests::bin(exe));
+    (o, Cleanup(vec![out_path]))
+}
+
 struct Cleanup(Vec<PathBuf>);
 impl Drop for Cleanup {
     fn drop(&mut self) {
@@ -109,12 +130,7 @@ fn the_shipped_planner_replayed_on_its_own_lockstep_recording_gives_zero_differe
 
 #[test]
 fn the_shipped_planner_binary_fed_across_processes_gives_zero_difference() {
-    let rec = recording();
-    let mut o = Options::new(rec, StageKind::Planner);
-    let out_path = dir().join("binary.mcap");
-    o.out = Some(out_path.clone());
-    let _c = Cleanup(vec![out_path]);
-    o.command = Some(touchplan_tests::bin("touchplan-planner"));
+    let (mut o, _c) = across("binary.mcap", "touchplan-planner");
     o.args = vec![
         "--config".into(),
         root()
@@ -131,16 +147,12 @@ fn the_shipped_planner_binary_fed_across_processes_gives_zero_difference() {
     );
     assert!(out.notes.is_empty(), "{:?}", out.notes);
     assert!(out.comparison.identical(), "{}", out.comparison);
+    sandbox_removed(&out);
 }
 
 #[test]
 fn the_example_joint_planner_swapped_in_gives_a_named_nonzero_difference() {
-    let rec = recording();
-    let mut o = Options::new(rec, StageKind::Planner);
-    let out_path = dir().join("example.mcap");
-    o.out = Some(out_path.clone());
-    let _c = Cleanup(vec![out_path]);
-    o.command = Some(touchplan_tests::bin("touchplan-example-joint-planner"));
+    let (mut o, _c) = across("example.mcap", "touchplan-example-joint-planner");
     o.args = vec![
         "--joint".into(),
         "2".into(),
@@ -157,6 +169,7 @@ fn the_example_joint_planner_swapped_in_gives_a_named_nonzero_difference() {
         out.wall.as_secs_f64()
     );
     assert!(!out.comparison.identical());
+    sandbox_removed(&out);
     let cmd = out
         .comparison
         .topic("planner/joint_command")
@@ -253,4 +266,59 @@ fn a_recording_without_the_planners_inputs_is_a_clear_error() {
     let e =
         replay(&Options::new(root().join("README.md"), StageKind::Planner)).expect_err("not MCAP");
     assert!(e.to_string().contains("README.md"), "{e}");
+}
+
+#[test]
+fn a_stage_that_gives_no_output_is_a_named_fault_and_its_sandbox_is_removed() {
+    // The sim stage reports Ready in the sandbox and never publishes a joint command.
+    let (mut o, _c) = across("silent.mcap", "touchplan-sim");
+    o.workdir = Some(root());
+    o.waits.output = std::time::Duration::from_millis(300);
+    let before: Vec<_> = leftovers();
+    let e = replay(&o).expect_err("no output");
+    assert!(
+        matches!(
+            e,
+            ReplayError::NoOutput {
+                cycle: 1,
+                topic: "planner/joint_command",
+                ..
+            }
+        ),
+        "{e}"
+    );
+    assert!(
+        e.to_string().contains(
+            "the stage gave no output for cycle 1 (no planner/joint_command within 0.3 s)"
+        ),
+        "{e}"
+    );
+    // its sandbox went with the error (the other tests' come and go meanwhile: wait for them)
+    let t0 = std::time::Instant::now();
+    let new = || -> Vec<PathBuf> {
+        leftovers()
+            .into_iter()
+            .filter(|p| !before.contains(p))
+            .collect()
+    };
+    while !new().is_empty() && t0.elapsed() < std::time::Duration::from_secs(30) {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    assert!(new().is_empty(), "left behind: {:?}", new());
+}
+
+/// This test binary's replay sandboxes that exist now.
+fn leftovers() -> Vec<PathBuf> {
+    let tag = format!("touchplan-replay-{}x", std::process::id());
+    std::fs::read_dir(std::env::temp_dir())
+        .map(|d| {
+            d.flatten()
+                .map(|e| e.path())
+                .filter(|p| {
+                    p.file_name()
+                        .is_some_and(|n| n.to_string_lossy().starts_with(&tag))
+                })
+                .collect()
+        })
+        .unwrap_or_default()
 }
