@@ -17,12 +17,12 @@ fn root() -> PathBuf {
         .expect("root")
 }
 
-/// The test binary's directory (its own per run; the tests remove what they write but the
-/// shared recording).
+/// The test binary's directory, below cargo's per-target scratch directory (emptied at every
+/// run, so nothing accumulates; the tests remove the replays they write).
 fn dir() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
-        let d = std::env::temp_dir().join(format!("tp-replay-{}", std::process::id()));
+        let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join("replay-tests");
         let _ = std::fs::remove_dir_all(&d);
         std::fs::create_dir_all(&d).expect("test dir");
         d
