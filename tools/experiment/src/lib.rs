@@ -17,6 +17,10 @@
 //! and finally writes the report over all recordings (`fig6`, `fig7` as PNG and SVG,
 //! `report.md`) with `touchplan-report`.
 //!
+//! With `--clock lockstep` ([`clock`]) the stages' own cycle steps run in this process on one
+//! virtual clock instead ([`lockstep`]), each run recorded to `DIR/<controller>.mcap` with the
+//! recorder's file writer ([`recording`]; `touchplan replay` feeds such a recording to a stage).
+//!
 //! The experiment file is `config/experiments/elastic_band.toml` ([`config`]).
 
 pub mod clock;
