@@ -9,15 +9,18 @@
 //!
 //! ```no_run
 //! use std::time::Duration;
-//! use touchplan_ipc::{ControlRequest, IoxSettings, Namespace, control::ControlClient, create_node};
+//! use touchplan_ipc::{ControlRequest, IoxNode, Namespace, control::ControlClient};
 //!
-//! let node = create_node("status", &IoxSettings::from_env())?;
-//! let client = ControlClient::open(&node, &Namespace::default())?;
-//! let answer = client.call(ControlRequest::new(ControlRequest::STATUS, ""), Duration::from_secs(1))?;
-//! for s in answer.stages() {
-//!     println!("{} pid {} restarts {}", s.stage_name(), s.pid, s.restarts);
+//! // `node`: e.g. `touchplan_runtime::create_node("status", &IoxSettings::from_env())?`
+//! fn status(node: &IoxNode) -> Result<(), Box<dyn std::error::Error>> {
+//!     let client = ControlClient::open(node, &Namespace::default())?;
+//!     let request = ControlRequest::new(ControlRequest::STATUS, "");
+//!     let answer = client.call(request, Duration::from_secs(1))?;
+//!     for s in answer.stages() {
+//!         println!("{} pid {} restarts {}", s.stage_name(), s.pid, s.restarts);
+//!     }
+//!     Ok(())
 //! }
-//! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
 use crate::services::{IoxNode, Namespace, PortError, Service, ServiceError, service_name};

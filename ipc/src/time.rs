@@ -11,7 +11,8 @@ pub fn monotonic_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
-pub(crate) fn timespec_of(ns: u64) -> libc::timespec {
+/// `ns` nanoseconds as a `timespec` (for timerfd deadlines and periods).
+pub fn timespec_of(ns: u64) -> libc::timespec {
     libc::timespec {
         tv_sec: (ns / 1_000_000_000) as libc::time_t,
         tv_nsec: (ns % 1_000_000_000) as libc::c_long,

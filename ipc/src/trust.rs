@@ -16,8 +16,7 @@
 //!
 //! ```no_run
 //! use touchplan_ipc::{Namespace, topics, trust::Trust};
-//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
-//! # let node = touchplan_ipc::create_node("x", &touchplan_ipc::IoxSettings::from_env())?;
+//! # fn run(node: touchplan_ipc::IoxNode) -> Result<(), Box<dyn std::error::Error>> {
 //! let ns = Namespace::default();
 //! let mut trust = Trust::open(&node, &ns)?;
 //! let commands = topics::JOINT_COMMAND.subscriber(&node, &ns, 4)?;

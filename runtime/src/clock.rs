@@ -12,7 +12,7 @@
 //!
 //! ```no_run
 //! use std::time::Duration;
-//! use touchplan_ipc::PeriodicTimer;
+//! use touchplan_runtime::PeriodicTimer;
 //! let timer = PeriodicTimer::new(Duration::from_millis(1)).unwrap();
 //! for _ in 0..10 {
 //!     let tick = timer.wait().unwrap();
@@ -20,10 +20,10 @@
 //! }
 //! ```
 
-use crate::time::{monotonic_ns, timespec_of};
 use iceoryx2::prelude::{FileDescriptor, FileDescriptorBased, SynchronousMultiplexing};
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
 use std::time::Duration;
+use touchplan_ipc::time::{monotonic_ns, timespec_of};
 
 /// Errors of the clock.
 #[derive(Debug, thiserror::Error)]

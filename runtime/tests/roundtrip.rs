@@ -2,8 +2,9 @@
 //! every byte intact; a second writer on a single-writer service is refused.
 
 use std::time::Duration;
-use touchplan_ipc::testing::{Guard, Sandbox, until, wait_for_running};
 use touchplan_ipc::*;
+use touchplan_runtime::testing::{Guard, Sandbox, until, wait_for_running};
+use touchplan_runtime::*;
 
 fn bytes_of<T: Contract>(v: &T) -> &[u8] {
     // SAFETY: contract types are plain old data without implicit padding (tested in layout.rs).

@@ -3,17 +3,17 @@
 //! killed when the test ends however it ends, and a polling helper.
 //!
 //! ```no_run
-//! use touchplan_ipc::testing::{Guard, Sandbox};
+//! use touchplan_runtime::testing::{Guard, Sandbox};
 //! let sb = Sandbox::new("mytest");
 //! let child = Guard::spawn(sb.command("/path/to/stage")); // killed when `child` drops
 //! assert!(sb.leftovers().is_empty() || true);
 //! ```
 
-use crate::{IoxSettings, Namespace};
 use std::path::PathBuf;
 use std::process::{Child, Command};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
+use touchplan_ipc::{IoxSettings, Namespace};
 
 static COUNTER: AtomicU32 = AtomicU32::new(0);
 
@@ -125,13 +125,13 @@ pub fn until<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T
 /// Waits (at most `timeout`) until every stage in `stages` reports Running or Degraded in its
 /// heartbeat, and returns the newest heartbeat of every stage seen.
 pub fn wait_for_running(
-    node: &crate::IoxNode,
+    node: &touchplan_ipc::IoxNode,
     ns: &Namespace,
     stages: &[&str],
     timeout: Duration,
-) -> Option<std::collections::HashMap<String, crate::Heartbeat>> {
-    use crate::StageState;
-    let beats = crate::topics::HEARTBEAT
+) -> Option<std::collections::HashMap<String, touchplan_ipc::Heartbeat>> {
+    use touchplan_ipc::StageState;
+    let beats = touchplan_ipc::topics::HEARTBEAT
         .subscriber(node, ns, 256)
         .expect("heartbeat subscriber");
     let mut last = std::collections::HashMap::new();
@@ -144,7 +144,7 @@ pub fn wait_for_running(
         stages
             .iter()
             .all(|s| {
-                last.get(*s).is_some_and(|b: &crate::Heartbeat| {
+                last.get(*s).is_some_and(|b: &touchplan_ipc::Heartbeat| {
                     matches!(
                         StageState::from_code(b.state),
                         Some(StageState::Running | StageState::Degraded)

@@ -13,7 +13,7 @@
 //!
 //! ```ignore
 //! #[global_allocator]
-//! static ALLOC: touchplan_ipc::alloc::CyclicAlloc = touchplan_ipc::alloc::CyclicAlloc;
+//! static ALLOC: touchplan_runtime::alloc::CyclicAlloc = touchplan_runtime::alloc::CyclicAlloc;
 //! ```
 
 use std::alloc::{GlobalAlloc, Layout, System};

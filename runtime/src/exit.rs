@@ -7,7 +7,7 @@
 //! line it does not understand is [`EX_USAGE`] (64). Everything else is 1.
 //!
 //! ```no_run
-//! use touchplan_ipc::exit::{ConfigContext, main_with};
+//! use touchplan_runtime::exit::{ConfigContext, main_with};
 //! fn run() -> anyhow::Result<()> {
 //!     let text = std::fs::read_to_string("config/filter/default.toml").config_error()?;
 //!     // ...

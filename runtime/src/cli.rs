@@ -5,7 +5,7 @@
 //! #[derive(Parser)]
 //! struct Args {
 //!     #[command(flatten)]
-//!     common: touchplan_ipc::cli::CommonArgs,
+//!     common: touchplan_runtime::cli::CommonArgs,
 //! }
 //! let args = Args::parse();
 //! args.common.init_logging("filter");
@@ -45,7 +45,7 @@ pub struct CommonArgs {
     #[arg(long, env = "TOUCHPLAN_CONFIG", global = true)]
     pub config: Option<PathBuf>,
     /// Namespace of every service name (two robots or experiments can share a host).
-    #[arg(long, env = "TOUCHPLAN_NAMESPACE", default_value = crate::Namespace::DEFAULT, global = true)]
+    #[arg(long, env = "TOUCHPLAN_NAMESPACE", default_value = touchplan_ipc::Namespace::DEFAULT, global = true)]
     pub namespace: String,
     /// Log format.
     #[arg(long, env = "TOUCHPLAN_LOG_FORMAT", value_enum, default_value_t = LogFormat::Human, global = true)]
@@ -57,8 +57,8 @@ pub struct CommonArgs {
 
 impl CommonArgs {
     /// The validated namespace.
-    pub fn namespace(&self) -> Result<crate::Namespace, crate::ServiceError> {
-        crate::Namespace::new(&self.namespace)
+    pub fn namespace(&self) -> Result<touchplan_ipc::Namespace, touchplan_ipc::ServiceError> {
+        touchplan_ipc::Namespace::new(&self.namespace)
     }
 
     /// Sets up tracing to stderr in the chosen format. Logs carry the stage name.

@@ -1,8 +1,9 @@
 //! A stage's own state: `Stage::set_state` refuses a change that cannot happen, and its
 //! heartbeats never report one (the supervisor reads Running before Ready as ready).
 
-use touchplan_ipc::testing::Sandbox;
-use touchplan_ipc::{Stage, StageState, Transition, topics};
+use touchplan_ipc::topics;
+use touchplan_runtime::testing::Sandbox;
+use touchplan_runtime::{Stage, StageState, Transition};
 
 #[test]
 fn impossible_state_changes_are_refused_and_never_reported() {

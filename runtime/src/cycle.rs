@@ -10,7 +10,7 @@
 //! The rules an implementation keeps, so that a whole pipeline can be stepped by one virtual
 //! clock (in one process or across processes, issue 15):
 //!
-//! - **No clock inside.** `step` reads neither the wall clock nor [`crate::monotonic_ns`]; all
+//! - **No clock inside.** `step` reads neither the wall clock nor [`touchplan_ipc::monotonic_ns`]; all
 //!   it knows of time is `now`. Measurements of the host (compute time, wake-up latency) are the
 //!   runner's: it takes them around the call and writes them into the outgoing sample (e.g.
 //!   `PlannerStatus.compute_ns`), never into a value the logic depends on.
@@ -39,12 +39,12 @@
 //!   sample times with `now` (the filter's staleness, the tactile stage's joint-state age) gives
 //!   the same result for the same `now` and the same stamped inputs, and nothing else.
 //!
-//! Header stamping (`seq`, `t_produced_ns`) is a publisher's job ([`crate::Publisher::send`]);
+//! Header stamping (`seq`, `t_produced_ns`) is a publisher's job ([`touchplan_ipc::Publisher::send`]);
 //! an in-process runner that hands a message from one step to the next stamps it with
 //! [`Stamp`], exactly as the publisher would, with the virtual time.
 //!
 //! ```
-//! use touchplan_ipc::cycle::{CycleStep, CycleTime};
+//! use touchplan_runtime::cycle::{CycleStep, CycleTime};
 //!
 //! /// Counts the cycles it saw and says the time of every tenth.
 //! struct Every10(u64);
@@ -65,7 +65,7 @@
 //! assert_eq!(out, Some(10_000_000));
 //! ```
 
-use crate::services::HasHeader;
+use touchplan_ipc::services::HasHeader;
 
 /// The time of one step, given from outside: the cycle index k and its time (ns, the
 /// CLOCK_MONOTONIC of the host in a process, a virtual clock in lockstep).
@@ -105,7 +105,7 @@ pub trait CycleStep {
     fn step(&mut self, now: CycleTime, inputs: &Self::Inputs, out: &mut Self::Outputs);
 }
 
-/// Stamps headers as a [`crate::Publisher`] does (`seq` from 0, `t_produced_ns` = the step's
+/// Stamps headers as a [`touchplan_ipc::Publisher`] does (`seq` from 0, `t_produced_ns` = the step's
 /// time): for runners that pass messages between steps in memory.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Stamp {
@@ -130,7 +130,7 @@ impl Stamp {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::JointState;
+    use touchplan_ipc::JointState;
 
     #[test]
     fn stamps_like_a_new_publisher() {

@@ -6,8 +6,9 @@
 use anyhow::Context;
 use clap::Parser;
 use std::time::Duration;
+use touchplan_ipc::Namespace;
 use touchplan_ipc::registry::{self, Open};
-use touchplan_ipc::{Namespace, PeriodicTimer, Stage, StageState, Wake, cli::CommonArgs};
+use touchplan_runtime::{PeriodicTimer, Stage, StageState, Wake, cli::CommonArgs};
 
 #[derive(Parser)]
 #[command(

@@ -11,14 +11,14 @@
 //! cyclic path.
 //!
 //! ```
-//! use touchplan_ipc::episodes::StateLog;
-//! use touchplan_ipc::StageState;
+//! use touchplan_runtime::StageState;
+//! use touchplan_runtime::episodes::StateLog;
 //! let mut log = StateLog::new();
 //! let t = 1_000_000_000;
 //! log.change(StageState::Running, StageState::Degraded, "joint commands late", t);
 //! ```
 
-use crate::StageState;
+use touchplan_ipc::StageState;
 
 /// A quiet time this long ends an episode (ns).
 pub const EPISODE_END: u64 = 2_000_000_000;

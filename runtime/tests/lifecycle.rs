@@ -2,8 +2,9 @@
 //! start-up (before the first wait) ends it cleanly too.
 
 use std::time::Duration;
-use touchplan_ipc::testing::{Guard, Sandbox, wait_for_running};
 use touchplan_ipc::*;
+use touchplan_runtime::testing::{Guard, Sandbox, wait_for_running};
+use touchplan_runtime::*;
 
 fn wait_running(node: &IoxNode, sb: &Sandbox) {
     wait_for_running(node, &sb.namespace, &["echo"], Duration::from_secs(20))

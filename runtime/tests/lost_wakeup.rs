@@ -17,8 +17,9 @@
 //! mechanism: with a listener that never fires, the wait still returns at the heartbeat rate.
 
 use std::time::{Duration, Instant};
-use touchplan_ipc::testing::Sandbox;
-use touchplan_ipc::{EventTopic, Stage, Wake};
+use touchplan_ipc::EventTopic;
+use touchplan_runtime::testing::Sandbox;
+use touchplan_runtime::{Stage, Wake};
 
 const EVENT: EventTopic = EventTopic {
     suffix: "test/lost_wakeup",

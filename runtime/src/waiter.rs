@@ -6,9 +6,9 @@
 //! socket. Termination signals arrive through a `signalfd` (see [`crate::signals`]), so a
 //! SIGTERM is seen at the next wait, whenever it arrived, and never kills a stage half-way.
 
-use crate::time::{monotonic_ns, timespec_of};
 use iceoryx2::prelude::FileDescriptorBased;
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
+use touchplan_ipc::time::{monotonic_ns, timespec_of};
 
 /// At most this many attachments (bits of a [`Ready`] set).
 pub const MAX_ATTACHMENTS: usize = 60;

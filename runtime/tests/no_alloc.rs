@@ -1,11 +1,12 @@
 //! After warm-up, 10,000 cycles of publish + notify + wait + receive + heartbeat allocate
 //! nothing: no call reaches the system allocator. (iceoryx2 0.10's per-loan `Rc` is recycled by
-//! [`touchplan_ipc::alloc::CyclicAlloc`], the allocator every stage binary uses; the test
+//! [`touchplan_runtime::alloc::CyclicAlloc`], the allocator every stage binary uses; the test
 //! reports how many such loans it served.)
 
-use touchplan_ipc::alloc::CyclicAlloc;
-use touchplan_ipc::testing::Sandbox;
 use touchplan_ipc::*;
+use touchplan_runtime::alloc::CyclicAlloc;
+use touchplan_runtime::testing::Sandbox;
+use touchplan_runtime::*;
 
 #[global_allocator]
 static GLOBAL: CyclicAlloc = CyclicAlloc;
