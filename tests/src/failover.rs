@@ -21,6 +21,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use touchplan_ipc::*;
+use touchplan_runtime::create_node;
 
 /// The id of the goal the scenario sends.
 pub const GOAL_ID: u64 = 4242;

@@ -109,15 +109,15 @@ pub fn bin(name: &str) -> PathBuf {
     path
 }
 
-/// A [`touchplan_ipc::testing::Sandbox`] (own namespace, iceoryx2 root and prefix) that also
+/// A [`touchplan_runtime::testing::Sandbox`] (own namespace, iceoryx2 root and prefix) that also
 /// owns the processes it spawned: they get SIGTERM, then SIGKILL, when it is dropped.
 pub struct Sandbox {
-    base: touchplan_ipc::testing::Sandbox,
+    base: touchplan_runtime::testing::Sandbox,
     children: Vec<(String, Child)>,
 }
 
 impl std::ops::Deref for Sandbox {
-    type Target = touchplan_ipc::testing::Sandbox;
+    type Target = touchplan_runtime::testing::Sandbox;
     fn deref(&self) -> &Self::Target {
         &self.base
     }
@@ -126,7 +126,7 @@ impl std::ops::Deref for Sandbox {
 impl Sandbox {
     /// A fresh sandbox; `tag` names it in paths.
     pub fn new(tag: &str) -> Self {
-        let base = touchplan_ipc::testing::Sandbox::new(tag);
+        let base = touchplan_runtime::testing::Sandbox::new(tag);
         std::fs::create_dir_all(&base.dir).expect("sandbox dir");
         Self {
             base,
@@ -201,7 +201,7 @@ impl Sandbox {
 
     /// A node of the test itself in this sandbox.
     pub fn node(&self, name: &str) -> touchplan_ipc::IoxNode {
-        touchplan_ipc::create_node(name, &self.settings).expect("test node")
+        touchplan_runtime::create_node(name, &self.settings).expect("test node")
     }
 }
 
@@ -226,7 +226,7 @@ impl Drop for Sandbox {
     }
 }
 
-pub use touchplan_ipc::testing::until;
+pub use touchplan_runtime::testing::until;
 
 /// CPU time a process used so far (user + system, all its threads; s), from `/proc`.
 pub fn cpu_seconds(pid: u32) -> Option<f64> {

@@ -10,8 +10,9 @@ use std::ffi::OsStr;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
-use touchplan_ipc::testing::wait_for_running;
 use touchplan_ipc::*;
+use touchplan_runtime::create_node;
+use touchplan_runtime::testing::wait_for_running;
 
 /// The stages of `config/launch/sim.toml`.
 pub const STAGES: [&str; 5] = ["sim", "ethercat", "tactile", "filter", "planner"];

@@ -39,7 +39,6 @@ use touchplan_ethercat::config::EthercatConfig;
 use touchplan_ethercat::cycle::{Cycle, CycleConfig};
 use touchplan_filter::ContactFilterConfig;
 use touchplan_filter::stage::{ContactStage, FilterInputs, FilterOutputs};
-use touchplan_ipc::cycle::{CycleStep, CycleTime, Stamp};
 use touchplan_ipc::{
     DriveOutputs, JointCommand, JointState, MAX_JOINTS, PowerCommand, ProcessDataOut,
     TactileSample, TaskGoal,
@@ -48,6 +47,7 @@ use touchplan_planner::active_goal::Offer;
 use touchplan_planner::goal::GoalLimits;
 use touchplan_planner::stage::{PlannerInputs, PlannerOutputs, PlannerStage};
 use touchplan_planner::{JointVector, Planner, PlannerConfig};
+use touchplan_runtime::cycle::{CycleStep, CycleTime, Stamp};
 use touchplan_sim::{Sim, SimConfig};
 use touchplan_tactile::Module;
 use touchplan_tactile::stage::{TactileInputs, TactileOutputs, TactileStage, raw_frame};
@@ -725,7 +725,7 @@ fn pipeline_follows_the_loop() {
     let node = sb.node("band-test");
     let ns = sb.namespace.clone();
     let stages = ["sim", "ethercat", "tactile", "filter", "planner"];
-    touchplan_ipc::testing::wait_for_running(&node, &ns, &stages, Duration::from_secs(60))
+    touchplan_runtime::testing::wait_for_running(&node, &ns, &stages, Duration::from_secs(60))
         .expect("every stage Running");
     let tactile = topics::TACTILE
         .subscriber(&node, &ns, 1024)

@@ -8,6 +8,7 @@
 use std::time::{Duration, Instant};
 use touchplan_ipc::control::ControlClient;
 use touchplan_ipc::*;
+use touchplan_runtime::create_node;
 use touchplan_tests::{Pipeline, until};
 
 fn status(c: &ControlClient) -> ControlResponse {

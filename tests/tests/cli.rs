@@ -50,7 +50,7 @@ fn up(sb: &Sandbox, launch: &std::path::Path, seconds: u32, json: bool) -> Outpu
         .args(["--duration", &seconds.to_string()])
         .env("TOUCHPLAN_LOG", "info")
         .env_remove("NO_COLOR")
-        .env_remove(touchplan_ipc::cli::COLOR_ENV)
+        .env_remove(touchplan_runtime::cli::COLOR_ENV)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
     c.output().expect("run touchplan up")

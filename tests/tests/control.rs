@@ -5,7 +5,7 @@
 use std::os::unix::net::UnixDatagram;
 use std::process::Output;
 use std::time::{Duration, Instant};
-use touchplan_ipc::testing::wait_for_running;
+use touchplan_runtime::testing::wait_for_running;
 use touchplan_tests::{Sandbox, until};
 
 const STAGES: [&str; 5] = ["sim", "ethercat", "tactile", "filter", "planner"];

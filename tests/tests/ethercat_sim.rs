@@ -36,7 +36,7 @@ fn ethercat_and_sim_run_the_1khz_cycle() {
         .expect("relay");
     let mut commands = topics::JOINT_COMMAND.publisher(&node, &ns).expect("cmd");
     // The test plays the planner: give it real-time priority like a stage (we are root here).
-    let _rt = touchplan_ipc::rt::RtSettings {
+    let _rt = touchplan_runtime::rt::RtSettings {
         fifo_priority: Some(70),
         ..Default::default()
     }

@@ -5,8 +5,8 @@
 use nalgebra::Vector3;
 use std::collections::HashMap;
 use std::time::Duration;
-use touchplan_ipc::testing::wait_for_running;
 use touchplan_ipc::*;
+use touchplan_runtime::testing::wait_for_running;
 use touchplan_tests::{Sandbox, until};
 
 const STAGES: [&str; 5] = ["sim", "ethercat", "tactile", "filter", "planner"];

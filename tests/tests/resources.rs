@@ -5,8 +5,8 @@
 //! What was found here: iceoryx2 keeps its segments as sparse files, so a full tmpfs showed up
 //! as a SIGBUS (of the supervisor itself with 64 KiB, of the ethercat stage with 256 KiB),
 //! leaving files behind. Now every node creation checks the free space
-//! (`touchplan_ipc::shm::ensure_free`) and every stage gives its segments their memory before
-//! it reports Ready (`touchplan_ipc::shm::populate`): a clear error at start, never a SIGBUS.
+//! (`touchplan_runtime::shm::ensure_free`) and every stage gives its segments their memory before
+//! it reports Ready (`touchplan_runtime::shm::populate`): a clear error at start, never a SIGBUS.
 
 use std::process::{Command, Stdio};
 use std::time::Duration;

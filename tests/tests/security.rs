@@ -9,7 +9,7 @@
 //!
 //! Same user: a second publisher on a single-writer service is refused (`power/command`, the
 //! dead-man refresh of the relay, and `bus/process_data_in`, the simulator's answer). The
-//! joint-command case is `ipc/tests/roundtrip.rs::a_second_joint_command_publisher_is_refused_across_processes`.
+//! joint-command case is `runtime/tests/roundtrip.rs::a_second_joint_command_publisher_is_refused_across_processes`.
 //!
 //! The cross-user tests need root (to become `nobody`), `setpriv` and the user `nobody`; they
 //! print a notice and pass without checking anything if one is missing.
@@ -381,7 +381,7 @@ fn another_user_opens_no_file_while_touchplan_starts() {
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
     let snoop = snoop.spawn().expect("start the snoop");
-    let guard = touchplan_ipc::testing::Guard(Some(snoop));
+    let guard = touchplan_runtime::testing::Guard(Some(snoop));
     std::thread::sleep(Duration::from_millis(300)); // its watches are set
     for i in 0..starts {
         let p = format!("{prefix}{i:03}_");

@@ -4,8 +4,8 @@
 
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
-use touchplan_ipc::testing::wait_for_running;
 use touchplan_ipc::*;
+use touchplan_runtime::testing::wait_for_running;
 use touchplan_tests::{Pipeline, STAGES, Sandbox, alive, repo_root, until};
 
 fn beats(node: &IoxNode, ns: &Namespace) -> Subscriber<Heartbeat> {

@@ -145,8 +145,9 @@ fn topic_list_echo_and_pub_over_the_registry() {
         "2",
     ]);
     let mut child = c.spawn().expect("spawn touchplan topic pub");
-    let got =
-        touchplan_ipc::testing::until(Duration::from_secs(10), || sim.latest().expect("receive"));
+    let got = touchplan_runtime::testing::until(Duration::from_secs(10), || {
+        sim.latest().expect("receive")
+    });
     let status = child.wait().expect("wait");
     assert!(status.success(), "touchplan topic pub: {status:?}");
     let got = got.expect("the published sim control arrives");

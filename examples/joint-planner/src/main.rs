@@ -22,12 +22,11 @@
 //! proportional law, rate-limited, and holds every other joint where it was.
 
 use clap::Parser;
-use touchplan_ipc::{
-    JointCommand, JointState, MAX_JOINTS, Stage, StageState, Wake, cli::CommonArgs, topics,
-};
+use touchplan_ipc::{JointCommand, JointState, MAX_JOINTS, StageState, topics};
+use touchplan_runtime::{Stage, Wake, cli::CommonArgs};
 
 #[global_allocator]
-static ALLOC: touchplan_ipc::alloc::CyclicAlloc = touchplan_ipc::alloc::CyclicAlloc;
+static ALLOC: touchplan_runtime::alloc::CyclicAlloc = touchplan_runtime::alloc::CyclicAlloc;
 
 #[derive(Parser)]
 #[command(
@@ -52,11 +51,11 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
-    touchplan_ipc::exit::main_with(run)
+    touchplan_runtime::exit::main_with(run)
 }
 
 fn run() -> anyhow::Result<()> {
-    let args: Args = touchplan_ipc::exit::parse_args();
+    let args: Args = touchplan_runtime::exit::parse_args();
     args.common.init_logging("example-planner");
     let ns = args.common.namespace()?;
     anyhow::ensure!(args.joint < MAX_JOINTS, "--joint must be < {MAX_JOINTS}");

@@ -11,9 +11,9 @@ use touchplan_bridge::config::{BridgeConfig, Output, Ros2Config};
 use touchplan_bridge::counters::Counters;
 use touchplan_bridge::network::{self, NetSetup};
 use touchplan_bridge::{outbound, session, stage};
-use touchplan_ipc::Stage;
-use touchplan_ipc::cli::CommonArgs;
-use touchplan_ipc::exit::ConfigContext;
+use touchplan_runtime::Stage;
+use touchplan_runtime::cli::CommonArgs;
+use touchplan_runtime::exit::ConfigContext;
 
 #[derive(Parser)]
 #[command(
@@ -26,7 +26,7 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
-    touchplan_ipc::exit::main_with(run)
+    touchplan_runtime::exit::main_with(run)
 }
 
 /// The joint names for ROS 2: configured, or from the robot model.
@@ -46,7 +46,7 @@ fn joint_names(r: &Ros2Config, outputs: &[Output], file: &Path) -> anyhow::Resul
         (None, false) => return Ok(Vec::new()),
     };
     let path = if urdf.is_relative() {
-        touchplan_ipc::cli::config_base().join(&urdf)
+        touchplan_runtime::cli::config_base().join(&urdf)
     } else {
         urdf
     };
@@ -63,14 +63,13 @@ fn joint_names(r: &Ros2Config, outputs: &[Output], file: &Path) -> anyhow::Resul
 }
 
 fn run() -> anyhow::Result<()> {
-    let args: Args = touchplan_ipc::exit::parse_args();
+    let args: Args = touchplan_runtime::exit::parse_args();
     args.common.init_logging("bridge");
     let ns = args.common.namespace()?;
-    let path = args
-        .common
-        .config
-        .clone()
-        .unwrap_or_else(|| touchplan_ipc::cli::default_config("config/bridge/default.toml"));
+    let path =
+        args.common.config.clone().unwrap_or_else(|| {
+            touchplan_runtime::cli::default_config("config/bridge/default.toml")
+        });
     let file = path.display().to_string();
     let cfg = BridgeConfig::from_file(&path).config_error()?;
     let outputs = cfg.outputs(&file).config_error()?;

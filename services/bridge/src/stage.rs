@@ -22,7 +22,8 @@ use std::sync::mpsc::Receiver;
 use std::time::Duration;
 use touchplan_ipc::registry::{DynSubscriber, Open};
 use touchplan_ipc::trust::Trust;
-use touchplan_ipc::{PeriodicTimer, Stage, StageState, Wake, monotonic_ns, topics};
+use touchplan_ipc::{StageState, monotonic_ns, topics};
+use touchplan_runtime::{PeriodicTimer, Stage, Wake};
 
 /// How often `bridge/status` is published.
 pub const STATUS_PERIOD_NS: u64 = 100_000_000;

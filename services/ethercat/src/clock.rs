@@ -1,12 +1,13 @@
 //! The stage's cycle clock: an absolute timerfd (CLOCK_MONOTONIC, one shot re-armed every
 //! tick) that can be steered: with distributed clocks the next tick moves by the phase lock's
 //! correction, so the cycle follows the bus's reference clock instead of the host's.
-//! Without corrections it ticks like `touchplan_ipc::PeriodicTimer`: tick `i` at
+//! Without corrections it ticks like `touchplan_runtime::PeriodicTimer`: tick `i` at
 //! `start + i * period`, late reads report the ticks they skipped.
 
 use std::io;
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
-use touchplan_ipc::{Tick, monotonic_ns};
+use touchplan_ipc::monotonic_ns;
+use touchplan_runtime::Tick;
 
 /// The steerable cycle timer.
 #[derive(Debug)]

@@ -28,7 +28,7 @@ use std::path::{Path, PathBuf};
 use touchplan_drive::error::{invalid, parse, read};
 use touchplan_drive::load_bus;
 pub use touchplan_drive::{ConfigError, DriveConfig, OperatingMode, SubDeviceConfig};
-use touchplan_ipc::rt::RtSettings;
+use touchplan_runtime::rt::RtSettings;
 
 /// Which bus the stage drives.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]

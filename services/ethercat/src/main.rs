@@ -18,12 +18,13 @@ use touchplan_ethercat::clock::SteeredTimer;
 use touchplan_ethercat::config::{BackendKind, EthercatConfig};
 use touchplan_ethercat::cycle::{Cycle, CycleConfig};
 use touchplan_ethercat::errors;
-use touchplan_ipc::cli::CommonArgs;
-use touchplan_ipc::exit::ConfigContext;
-use touchplan_ipc::{MAX_JOINTS, Stage, StageState, Wake, topics};
+use touchplan_ipc::{MAX_JOINTS, StageState, topics};
+use touchplan_runtime::cli::CommonArgs;
+use touchplan_runtime::exit::ConfigContext;
+use touchplan_runtime::{Stage, Wake};
 
 #[global_allocator]
-static ALLOC: touchplan_ipc::alloc::CyclicAlloc = touchplan_ipc::alloc::CyclicAlloc;
+static ALLOC: touchplan_runtime::alloc::CyclicAlloc = touchplan_runtime::alloc::CyclicAlloc;
 
 #[derive(Parser)]
 #[command(
@@ -64,11 +65,11 @@ impl PowerWatch {
 }
 
 fn main() -> std::process::ExitCode {
-    touchplan_ipc::exit::main_with(run)
+    touchplan_runtime::exit::main_with(run)
 }
 
 fn run() -> anyhow::Result<()> {
-    let args: Args = touchplan_ipc::exit::parse_args();
+    let args: Args = touchplan_runtime::exit::parse_args();
     args.common.init_logging("ethercat");
     let ns = args.common.namespace()?;
     let path = args
@@ -121,8 +122,8 @@ fn run() -> anyhow::Result<()> {
     let mut trust = touchplan_ipc::trust::Trust::open(stage.node(), &ns)?;
     // State changes and deadline misses in words, once per episode (a busy host must not flood
     // the log with a line per change).
-    let mut state_log = touchplan_ipc::episodes::StateLog::new();
-    let mut miss_log = touchplan_ipc::episodes::MissLog::new();
+    let mut state_log = touchplan_runtime::episodes::StateLog::new();
+    let mut miss_log = touchplan_runtime::episodes::MissLog::new();
     loop {
         match stage.wait(None)? {
             Wake::Terminate(sig) => {

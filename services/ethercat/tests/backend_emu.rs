@@ -16,7 +16,7 @@
 mod support;
 
 #[global_allocator]
-static ALLOC: touchplan_ipc::alloc::CyclicAlloc = touchplan_ipc::alloc::CyclicAlloc;
+static ALLOC: touchplan_runtime::alloc::CyclicAlloc = touchplan_runtime::alloc::CyclicAlloc;
 
 use std::time::Duration;
 use support::*;
@@ -196,11 +196,11 @@ fn the_backend_runs_the_mixed_bus_survives_late_replies_and_reinitialises() {
     for _ in 0..50 {
         r.tick(Some(0.1));
     }
-    let before = touchplan_ipc::alloc::CyclicAlloc::thread_system_allocations();
+    let before = touchplan_runtime::alloc::CyclicAlloc::thread_system_allocations();
     for _ in 0..500 {
         r.tick(Some(0.1));
     }
-    let allocs = touchplan_ipc::alloc::CyclicAlloc::thread_system_allocations() - before;
+    let allocs = touchplan_runtime::alloc::CyclicAlloc::thread_system_allocations() - before;
     assert_eq!(allocs, 0, "allocations in 500 cycles");
     let io: Vec<(String, u8)> = r
         .backend

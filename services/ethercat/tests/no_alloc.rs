@@ -5,8 +5,8 @@ use touchplan_drive::{AxisInputs, AxisOutputs};
 use touchplan_ethercat::config::EthercatConfig;
 use touchplan_ethercat::cycle::{Cycle, CycleConfig, ExchangeStatus};
 use touchplan_ethercat::pdo::ImageLayout;
-use touchplan_ipc::alloc::CyclicAlloc;
 use touchplan_ipc::{JointCommand, MAX_JOINTS};
+use touchplan_runtime::alloc::CyclicAlloc;
 
 #[global_allocator]
 static ALLOC: CyclicAlloc = CyclicAlloc;

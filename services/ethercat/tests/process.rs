@@ -14,11 +14,11 @@ use touchplan_drive::Scaling;
 use touchplan_ethercat::config::EthercatConfig;
 use touchplan_ethercat::cycle::INPUTS_STALE;
 use touchplan_ethercat::limits::JointLimits;
-use touchplan_ipc::testing::{Guard, Sandbox};
 use touchplan_ipc::{
-    DriveInputs, Heartbeat, JointCommand, JointState, ProcessDataIn, StageState, Waiter, Wake,
-    create_node, topics,
+    DriveInputs, Heartbeat, JointCommand, JointState, ProcessDataIn, StageState, topics,
 };
+use touchplan_runtime::testing::{Guard, Sandbox};
+use touchplan_runtime::{Waiter, Wake, create_node};
 
 struct Drive {
     statusword: u16,

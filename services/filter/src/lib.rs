@@ -13,7 +13,7 @@
 //! - [`threshold`]: eq. (35).
 //! - [`ContactFilter`] + [`ContactFilterConfig`]: the per-module pipeline the filter stage
 //!   steps at 1 kHz, and its TOML configuration (`config/filter/default.toml`).
-//! - [`stage::ContactStage`]: the filter stage's cycle ([`touchplan_ipc::cycle::CycleStep`]);
+//! - [`stage::ContactStage`]: the filter stage's cycle ([`touchplan_runtime::cycle::CycleStep`]);
 //!   [`ports`]: the stage binary's iceoryx2 wiring of it.
 //!
 //! Every `step` works on fixed-size state: no allocation, no locking, no logging. A non-finite

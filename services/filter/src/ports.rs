@@ -7,14 +7,15 @@
 //! stalls the stage.
 
 use crate::stage::{ContactStage, FilterInputs, FilterOutputs};
-use touchplan_ipc::cycle::{CycleStep, CycleTime};
 use touchplan_ipc::iceoryx2::port::listener::Listener;
 use touchplan_ipc::iceoryx2::port::notifier::Notifier;
 use touchplan_ipc::trust::Trust;
 use touchplan_ipc::{
-    ContactForce, JointState, Namespace, Publisher, Service, Stage, StageError, StageState,
-    Subscriber, TactileSample, Wake, drain, monotonic_ns, notify, topics,
+    ContactForce, JointState, Namespace, Publisher, Service, StageState, Subscriber, TactileSample,
+    drain, monotonic_ns, notify, topics,
 };
+use touchplan_runtime::cycle::{CycleStep, CycleTime};
+use touchplan_runtime::{Stage, StageError, Wake};
 
 /// The publisher and the planner's event (opened after the standby).
 struct Outputs {

@@ -10,8 +10,8 @@
 
 use crate::{ContactFilter, ContactFilterConfig, ValidationError};
 use nalgebra::Vector3;
-use touchplan_ipc::cycle::{CycleStep, CycleTime};
 use touchplan_ipc::{Contact, ContactForce, JointState, MAX_CONTACTS, TactileSample};
+use touchplan_runtime::cycle::{CycleStep, CycleTime};
 
 struct Module {
     filter: ContactFilter,

@@ -2,7 +2,7 @@
 
 use nalgebra::Vector3;
 use touchplan_filter::{ContactFilter, ContactFilterConfig, FilterKind};
-use touchplan_ipc::alloc::CyclicAlloc;
+use touchplan_runtime::alloc::CyclicAlloc;
 
 // Counts per thread: the test harness's other threads allocate at will.
 #[global_allocator]

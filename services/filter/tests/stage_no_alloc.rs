@@ -4,8 +4,8 @@
 use touchplan_filter::ContactFilterConfig;
 use touchplan_filter::stage::{ContactStage, FilterInputs, FilterOutputs};
 use touchplan_ipc::TactileSample;
-use touchplan_ipc::alloc::CyclicAlloc;
-use touchplan_ipc::cycle::{CycleStep, CycleTime};
+use touchplan_runtime::alloc::CyclicAlloc;
+use touchplan_runtime::cycle::{CycleStep, CycleTime};
 
 #[global_allocator]
 static GLOBAL: CyclicAlloc = CyclicAlloc;

@@ -7,7 +7,7 @@ use std::hint::black_box;
 use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use touchplan_ipc::alloc::CyclicAlloc;
+use touchplan_runtime::alloc::CyclicAlloc;
 
 // Counts every allocation request per thread (the test harness allocates on its own threads).
 #[global_allocator]

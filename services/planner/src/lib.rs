@@ -19,7 +19,7 @@
 //! | [`goal`], [`active_goal`] | the goal policy (reach, workspace, fixed geometry, speeds) and the followed goal, kept across instances |
 //! | [`config`] | [`PlannerConfig`] from TOML, section V values as defaults |
 //! | [`planner`] | [`Planner`]: the whole cycle, multiple contacts (IV-F), no allocation |
-//! | [`stage`] | the stage's cycle ([`touchplan_ipc::cycle::CycleStep`]): joint state + contact force -> command, status, goal changes |
+//! | [`stage`] | the stage's cycle ([`touchplan_runtime::cycle::CycleStep`]): joint state + contact force -> command, status, goal changes |
 //! | [`ports`] | the stage binary's iceoryx2 wiring of [`stage`] |
 //!
 //! All joint-space quantities are fixed-capacity ([`MAX_JOINTS`] = 16) with `dof` active

@@ -7,13 +7,13 @@
 use anyhow::Context;
 use clap::Parser;
 use std::path::PathBuf;
-use touchplan_ipc::exit::ConfigContext;
-use touchplan_ipc::{Stage, cli::CommonArgs, cli::default_config};
 use touchplan_kinematics::Chain;
 use touchplan_planner::{Planner, PlannerConfig, goal::GoalLimits, ports, stage::PlannerStage};
+use touchplan_runtime::exit::ConfigContext;
+use touchplan_runtime::{Stage, cli::CommonArgs, cli::default_config};
 
 #[global_allocator]
-static ALLOC: touchplan_ipc::alloc::CyclicAlloc = touchplan_ipc::alloc::CyclicAlloc;
+static ALLOC: touchplan_runtime::alloc::CyclicAlloc = touchplan_runtime::alloc::CyclicAlloc;
 
 #[derive(Parser)]
 #[command(
@@ -38,11 +38,11 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
-    touchplan_ipc::exit::main_with(run)
+    touchplan_runtime::exit::main_with(run)
 }
 
 fn run() -> anyhow::Result<()> {
-    let args: Args = touchplan_ipc::exit::parse_args();
+    let args: Args = touchplan_runtime::exit::parse_args();
     args.common.init_logging("planner");
     let ns = args.common.namespace()?;
     let path = (args.common.config.clone())

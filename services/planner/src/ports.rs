@@ -12,14 +12,14 @@
 
 use crate::active_goal::Offer;
 use crate::stage::{PlannerInputs, PlannerOutputs, PlannerStage};
-use touchplan_ipc::cycle::{CycleStep, CycleTime};
 use touchplan_ipc::iceoryx2::port::listener::Listener;
 use touchplan_ipc::trust::Trust;
 use touchplan_ipc::{
     ActiveGoal, ContactForce, IoxNode, JointCommand, JointState, Namespace, PlannerStatus,
-    Publisher, Service, Stage, StageError, StageState, Subscriber, TaskGoal, Wake, drain,
-    monotonic_ns, topics,
+    Publisher, Service, StageState, Subscriber, TaskGoal, drain, monotonic_ns, topics,
 };
+use touchplan_runtime::cycle::{CycleStep, CycleTime};
+use touchplan_runtime::{Stage, StageError, Wake};
 
 /// The planner's publishers (opened after the standby: a warm standby sends nothing).
 struct Outputs {

@@ -22,11 +22,11 @@ use crate::active_goal::{GoalFollower, Offer};
 use crate::goal::GoalLimits;
 use crate::{ContactState, JointVector, Planner, PlannerConfig, PlannerInput, PlannerOutput};
 use nalgebra::Vector3;
-use touchplan_ipc::cycle::{CycleStep, CycleTime};
 use touchplan_ipc::{
     ActiveGoal, Contact, ContactForce, JointCommand, JointState, MAX_CONTACTS, MAX_JOINTS,
     PlannerStatus, TaskGoal,
 };
+use touchplan_runtime::cycle::{CycleStep, CycleTime};
 
 /// What one planner step reads.
 #[derive(Clone, Copy, Debug, Default)]

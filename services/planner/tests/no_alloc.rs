@@ -6,8 +6,8 @@ mod common;
 
 use common::{Plane, Sim, link4, nullspace_geometry, q_test};
 use nalgebra::Vector3;
-use touchplan_ipc::alloc::CyclicAlloc;
 use touchplan_planner::PlannerConfig;
+use touchplan_runtime::alloc::CyclicAlloc;
 
 // Counts every allocation request per thread (the test harness allocates on others).
 #[global_allocator]

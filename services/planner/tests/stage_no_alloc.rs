@@ -3,14 +3,14 @@
 //! nothing, with contacts, stale cycles and a goal offered at run time (counting allocator).
 
 use std::path::Path;
-use touchplan_ipc::alloc::CyclicAlloc;
-use touchplan_ipc::cycle::{CycleStep, CycleTime};
 use touchplan_ipc::{Contact, ContactForce, JointState, TaskGoal};
 use touchplan_kinematics::Chain;
 use touchplan_planner::active_goal::Offer;
 use touchplan_planner::goal::GoalLimits;
 use touchplan_planner::stage::{PlannerInputs, PlannerOutputs, PlannerStage};
 use touchplan_planner::{Planner, PlannerConfig};
+use touchplan_runtime::alloc::CyclicAlloc;
+use touchplan_runtime::cycle::{CycleStep, CycleTime};
 
 #[global_allocator]
 static GLOBAL: CyclicAlloc = CyclicAlloc;

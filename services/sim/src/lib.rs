@@ -12,7 +12,7 @@
 //! - [`relay`]: the power relay with its dead-man timeout;
 //! - [`Sim`]: all of it, one [`Sim::step`] per exchange, plus [`Sim::control`] for
 //!   `SimControl` (loads and fault injection);
-//! - [`stage::SimStage`]: the sim stage's cycle ([`touchplan_ipc::cycle::CycleStep`]), one
+//! - [`stage::SimStage`]: the sim stage's cycle ([`touchplan_runtime::cycle::CycleStep`]), one
 //!   exchange a step; [`ports`]: the stage binary's iceoryx2 wiring of it;
 //! - [`config`]: `config/sim/*.toml`, the scene `config/scenes/*.toml` and the shared files.
 //!

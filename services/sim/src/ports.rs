@@ -5,15 +5,15 @@
 
 use crate::stage::{SimInputs, SimOutputs, SimStage};
 use std::time::Duration;
-use touchplan_ipc::cycle::{CycleStep, CycleTime};
 use touchplan_ipc::iceoryx2::port::listener::Listener;
 use touchplan_ipc::iceoryx2::port::notifier::Notifier;
 use touchplan_ipc::trust::Trust;
 use touchplan_ipc::{
-    CanFrame, DriveGuard, Namespace, PeriodicTimer, PowerCommand, ProcessDataIn, ProcessDataOut,
-    Publisher, RelayState, Service, SimControl, Stage, StageError, Subscriber, Token, Wake, drain,
-    monotonic_ns, notify, topics,
+    CanFrame, DriveGuard, Namespace, PowerCommand, ProcessDataIn, ProcessDataOut, Publisher,
+    RelayState, Service, SimControl, Subscriber, drain, monotonic_ns, notify, topics,
 };
+use touchplan_runtime::cycle::{CycleStep, CycleTime};
+use touchplan_runtime::{PeriodicTimer, Stage, StageError, Token, Wake};
 
 /// The sim stage's ports.
 pub struct SimPorts {
@@ -91,7 +91,7 @@ impl SimPorts {
             .for_each_trusted(&self.trust, |cmd| inputs.push_power(cmd))?;
         self.control.for_each(|c| inputs.push_control(c))?;
         // At every wake (its 1 ms timer included), not only on the event: a lost event wake-up
-        // (iceoryx2 0.10, ipc/tests/lost_wakeup.rs) would leave the ethercat stage unanswered.
+        // (iceoryx2 0.10, runtime/tests/lost_wakeup.rs) would leave the ethercat stage unanswered.
         drain(&self.pd_out_event)?;
         let mut stepped = false;
         loop {

@@ -11,10 +11,10 @@
 //! every `power.publish_period_ms`.
 
 use crate::{CanBurst, Sim};
-use touchplan_ipc::cycle::{CycleStep, CycleTime};
 use touchplan_ipc::{
     DriveGuard, PowerCommand, ProcessDataIn, ProcessDataOut, RelayState, SimControl, StageState,
 };
+use touchplan_runtime::cycle::{CycleStep, CycleTime};
 
 /// The drive guard is published every this many exchanges (and at every violation).
 pub const GUARD_PERIOD: u64 = 10;

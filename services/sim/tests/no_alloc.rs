@@ -4,7 +4,7 @@ mod common;
 
 use common::*;
 use touchplan_ipc::SimControl;
-use touchplan_ipc::alloc::CyclicAlloc;
+use touchplan_runtime::alloc::CyclicAlloc;
 use touchplan_sim::Sim;
 use touchplan_sim::drive::{cw, mode};
 

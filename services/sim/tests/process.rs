@@ -4,8 +4,9 @@ mod common;
 
 use common::{MS, ROOT, request};
 use std::time::Duration;
-use touchplan_ipc::testing::{Guard, Sandbox, until};
-use touchplan_ipc::{ProcessDataIn, create_node, topics};
+use touchplan_ipc::{ProcessDataIn, topics};
+use touchplan_runtime::create_node;
+use touchplan_runtime::testing::{Guard, Sandbox, until};
 use touchplan_sim::drive::{cw, mode};
 
 #[test]

@@ -4,9 +4,9 @@
 mod common;
 
 use common::*;
-use touchplan_ipc::alloc::CyclicAlloc;
-use touchplan_ipc::cycle::{CycleStep, CycleTime};
 use touchplan_ipc::{PowerCommand, ProcessDataOut};
+use touchplan_runtime::alloc::CyclicAlloc;
+use touchplan_runtime::cycle::{CycleStep, CycleTime};
 use touchplan_sim::Sim;
 use touchplan_sim::stage::{SimInputs, SimOutputs, SimStage};
 

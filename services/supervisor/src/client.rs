@@ -9,9 +9,9 @@
 
 use std::io::Write;
 use std::time::{Duration, Instant};
-use touchplan_ipc::cli::CommonArgs;
 use touchplan_ipc::control::{CONTROL_SERVICE, ControlClient, ControlError};
 use touchplan_ipc::{ControlRequest, ControlResponse, IoxSettings, StageState, StageStatus};
+use touchplan_runtime::cli::CommonArgs;
 
 /// How long a command waits for the supervisor's answer (it answers within its 10 ms watch).
 pub const CALL_TIMEOUT: Duration = Duration::from_secs(5);
@@ -106,7 +106,7 @@ impl Client {
             return Err(none(format!("its control service {full} does not exist")));
         }
         // A new node removes dead nodes first: a killed supervisor's server goes with them.
-        let node = touchplan_ipc::create_node("touchplan-cli", &settings)
+        let node = touchplan_runtime::create_node("touchplan-cli", &settings)
             .map_err(|e| anyhow::anyhow!("creating the client's iceoryx2 node: {e}"))?;
         let client = ControlClient::open(&node, &ns).map_err(anyhow::Error::from)?;
         if client.servers() == 0 {
@@ -173,8 +173,8 @@ pub fn status(
         }
         return Ok(out.flush()?);
     }
-    touchplan_ipc::signals::block_termination_signals().map_err(anyhow::Error::from)?;
-    let sig = touchplan_ipc::signals::termination_signalfd().map_err(anyhow::Error::from)?;
+    touchplan_runtime::signals::block_termination_signals().map_err(anyhow::Error::from)?;
+    let sig = touchplan_runtime::signals::termination_signalfd().map_err(anyhow::Error::from)?;
     loop {
         let r = client.status()?;
         if clear && !json {
@@ -190,7 +190,7 @@ pub fn status(
         out.flush()?;
         let t0 = Instant::now();
         while t0.elapsed().as_secs_f64() < interval {
-            if touchplan_ipc::signals::read_signal(&sig).is_some() {
+            if touchplan_runtime::signals::read_signal(&sig).is_some() {
                 return Ok(());
             }
             std::thread::sleep(Duration::from_millis(20));

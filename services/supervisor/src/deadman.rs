@@ -32,8 +32,9 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::thread::JoinHandle;
 use std::time::Duration;
-use touchplan_ipc::rt::RtSettings;
-use touchplan_ipc::{IoxSettings, Namespace, PeriodicTimer, Waiter, Wake, monotonic_ns};
+use touchplan_ipc::{IoxSettings, Namespace, monotonic_ns};
+use touchplan_runtime::rt::RtSettings;
+use touchplan_runtime::{PeriodicTimer, Waiter, Wake};
 
 /// Why the dead-man cut power by itself (latched).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -136,7 +137,7 @@ impl DeadMan {
             .spawn(move || {
                 let setup = || -> anyhow::Result<_> {
                     let guard = rt.apply().context("applying the supervisor's rt")?;
-                    let node = touchplan_ipc::create_node("supervisor-relay", &iox)?;
+                    let node = touchplan_runtime::create_node("supervisor-relay", &iox)?;
                     let relay = Relay::open(&power, &node, &ns)?;
                     let timer = PeriodicTimer::new(Duration::from_millis(power.refresh_ms))?;
                     let mut waiter = Waiter::without_signals()?;

@@ -21,12 +21,12 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
-use touchplan_ipc::cli::CommonArgs;
 use touchplan_ipc::registry;
 use touchplan_ipc::{
     GoalRefusal, GoalState, IoxNode, IoxSettings, MAX_WAYPOINTS, Namespace, PlannerStatus,
     Publisher, Subscriber, TaskGoal, topics,
 };
+use touchplan_runtime::cli::CommonArgs;
 
 /// How long `touchplan goal` waits for the acknowledgement by default (the planner answers
 /// within a cycle or two).
@@ -210,7 +210,7 @@ impl GoalClient {
         settings: IoxSettings,
         node_name: &str,
     ) -> Result<Self, GoalError> {
-        let node = touchplan_ipc::create_node(node_name, &settings)
+        let node = touchplan_runtime::create_node(node_name, &settings)
             .map_err(|e| anyhow::anyhow!("creating the iceoryx2 node: {e}"))?;
         let info = registry::info(&topics::PLANNER_STATUS)
             .ok_or_else(|| anyhow::anyhow!("planner/status is not in the topic registry"))?;
@@ -426,8 +426,8 @@ pub fn run(
     out: &mut impl Write,
 ) -> Result<(), GoalError> {
     let goal = build_goal(new_goal_id(), waypoints, speed)?;
-    touchplan_ipc::signals::block_termination_signals().map_err(anyhow::Error::from)?;
-    let sig = touchplan_ipc::signals::termination_signalfd().map_err(anyhow::Error::from)?;
+    touchplan_runtime::signals::block_termination_signals().map_err(anyhow::Error::from)?;
+    let sig = touchplan_runtime::signals::termination_signalfd().map_err(anyhow::Error::from)?;
     let mut client = GoalClient::connect(common)?;
     let id = goal.goal_id;
     let t0 = Instant::now();
@@ -458,7 +458,7 @@ pub fn run(
     let mut printer = ProgressPrinter::default();
     let done = client.wait_done(
         id,
-        || touchplan_ipc::signals::read_signal(&sig).is_some(),
+        || touchplan_runtime::signals::read_signal(&sig).is_some(),
         |s| Ok(printer.update(s, out)?),
     )?;
     writeln!(
@@ -537,7 +537,7 @@ pub fn default_demo_file(launch: &Path) -> PathBuf {
         .parent()
         .map(|d| d.join("demo-goal.toml"))
         .filter(|p| p.is_file());
-    beside.unwrap_or_else(|| touchplan_ipc::cli::default_config("config/launch/demo-goal.toml"))
+    beside.unwrap_or_else(|| touchplan_runtime::cli::default_config("config/launch/demo-goal.toml"))
 }
 
 /// The demo loop of `touchplan up --demo`, on a thread of its own (the termination signals must

@@ -49,7 +49,7 @@ pub struct Launch {
     /// starting, control requests) runs on another thread under the normal scheduler. Stages
     /// never inherit it (each gets its own `rt` or the normal scheduler).
     #[serde(default)]
-    pub rt: touchplan_ipc::rt::RtSettings,
+    pub rt: touchplan_runtime::rt::RtSettings,
     /// The real-time settings of the supervisor's watch thread (reaping, promoting a standby,
     /// cleaning up a dead instance's resources, starting, control requests): on a busy host a
     /// failover waits for this thread, so on the robot give it SCHED_FIFO below the dead-man
@@ -57,7 +57,7 @@ pub struct Launch {
     /// Default: the normal scheduler. Stages never inherit it: each is set to its own `rt` or
     /// the normal scheduler and, without a `cpu_affinity` of its own, every CPU.
     #[serde(default)]
-    pub watch_rt: touchplan_ipc::rt::RtSettings,
+    pub watch_rt: touchplan_runtime::rt::RtSettings,
     /// The directory every relative path of the stages (commands, arguments, `logs.dir`) is
     /// relative to, and the stages' working directory. Relative to the launch file's directory;
     /// default: that directory. The shipped launch files use `"../.."` (the repository or
@@ -159,12 +159,12 @@ pub struct StageSpec {
     /// Real-time settings applied to the stage's process before it starts (SCHED_FIFO priority,
     /// CPU affinity; `mlockall` does not survive `exec` and is the stage's own setting).
     #[serde(default)]
-    pub rt: touchplan_ipc::rt::RtSettings,
+    pub rt: touchplan_runtime::rt::RtSettings,
     /// This stage's output, overriding `logs.mode`.
     #[serde(default)]
     pub log: Option<LogMode>,
     /// Keep a warm standby instance next to the running one (a stage that supports it:
-    /// `touchplan_ipc::Stage::standby`): a failure then promotes the standby instead of starting
+    /// `touchplan_runtime::Stage::standby`): a failure then promotes the standby instead of starting
     /// a process (a restart in milliseconds). Costs one idle process.
     #[serde(default)]
     pub standby: bool,

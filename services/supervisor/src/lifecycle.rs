@@ -28,8 +28,8 @@
 use crate::launch::StageSpec;
 use crate::policy::{Decision, Ending, RestartTracker};
 use std::time::{Duration, Instant};
-use touchplan_ipc::exit::{EX_CONFIG, EX_USAGE};
 use touchplan_ipc::{Heartbeat, StageState};
+use touchplan_runtime::exit::{EX_CONFIG, EX_USAGE};
 
 /// How long after a stage's (re)start its next warm standby is started.
 pub const STANDBY_DELAY: Duration = Duration::from_millis(500);

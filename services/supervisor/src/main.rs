@@ -18,7 +18,7 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 use std::os::unix::process::CommandExt;
 use std::path::PathBuf;
-use touchplan_ipc::cli::CommonArgs;
+use touchplan_runtime::cli::CommonArgs;
 use touchplan_supervisor::{client, goal};
 
 mod topic;
@@ -157,11 +157,11 @@ enum PowerCmd {
 
 fn main() -> std::process::ExitCode {
     // umask 077 and exit codes (78: a configuration error).
-    touchplan_ipc::exit::main_with(run)
+    touchplan_runtime::exit::main_with(run)
 }
 
 fn run() -> anyhow::Result<()> {
-    let args: Args = touchplan_ipc::exit::parse_args();
+    let args: Args = touchplan_runtime::exit::parse_args();
     args.common.init_logging("touchplan");
     let out = &mut std::io::stdout();
     let result = match &args.command {
@@ -173,9 +173,9 @@ fn run() -> anyhow::Result<()> {
             view,
             view_port,
         } => {
-            let launch = launch
-                .clone()
-                .unwrap_or_else(|| touchplan_ipc::cli::default_config("config/launch/sim.toml"));
+            let launch = launch.clone().unwrap_or_else(|| {
+                touchplan_runtime::cli::default_config("config/launch/sim.toml")
+            });
             let viewer = if *view {
                 Some(start_view(&args.common, *view_port)?)
             } else {
@@ -228,7 +228,7 @@ fn run() -> anyhow::Result<()> {
                     let code = e.exit_code();
                     if code != 0 {
                         let e = anyhow::Error::from(e);
-                        if !touchplan_ipc::cli::log_final_error(args.common.log_format, &e) {
+                        if !touchplan_runtime::cli::log_final_error(args.common.log_format, &e) {
                             eprintln!("Error: {e:#}");
                         }
                     }
@@ -269,7 +269,7 @@ fn run() -> anyhow::Result<()> {
         // The reader of our output went away (`touchplan status | head -1`): nothing failed.
         Err(e) if client::is_broken_pipe(&e) => Ok(()),
         // In JSON format the last line is JSON too.
-        Err(e) if touchplan_ipc::cli::log_final_error(args.common.log_format, &e) => {
+        Err(e) if touchplan_runtime::cli::log_final_error(args.common.log_format, &e) => {
             std::process::exit(1)
         }
         r => r,
@@ -297,8 +297,8 @@ fn run_tool(common: &CommonArgs, tool: &str, argv0: &str, rest: &[String]) -> an
 /// The value of `--log-format` / `TOUCHPLAN_LOG_FORMAT` for `common`.
 fn log_format_name(common: &CommonArgs) -> &'static str {
     match common.log_format {
-        touchplan_ipc::cli::LogFormat::Human => "human",
-        touchplan_ipc::cli::LogFormat::Json => "json",
+        touchplan_runtime::cli::LogFormat::Human => "human",
+        touchplan_runtime::cli::LogFormat::Json => "json",
     }
 }
 
@@ -359,12 +359,12 @@ fn up_with_demo(
         std::path::Path::to_path_buf,
     );
     let demo = {
-        use touchplan_ipc::exit::ConfigContext;
+        use touchplan_runtime::exit::ConfigContext;
         goal::DemoGoal::load(&file).config_error()?
     };
     let ns = common.namespace()?;
     // Before the thread exists: it must never take a termination signal (the supervisor's).
-    touchplan_ipc::signals::block_termination_signals().context("blocking SIGTERM/SIGINT")?;
+    touchplan_runtime::signals::block_termination_signals().context("blocking SIGTERM/SIGINT")?;
     let stop = Arc::new(AtomicBool::new(false));
     let thread = {
         let stop = stop.clone();

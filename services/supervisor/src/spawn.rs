@@ -7,7 +7,7 @@ use anyhow::Context;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use touchplan_ipc::cli::{self, CommonArgs, LogFormat};
+use touchplan_runtime::cli::{self, CommonArgs, LogFormat};
 
 /// A stage command as an executable file: a bare name beside the running executable first (the
 /// touchplan binaries are installed together), then on `PATH`; a relative path against `root`
@@ -166,7 +166,7 @@ pub fn spawn_as(
     let mut cmd = Command::new(program);
     cmd.current_dir(cwd);
     if standby {
-        cmd.env(touchplan_ipc::STANDBY_ENV, "1");
+        cmd.env(touchplan_runtime::STANDBY_ENV, "1");
     }
     cmd.args(&spec.args)
         .env("TOUCHPLAN_NAMESPACE", &common.namespace)
@@ -237,7 +237,7 @@ pub fn spawn_as(
             if libc::getppid() == 1 {
                 libc::_exit(1); // the supervisor died before the prctl
             }
-            touchplan_ipc::signals::unblock_termination_signals()?;
+            touchplan_runtime::signals::unblock_termination_signals()?;
             // The stage's own policy, never the supervisor's (which may run under SCHED_FIFO).
             let (policy, prio) = match fifo {
                 Some(p) => (libc::SCHED_FIFO, i32::from(p)),

@@ -14,9 +14,10 @@ use anyhow::{Context, bail};
 use clap::Subcommand;
 use std::io::Write as _;
 use std::time::{Duration, Instant};
-use touchplan_ipc::cli::CommonArgs;
 use touchplan_ipc::registry::{self, Open, TOPICS, TopicInfo};
-use touchplan_ipc::{IoxNode, Namespace, Producer, signals};
+use touchplan_ipc::{IoxNode, Namespace, Producer};
+use touchplan_runtime::cli::CommonArgs;
+use touchplan_runtime::signals;
 
 /// `touchplan topic ...`.
 #[derive(Subcommand, Debug)]
@@ -72,7 +73,7 @@ pub fn run(common: &CommonArgs, cmd: &TopicCmd) -> anyhow::Result<()> {
     signals::block_termination_signals().context("blocking SIGTERM/SIGINT")?;
     let ns = common.namespace()?;
     let settings = touchplan_ipc::IoxSettings::from_env();
-    let node = touchplan_ipc::create_node(&format!("topic-{}", std::process::id()), &settings)
+    let node = touchplan_runtime::create_node(&format!("topic-{}", std::process::id()), &settings)
         .context("creating the iceoryx2 node")?;
     match cmd {
         TopicCmd::List { json } => list(&node, &ns, *json),

@@ -16,12 +16,12 @@ use anyhow::Context;
 use std::os::fd::AsRawFd;
 use std::path::Path;
 use std::time::{Duration, Instant};
-use touchplan_ipc::cli::CommonArgs;
 use touchplan_ipc::control::ControlServer;
 use touchplan_ipc::{
-    ActiveGoal, ControlRequest, IoxNode, Publisher, Roster, Stage, StageState, Wake, monotonic_ns,
-    topics,
+    ActiveGoal, ControlRequest, IoxNode, Publisher, Roster, StageState, monotonic_ns, topics,
 };
+use touchplan_runtime::cli::CommonArgs;
+use touchplan_runtime::{Stage, Wake};
 
 /// The watch's own period: control requests, timeouts and the watchdog are looked at this often.
 const WATCH_PERIOD: Duration = Duration::from_millis(10);
@@ -125,8 +125,8 @@ impl SlowSteps {
 /// Runs the pipeline of the launch file `path` until stopped (or for `duration` s, if > 0).
 pub fn up(common: &CommonArgs, path: &Path, duration: f64) -> anyhow::Result<()> {
     // SIGCHLD is read from a signalfd: blocked before any thread exists (the log forwarders).
-    let sigchld =
-        touchplan_ipc::signals::child_exit_signalfd().context("blocking SIGCHLD for the watch")?;
+    let sigchld = touchplan_runtime::signals::child_exit_signalfd()
+        .context("blocking SIGCHLD for the watch")?;
     let mut launch = Launch::load(path)?;
     // Before anything starts: every command resolves, every file an argument names is readable.
     launch.check(path)?;
@@ -144,7 +144,7 @@ pub fn up(common: &CommonArgs, path: &Path, duration: f64) -> anyhow::Result<()>
         kept: topics::KEPT_GOAL.publisher(sup.node(), &ns)?,
         forged: 0,
     };
-    let tick = touchplan_ipc::PeriodicTimer::new(WATCH_PERIOD)?;
+    let tick = touchplan_runtime::PeriodicTimer::new(WATCH_PERIOD)?;
     let tick_token = sup.attach(&tick)?;
     let child_token = sup.attach_fd(sigchld.as_raw_fd())?;
     // Leftovers of a crashed earlier run in this domain go before anything starts.
@@ -229,7 +229,7 @@ pub fn up(common: &CommonArgs, path: &Path, duration: f64) -> anyhow::Result<()>
             }
             Wake::Ready(r) => {
                 if r.contains(child_token) {
-                    while touchplan_ipc::signals::read_signal(&sigchld).is_some() {}
+                    while touchplan_runtime::signals::read_signal(&sigchld).is_some() {}
                 }
                 if r.contains(tick_token) {
                     tick.try_tick()?;

@@ -16,11 +16,11 @@ use crate::spawn::{Output, spawn_as};
 use std::path::PathBuf;
 use std::process::Child;
 use std::time::{Duration, Instant};
-use touchplan_ipc::cli::CommonArgs;
 use touchplan_ipc::{
     ControlResponse, Heartbeat, MAX_STAGES, Origin, Roster, RosterEntry, StageState, StageStatus,
     write_name, write_text,
 };
+use touchplan_runtime::cli::CommonArgs;
 
 /// What the watch needs of the supervisor's iceoryx2 side.
 pub trait Bus {
@@ -265,7 +265,7 @@ impl Watch {
         let now = Instant::now();
         let name = b.stage_name();
         let base = name
-            .strip_suffix(touchplan_ipc::STANDBY_SUFFIX)
+            .strip_suffix(touchplan_runtime::STANDBY_SUFFIX)
             .unwrap_or(name);
         if let Some(s) = self.slots.iter_mut().find(|s| s.spec().name == base) {
             s.beat(b, origin, now);

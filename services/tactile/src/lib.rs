@@ -18,7 +18,7 @@
 //!    [`contact_point`]) and saturation flags: a [`Wrench`];
 //! 4. [`Staleness`] says when the newest reading is too old.
 //!
-//! [`stage::TactileStage`] is the tactile stage's cycle ([`touchplan_ipc::cycle::CycleStep`]:
+//! [`stage::TactileStage`] is the tactile stage's cycle ([`touchplan_runtime::cycle::CycleStep`]:
 //! frames and the joint state in, samples out, no iceoryx2, no clock); [`ports`] wires the
 //! stage binary's frame source and publisher to it.
 //!

@@ -10,14 +10,14 @@ use crate::source::{
 use crate::stage::{Health, TactileInputs, TactileOutputs, TactileStage, raw_frame};
 use std::path::PathBuf;
 use std::time::Duration;
-use touchplan_ipc::cycle::{CycleStep, CycleTime};
 use touchplan_ipc::iceoryx2::port::listener::Listener;
 use touchplan_ipc::trust::Trust;
 use touchplan_ipc::{
-    CanFrame, ClockError, JointState, Namespace, PeriodicTimer, PortError, Publisher, Service,
-    ServiceError, Stage, StageError, StageState, Subscriber, TactileSample, Token, Wake, drain,
-    monotonic_ns, topics,
+    CanFrame, JointState, Namespace, PortError, Publisher, Service, ServiceError, StageState,
+    Subscriber, TactileSample, drain, monotonic_ns, topics,
 };
+use touchplan_runtime::cycle::{CycleStep, CycleTime};
+use touchplan_runtime::{ClockError, PeriodicTimer, Stage, StageError, Token, Wake};
 
 /// Where the frames come from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -172,7 +172,7 @@ impl TactilePorts {
                 self.trust.refresh()?;
                 self.inputs.joint_state = self.joints.latest_trusted(&self.trust)?;
                 // At every wake, not only on the CAN event: a lost event wake-up (iceoryx2
-                // 0.10, ipc/tests/lost_wakeup.rs) costs one heartbeat period at most.
+                // 0.10, runtime/tests/lost_wakeup.rs) costs one heartbeat period at most.
                 drain(&self.can_event)?;
                 if let Some(bus) = &self.sim_bus {
                     while let Some(f) = bus.next()? {

@@ -14,9 +14,9 @@
 
 use crate::{Decoder, Module, RawFrame, WrenchEstimator};
 use nalgebra::{Rotation3, UnitQuaternion};
-use touchplan_ipc::cycle::{CycleStep, CycleTime};
 use touchplan_ipc::{CanFrame, JointState, TactileSample};
 use touchplan_kinematics::{Chain, JointVector, LinkRef};
+use touchplan_runtime::cycle::{CycleStep, CycleTime};
 
 /// The [`RawFrame`] of a frame from the sim bus (a `CanFrame` sample).
 pub fn raw_frame(f: &CanFrame) -> RawFrame {

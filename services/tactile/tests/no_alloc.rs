@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use nalgebra::{Rotation3, Vector3};
 use rand::SeedableRng;
-use touchplan_ipc::alloc::CyclicAlloc;
+use touchplan_runtime::alloc::CyclicAlloc;
 use touchplan_tactile::{Decoder, Load, Module, SensorModel, Staleness, Tare, WrenchEstimator};
 
 // Counts every allocation request of the test's own thread.

@@ -5,10 +5,10 @@
 use nalgebra::{Rotation3, Vector3};
 use rand::SeedableRng;
 use std::path::Path;
-use touchplan_ipc::alloc::CyclicAlloc;
-use touchplan_ipc::cycle::{CycleStep, CycleTime};
 use touchplan_ipc::{JointState, TactileSample};
 use touchplan_kinematics::Chain;
+use touchplan_runtime::alloc::CyclicAlloc;
+use touchplan_runtime::cycle::{CycleStep, CycleTime};
 use touchplan_tactile::stage::{TactileInputs, TactileOutputs, TactileStage};
 use touchplan_tactile::{Load, Module, SensorModel};
 

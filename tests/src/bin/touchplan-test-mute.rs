@@ -10,9 +10,8 @@
 use clap::{Parser, ValueEnum};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-use touchplan_ipc::{
-    ContactForce, JointCommand, MAX_JOINTS, Stage, StageState, Wake, cli::CommonArgs, topics,
-};
+use touchplan_ipc::{ContactForce, JointCommand, MAX_JOINTS, StageState, topics};
+use touchplan_runtime::{Stage, Wake, cli::CommonArgs};
 
 #[derive(Clone, Copy, ValueEnum)]
 enum Role {

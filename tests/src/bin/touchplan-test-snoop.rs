@@ -40,8 +40,8 @@ fn try_open(p: &Path) -> bool {
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
-    touchplan_ipc::signals::block_termination_signals()?;
-    let sig = touchplan_ipc::signals::termination_signalfd()?;
+    touchplan_runtime::signals::block_termination_signals()?;
+    let sig = touchplan_runtime::signals::termination_signalfd()?;
     // SAFETY: plain syscall, result checked.
     let ifd = unsafe { libc::inotify_init1(libc::IN_NONBLOCK | libc::IN_CLOEXEC) };
     anyhow::ensure!(
@@ -73,7 +73,7 @@ fn main() -> anyhow::Result<()> {
         seen.insert(path);
     };
     loop {
-        if touchplan_ipc::signals::read_signal(&sig).is_some()
+        if touchplan_runtime::signals::read_signal(&sig).is_some()
             || end.is_some_and(|e| Instant::now() >= e)
         {
             break;

@@ -30,7 +30,6 @@ use touchplan_ethercat::config::EthercatConfig;
 use touchplan_ethercat::cycle::{Cycle, CycleConfig};
 use touchplan_filter::ContactFilterConfig;
 use touchplan_filter::stage::{ContactStage, FilterInputs, FilterOutputs};
-use touchplan_ipc::cycle::{CycleStep, CycleTime, Stamp};
 use touchplan_ipc::{
     JointCommand, JointState, MAX_CONTACTS, MAX_JOINTS, MAX_WAYPOINTS, PowerCommand,
     ProcessDataOut, SimControl, TactileSample, TaskGoal,
@@ -41,6 +40,7 @@ use touchplan_planner::goal::GoalLimits;
 use touchplan_planner::stage::{PlannerInputs, PlannerOutputs, PlannerStage};
 use touchplan_planner::{Planner, PlannerConfig, PlannerStatus};
 use touchplan_report::{Run, Series, run::EePoint, run::Goal};
+use touchplan_runtime::cycle::{CycleStep, CycleTime, Stamp};
 use touchplan_sim::{Sim, SimConfig};
 use touchplan_tactile::Module;
 use touchplan_tactile::stage::{TactileInputs, TactileOutputs, TactileStage, raw_frame};

@@ -10,7 +10,7 @@
 //! lost samples or stale tactile cycles past their limits), unless `--allow-invalid`.
 //!
 //! Without `--experiment` it runs the configuration directory's experiment
-//! ([`touchplan_ipc::cli::config_dir`]: `TOUCHPLAN_CONFIG_DIR`, `./config`, or beside the
+//! ([`touchplan_runtime::cli::config_dir`]: `TOUCHPLAN_CONFIG_DIR`, `./config`, or beside the
 //! executable), so it works from any directory.
 
 use anyhow::Context;
@@ -20,8 +20,8 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use touchplan_experiment::{Options, run};
-use touchplan_ipc::cli::{self, CommonArgs};
-use touchplan_ipc::signals;
+use touchplan_runtime::cli::{self, CommonArgs};
+use touchplan_runtime::signals;
 
 #[derive(Parser)]
 #[command(version, about = "touchplan's experiments (Schuetz et al., Sec. V)")]

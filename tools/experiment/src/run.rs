@@ -9,9 +9,10 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::time::{Duration, Instant};
-use touchplan_ipc::{IoxSettings, Namespace, StageState, create_node, topics};
+use touchplan_ipc::{IoxSettings, Namespace, StageState, topics};
 use touchplan_record::{RecordError, Recorder, Summary};
 use touchplan_report::{LoadError, Report, ReportError, Run, load_run, write_report_with};
+use touchplan_runtime::create_node;
 
 /// Errors of an experiment.
 #[derive(Debug, thiserror::Error)]
@@ -491,7 +492,7 @@ fn run_one(s: &RunSpec<'_>) -> Result<RunResult, ExperimentError> {
         cmd.pre_exec(|| {
             // Die with the experiment; start with the termination signals unblocked.
             libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
-            let _ = touchplan_ipc::signals::unblock_termination_signals();
+            let _ = touchplan_runtime::signals::unblock_termination_signals();
             Ok(())
         });
     }

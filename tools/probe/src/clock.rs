@@ -2,7 +2,7 @@
 //!
 //! Both measure the same thing: how late a thread wakes after an absolute-time timer expiry.
 //! cyclictest (Debian `rt-tests`) uses `clock_nanosleep(TIMER_ABSTIME)`; touchplan uses a
-//! `timerfd` in an epoll set (the stages' [`touchplan_ipc::Waiter`]). Run one after the other in
+//! `timerfd` in an epoll set (the stages' [`touchplan_runtime::Waiter`]). Run one after the other in
 //! one command, for the same time, with the same memory locking, they give the ratio that says
 //! how much touchplan's clock costs over the machine's own scheduling latency.
 
@@ -11,7 +11,7 @@ use anyhow::{Context, bail};
 use serde::Serialize;
 use std::process::Command;
 use std::time::Duration;
-use touchplan_ipc::{PeriodicTimer, Waiter, Wake};
+use touchplan_runtime::{PeriodicTimer, Waiter, Wake};
 
 /// One measurement run.
 #[derive(Debug, Clone, Serialize)]
@@ -133,7 +133,7 @@ pub fn run_cyclictest(
 /// Switches the calling thread to SCHED_FIFO (and locks memory) for the guard's lifetime.
 struct SchedGuard {
     restore: Option<(i32, libc::sched_param)>,
-    _dma: Option<touchplan_ipc::rt::CpuDmaLatency>,
+    _dma: Option<touchplan_runtime::rt::CpuDmaLatency>,
 }
 
 impl SchedGuard {
@@ -142,7 +142,7 @@ impl SchedGuard {
         unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
         // cyclictest holds /dev/cpu_dma_latency at 0 while it runs (no deep C-states); do the same
         // so that both measure the same machine state.
-        let dma = touchplan_ipc::rt::CpuDmaLatency::hold(0).ok();
+        let dma = touchplan_runtime::rt::CpuDmaLatency::hold(0).ok();
         let Some(p) = fifo else {
             return Ok(Self {
                 restore: None,

@@ -5,12 +5,12 @@
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use std::time::Duration;
-use touchplan_ipc::cli::CommonArgs;
 use touchplan_probe::clock::{ClockRun, run_cyclictest, run_timer};
 use touchplan_probe::{latency, ping};
+use touchplan_runtime::cli::CommonArgs;
 
 #[global_allocator]
-static ALLOC: touchplan_ipc::alloc::CyclicAlloc = touchplan_ipc::alloc::CyclicAlloc;
+static ALLOC: touchplan_runtime::alloc::CyclicAlloc = touchplan_runtime::alloc::CyclicAlloc;
 
 #[derive(Parser)]
 #[command(version, about = "touchplan's measuring tools")]
@@ -118,7 +118,7 @@ fn main() -> anyhow::Result<()> {
     let args = Args::parse();
     if matches!(args.command, Cmd::Latency { .. }) {
         // SIGINT/SIGTERM become data for the observer's wait (before anything else runs).
-        touchplan_ipc::signals::block_termination_signals()
+        touchplan_runtime::signals::block_termination_signals()
             .context("blocking termination signals")?;
     }
     args.common.init_logging("probe");
@@ -132,7 +132,7 @@ fn main() -> anyhow::Result<()> {
             fifo,
         } => {
             let ns = args.common.namespace()?;
-            let _rt = touchplan_ipc::rt::RtSettings {
+            let _rt = touchplan_runtime::rt::RtSettings {
                 fifo_priority: fifo,
                 ..Default::default()
             }

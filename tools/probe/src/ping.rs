@@ -9,7 +9,7 @@
 //!    `<ns>/probe/pong/event`, on which the initiator sleeps. The stages' way of waking up.
 //!    The iceoryx2 listener's own wait (`Listener::timed_wait`).
 //! 2. `iceoryx2_epoll`: the same, but each side sleeps in touchplan's epoll
-//!    [`Waiter`](touchplan_ipc::Waiter) with the listener attached and drains it with
+//!    [`Waiter`](touchplan_runtime::Waiter) with the listener attached and drains it with
 //!    `try_wait`: exactly how the stages wake up. (iceoryx2 0.10's `timed_wait` makes seven
 //!    system calls per wake-up: fcntl x2, setsockopt, recvfrom, and after it fcntl x2, recvfrom;
 //!    this path makes three: epoll_wait, recvfrom x2.)
@@ -199,8 +199,11 @@ pub struct PingReport {
     pub ratios: Ratios,
 }
 
-fn rt_apply(fifo: Option<u8>, cpu: Option<usize>) -> anyhow::Result<touchplan_ipc::rt::RtGuard> {
-    let rt = touchplan_ipc::rt::RtSettings {
+fn rt_apply(
+    fifo: Option<u8>,
+    cpu: Option<usize>,
+) -> anyhow::Result<touchplan_runtime::rt::RtGuard> {
+    let rt = touchplan_runtime::rt::RtSettings {
         fifo_priority: fifo,
         cpu_affinity: cpu.into_iter().collect(),
         mlockall: fifo.is_some(),

@@ -4,7 +4,7 @@
 //! absolute latency is asserted.
 
 use std::time::Duration;
-use touchplan_ipc::testing::wait_for_running;
+use touchplan_runtime::testing::wait_for_running;
 use touchplan_tests::Sandbox;
 
 const PROCESSES: [&str; 6] = [
@@ -30,7 +30,7 @@ fn latency_observes_the_default_pipeline() {
     }
 
     let mut probe =
-        touchplan_ipc::testing::Sandbox::command(&sb, env!("CARGO_BIN_EXE_touchplan-probe"));
+        touchplan_runtime::testing::Sandbox::command(&sb, env!("CARGO_BIN_EXE_touchplan-probe"));
     probe.args(["latency", "--duration", "3", "--json", "--quiet"]);
     let out = probe.output().expect("run touchplan-probe latency");
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -126,7 +126,7 @@ fn latency_observes_the_default_pipeline() {
 
 #[test]
 fn latency_without_a_pipeline_fails_clearly() {
-    let sb = touchplan_ipc::testing::Sandbox::new("probe-latency-none");
+    let sb = touchplan_runtime::testing::Sandbox::new("probe-latency-none");
     let mut probe = sb.command(env!("CARGO_BIN_EXE_touchplan-probe"));
     probe.args(["latency", "--duration", "1", "--wait", "0.2"]);
     let out = probe.output().expect("run");

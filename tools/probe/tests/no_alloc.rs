@@ -2,9 +2,9 @@
 //! many cycles (in stage order and shuffled within a cycle, with losses, late samples and a
 //! cycle-number restart) after its creation makes no allocation request at all.
 
-use touchplan_ipc::alloc::CyclicAlloc;
 use touchplan_ipc::*;
 use touchplan_probe::latency::Matcher;
+use touchplan_runtime::alloc::CyclicAlloc;
 
 #[global_allocator]
 static ALLOC: CyclicAlloc = CyclicAlloc;

@@ -3,7 +3,7 @@
 //! are reported. No absolute time is asserted.
 
 use std::process::Command;
-use touchplan_ipc::testing::Sandbox;
+use touchplan_runtime::testing::Sandbox;
 
 #[test]
 fn ping_runs_every_transport_and_reports_ratios() {

@@ -15,13 +15,13 @@ use anyhow::{Context, bail};
 use clap::Parser;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-use touchplan_ipc::cli::CommonArgs;
 use touchplan_ipc::registry::{self, TopicInfo};
-use touchplan_ipc::signals;
 use touchplan_record::{ChannelStats, Recorder, Summary};
+use touchplan_runtime::cli::CommonArgs;
+use touchplan_runtime::signals;
 
 #[global_allocator]
-static ALLOC: touchplan_ipc::alloc::CyclicAlloc = touchplan_ipc::alloc::CyclicAlloc;
+static ALLOC: touchplan_runtime::alloc::CyclicAlloc = touchplan_runtime::alloc::CyclicAlloc;
 
 #[derive(Parser)]
 #[command(

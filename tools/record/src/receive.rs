@@ -10,7 +10,8 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{SyncSender, TrySendError};
 use std::time::{Duration, Instant};
 use touchplan_ipc::registry::{DynSubscriber, Open, TopicInfo};
-use touchplan_ipc::{IoxNode, IoxSettings, Namespace, create_node, monotonic_ns};
+use touchplan_ipc::{IoxNode, IoxSettings, Namespace, monotonic_ns};
+use touchplan_runtime::create_node;
 
 /// What the receiving thread counted for one topic.
 #[derive(Debug)]

@@ -11,8 +11,8 @@ use clap::Parser;
 use std::net::{IpAddr, SocketAddr};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-use touchplan_ipc::cli::CommonArgs;
-use touchplan_ipc::signals;
+use touchplan_runtime::cli::CommonArgs;
+use touchplan_runtime::signals;
 use touchplan_view::View;
 
 #[derive(Parser)]

@@ -111,7 +111,8 @@ impl ViewBuilder {
             (_, true) => None,
             (Some(p), false) => Some(Robot::from_urdf_file(p)?),
             (None, false) => {
-                let p = touchplan_ipc::cli::default_config(touchplan_record::context::DEFAULT_URDF);
+                let p =
+                    touchplan_runtime::cli::default_config(touchplan_record::context::DEFAULT_URDF);
                 Some(Robot::from_urdf_file(&p)?)
             }
         };

@@ -17,9 +17,10 @@ use std::time::{Duration, Instant};
 use touchplan_ipc::registry::{DynSubscriber, Open, RawSample, TOPICS, TopicInfo};
 use touchplan_ipc::{
     ActiveGoal, ContactForce, IoxNode, IoxSettings, JointState, Namespace, PlannerStatus,
-    RelayState, create_node, monotonic_ns,
+    RelayState, monotonic_ns,
 };
 use touchplan_record::tf::Transforms;
+use touchplan_runtime::create_node;
 
 /// What the receiving thread counted for one topic.
 #[derive(Debug, Clone)]

@@ -26,7 +26,7 @@ pub enum BackendError {
     Port(#[from] touchplan_ipc::PortError),
     /// Waiting for the answer failed.
     #[error(transparent)]
-    Wait(#[from] touchplan_ipc::WaitError),
+    Wait(#[from] touchplan_runtime::WaitError),
     /// An event could not be notified or read.
     #[error("event {what}: {reason}")]
     Event {

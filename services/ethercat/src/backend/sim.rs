@@ -35,8 +35,9 @@ use touchplan_ipc::iceoryx2::port::listener::Listener;
 use touchplan_ipc::iceoryx2::port::notifier::Notifier;
 use touchplan_ipc::{
     DriveOutputs, IoxNode, MAX_JOINTS, Namespace, ProcessDataIn, ProcessDataOut, Publisher,
-    Service, Subscriber, Token, Waiter, Wake, monotonic_ns, topics,
+    Service, Subscriber, monotonic_ns, topics,
 };
+use touchplan_runtime::{Token, Waiter, Wake};
 
 /// Counters of the sim backend.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]

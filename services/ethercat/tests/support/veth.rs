@@ -7,11 +7,11 @@ use std::time::{Duration, Instant};
 use touchplan_ecat_emu::netns::Netns;
 use touchplan_ecat_emu::runner::RunOptions;
 use touchplan_ecat_emu::thread::EmuThread;
-use touchplan_ipc::testing::{Guard, Sandbox};
 use touchplan_ipc::{
-    Heartbeat, JointCommand, JointState, PowerCommand, StageState, Waiter, Wake, create_node,
-    monotonic_ns, topics,
+    Heartbeat, JointCommand, JointState, PowerCommand, StageState, monotonic_ns, topics,
 };
+use touchplan_runtime::testing::{Guard, Sandbox};
+use touchplan_runtime::{Waiter, Wake, create_node};
 
 // Fields drop in order: the stage first, then the emulator, the test's ports and node, the
 // sandbox (its iceoryx2 root), the namespace.
@@ -24,7 +24,7 @@ pub struct Harness {
     pub power: touchplan_ipc::Publisher<PowerCommand>,
     pub waiter: Waiter,
     pub cycle_ev: touchplan_ipc::iceoryx2::port::listener::Listener<touchplan_ipc::Service>,
-    pub token: touchplan_ipc::Token,
+    pub token: touchplan_runtime::Token,
     pub last: JointState,
     pub state: StageState,
     pub code: u32,

@@ -9,12 +9,12 @@
 
 use anyhow::Context;
 use clap::Parser;
-use touchplan_ipc::exit::ConfigContext;
-use touchplan_ipc::{Stage, cli::CommonArgs};
+use touchplan_runtime::exit::ConfigContext;
+use touchplan_runtime::{Stage, cli::CommonArgs};
 use touchplan_sim::{PowerMode, Sim, SimConfig, ports::SimPorts, stage::SimStage};
 
 #[global_allocator]
-static ALLOC: touchplan_ipc::alloc::CyclicAlloc = touchplan_ipc::alloc::CyclicAlloc;
+static ALLOC: touchplan_runtime::alloc::CyclicAlloc = touchplan_runtime::alloc::CyclicAlloc;
 
 #[derive(Parser)]
 #[command(
@@ -33,11 +33,11 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
-    touchplan_ipc::exit::main_with(run)
+    touchplan_runtime::exit::main_with(run)
 }
 
 fn run() -> anyhow::Result<()> {
-    let args: Args = touchplan_ipc::exit::parse_args();
+    let args: Args = touchplan_runtime::exit::parse_args();
     args.common.init_logging("sim");
     let ns = args.common.namespace()?;
     let path = (args.common.config.clone()).unwrap_or_else(|| "config/sim/default.toml".into());

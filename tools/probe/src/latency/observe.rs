@@ -41,7 +41,7 @@ fn service_exists(
 }
 
 /// Observes namespace `ns` as a pure subscriber and returns the report. Termination signals
-/// must be blocked by the caller ([`touchplan_ipc::signals::block_termination_signals`], first
+/// must be blocked by the caller ([`touchplan_runtime::signals::block_termination_signals`], first
 /// thing in `main`); SIGINT/SIGTERM end the observation early with a report.
 pub fn observe(
     ns: &touchplan_ipc::Namespace,
@@ -50,7 +50,8 @@ pub fn observe(
 ) -> anyhow::Result<LatencyReport> {
     use anyhow::Context;
     use touchplan_ipc::registry::{Open, TOPIC_COUNT, TOPICS};
-    use touchplan_ipc::{PeriodicTimer, Waiter, Wake, monotonic_ns, topics};
+    use touchplan_ipc::{monotonic_ns, topics};
+    use touchplan_runtime::{PeriodicTimer, Waiter, Wake};
 
     let mut waiter = Waiter::new().context("creating the waiter")?;
     // The namespace must be live: the ethercat stage's joint state service exists. The observer
@@ -71,7 +72,8 @@ pub fn observe(
             anyhow::bail!("interrupted while waiting for namespace {ns}");
         }
     }
-    let node = touchplan_ipc::create_node("probe", settings).context("creating the probe node")?;
+    let node =
+        touchplan_runtime::create_node("probe", settings).context("creating the probe node")?;
     // Every topic of the registry, with the largest buffer its QoS allows (clamped).
     let mut subs = Vec::with_capacity(TOPICS.len());
     for t in TOPICS {

@@ -9,7 +9,7 @@ pub(super) struct IoxPorts<const N: usize> {
     subscriber: IoxSubscriber<Service, ProbePing<N>, ()>,
     notifier: Notifier<Service>,
     listener: Listener<Service>,
-    waiter: std::cell::RefCell<touchplan_ipc::Waiter>,
+    waiter: std::cell::RefCell<touchplan_runtime::Waiter>,
 }
 
 pub(super) fn iox<T: std::fmt::Debug>(what: &str, name: &str) -> impl FnOnce(T) -> anyhow::Error {
@@ -22,7 +22,7 @@ impl<const N: usize> IoxPorts<N> {
     /// responder (the other way round).
     pub(super) fn open(ns: &Namespace, initiator: bool) -> anyhow::Result<Self> {
         let settings = touchplan_ipc::IoxSettings::from_env();
-        let node = touchplan_ipc::create_node(
+        let node = touchplan_runtime::create_node(
             if initiator {
                 "probe-ping"
             } else {
@@ -77,7 +77,7 @@ impl<const N: usize> IoxPorts<N> {
             .listener_builder()
             .create()
             .map_err(iox("listener on", inp))?;
-        let mut waiter = touchplan_ipc::Waiter::without_signals().context("epoll waiter")?;
+        let mut waiter = touchplan_runtime::Waiter::without_signals().context("epoll waiter")?;
         waiter.attach(&listener).context("attaching the listener")?;
         Ok(Self {
             _node: node,
@@ -125,7 +125,7 @@ impl<const N: usize> IoxPorts<N> {
             if mode == Mode::Epoll {
                 let deadline = monotonic_ns() + 100_000_000;
                 match self.waiter.borrow_mut().wait(Some(deadline))? {
-                    touchplan_ipc::Wake::Ready(_) => {
+                    touchplan_runtime::Wake::Ready(_) => {
                         self.listener
                             .try_wait(|_| {})
                             .map_err(|e| anyhow::anyhow!("listener try_wait: {e:?}"))?;
