@@ -1,6 +1,6 @@
 """touchplan's iceoryx2 conventions for Python stages (iceoryx2 0.10.0 from PyPI).
 
-Mirrors the Rust side (ipc/src/iox.rs, ipc/src/services.rs, ipc/src/stage.rs):
+Mirrors the Rust side (ipc/src/iox.rs, ipc/src/services.rs, runtime/src/stage.rs):
 
 * the private iceoryx2 configuration: root path ``TOUCHPLAN_IOX2_ROOT`` (default
   ``$XDG_RUNTIME_DIR/touchplan/iceoryx2/``, else ``/tmp/touchplan-<uid>/iceoryx2/``; created
