@@ -402,7 +402,7 @@ impl EventTopic {
 }
 
 /// Drains `listener` without blocking (every wake drains its listeners: a lost event wake-up
-/// of iceoryx2 0.10, `ipc/tests/lost_wakeup.rs`, then costs one heartbeat period at most);
+/// of iceoryx2 0.10, `runtime/tests/lost_wakeup.rs`, then costs one heartbeat period at most);
 /// the number of notifications taken.
 pub fn drain(listener: &iceoryx2::port::listener::Listener<Service>) -> Result<u64, PortError> {
     listener

@@ -300,7 +300,7 @@ impl Stage {
     /// (CLOCK_MONOTONIC ns). Heartbeats are sent from inside the wait as they fall due, and the
     /// wait also returns at every heartbeat tick (every [`HEARTBEAT_PERIOD`]) with `Wake::Ready`
     /// of the ready sources, possibly none: a stage drains its listeners and looks at its inputs
-    /// at every wake, so that an event wake-up iceoryx2 0.10 lost (`ipc/tests/lost_wakeup.rs`)
+    /// at every wake, so that an event wake-up iceoryx2 0.10 lost (`runtime/tests/lost_wakeup.rs`)
     /// costs at most one heartbeat period instead of stalling the stage. Allocates nothing.
     pub fn wait(&mut self, deadline_ns: Option<u64>) -> Result<Wake, StageError> {
         match self.waiter.wait(deadline_ns)? {
