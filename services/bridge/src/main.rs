@@ -3,7 +3,7 @@
 //! is `touchplan_bridge::run`.
 
 use clap::Parser;
-use touchplan_ipc::cli::{CommonArgs, default_config};
+use touchplan_runtime::cli::{CommonArgs, default_config};
 
 #[derive(Parser)]
 #[command(
@@ -16,11 +16,11 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
-    touchplan_ipc::exit::main_with(run)
+    touchplan_runtime::exit::main_with(run)
 }
 
 fn run() -> anyhow::Result<()> {
-    let args: Args = touchplan_ipc::exit::parse_args();
+    let args: Args = touchplan_runtime::exit::parse_args();
     args.common.init_logging("bridge");
     let ns = args.common.namespace()?;
     let path = (args.common.config.clone())

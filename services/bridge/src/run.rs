@@ -11,8 +11,9 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
-use touchplan_ipc::exit::ConfigContext;
-use touchplan_ipc::{Namespace, Stage};
+use touchplan_ipc::Namespace;
+use touchplan_runtime::Stage;
+use touchplan_runtime::exit::ConfigContext;
 
 /// The joint names for ROS 2: configured, or from the robot model.
 fn joint_names(r: &Ros2Config, outputs: &[Output], file: &Path) -> anyhow::Result<Vec<String>> {
@@ -28,7 +29,7 @@ fn joint_names(r: &Ros2Config, outputs: &[Output], file: &Path) -> anyhow::Resul
         (None, false) => return Ok(Vec::new()),
     };
     let path = if urdf.is_relative() {
-        touchplan_ipc::cli::config_base().join(&urdf)
+        touchplan_runtime::cli::config_base().join(&urdf)
     } else {
         urdf
     };

@@ -10,10 +10,10 @@ use clap::Parser;
 use touchplan_ethercat::backend::{Backend, ethercrab::EthercrabBackend, sim::SimBackend};
 use touchplan_ethercat::config::{BackendKind, EthercatConfig};
 use touchplan_ethercat::{cycle::CycleConfig, ports::EthercatPorts, stage::EthercatStage};
-use touchplan_ipc::{Stage, cli::CommonArgs, exit::ConfigContext};
+use touchplan_runtime::{Stage, cli::CommonArgs, exit::ConfigContext};
 
 #[global_allocator]
-static ALLOC: touchplan_ipc::alloc::CyclicAlloc = touchplan_ipc::alloc::CyclicAlloc;
+static ALLOC: touchplan_runtime::alloc::CyclicAlloc = touchplan_runtime::alloc::CyclicAlloc;
 
 #[derive(Parser)]
 #[command(
@@ -26,11 +26,11 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
-    touchplan_ipc::exit::main_with(run)
+    touchplan_runtime::exit::main_with(run)
 }
 
 fn run() -> anyhow::Result<()> {
-    let args: Args = touchplan_ipc::exit::parse_args();
+    let args: Args = touchplan_runtime::exit::parse_args();
     args.common.init_logging("ethercat");
     let ns = args.common.namespace()?;
     let path = (args.common.config.clone()).unwrap_or_else(|| "config/ethercat/sim.toml".into());

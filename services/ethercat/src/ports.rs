@@ -13,14 +13,15 @@ use crate::backend::{Backend, BackendError};
 use crate::clock::SteeredTimer;
 use crate::stage::{BusReading, EthercatOutputs, EthercatStage};
 use touchplan_drive::AxisOutputs;
-use touchplan_ipc::cycle::{CycleStep, CycleTime};
-use touchplan_ipc::episodes::{MissLog, StateLog};
 use touchplan_ipc::iceoryx2::port::notifier::Notifier;
 use touchplan_ipc::trust::Trust;
 use touchplan_ipc::{
     JointCommand, JointState, MAX_JOINTS, Namespace, PortError, PowerCommand, Publisher, Service,
-    ServiceError, Stage, StageError, StageState, Subscriber, Token, Wake, topics,
+    ServiceError, StageState, Subscriber, topics,
 };
+use touchplan_runtime::cycle::{CycleStep, CycleTime};
+use touchplan_runtime::episodes::{MissLog, StateLog};
+use touchplan_runtime::{Stage, StageError, Token, Wake};
 
 /// Errors of the stage's ports.
 #[derive(Debug, thiserror::Error)]

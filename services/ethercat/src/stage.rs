@@ -22,7 +22,7 @@
 //! use touchplan_ethercat::cycle::{CycleConfig, ExchangeStatus};
 //! use touchplan_ethercat::limits::JointLimits;
 //! use touchplan_ethercat::stage::{BusReading, EthercatOutputs, EthercatStage};
-//! use touchplan_ipc::cycle::{CycleStep, CycleTime};
+//! use touchplan_runtime::cycle::{CycleStep, CycleTime};
 //! use touchplan_ipc::{MAX_JOINTS, StageState};
 //!
 //! // one drive in cyclic synchronous velocity
@@ -56,8 +56,8 @@
 use crate::cycle::{Cycle, CycleConfig, CycleError, ExchangeStatus};
 use crate::errors;
 use touchplan_drive::{AxisInputs, AxisOutputs};
-use touchplan_ipc::cycle::{CycleStep, CycleTime};
 use touchplan_ipc::{JointCommand, JointState, MAX_JOINTS, PowerCommand, StageState};
+use touchplan_runtime::cycle::{CycleStep, CycleTime};
 
 /// The explicit power-on after a bus loss: a cut, then an energize, on `power/command`.
 #[derive(Debug, Default)]

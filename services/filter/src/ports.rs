@@ -3,18 +3,19 @@
 //!
 //! Woken by the cycle event of the ethercat stage; at every wake (the event, or the heartbeat
 //! tick) the listener is drained and the newest joint state looked at: a lost event wake-up
-//! (iceoryx2 0.10, ipc/tests/lost_wakeup.rs) delays a cycle by one heartbeat period, never
+//! (iceoryx2 0.10, runtime/tests/lost_wakeup.rs) delays a cycle by one heartbeat period, never
 //! stalls the stage.
 
 use crate::stage::{ContactStage, FilterInputs, FilterOutputs};
-use touchplan_ipc::cycle::{CycleStep, CycleTime};
 use touchplan_ipc::iceoryx2::port::listener::Listener;
 use touchplan_ipc::iceoryx2::port::notifier::Notifier;
 use touchplan_ipc::trust::Trust;
 use touchplan_ipc::{
-    ContactForce, JointState, Namespace, Publisher, Service, Stage, StageError, StageState,
-    Subscriber, TactileSample, Wake, drain, monotonic_ns, notify, topics,
+    ContactForce, JointState, Namespace, Publisher, Service, StageState, Subscriber, TactileSample,
+    drain, monotonic_ns, notify, topics,
 };
+use touchplan_runtime::cycle::{CycleStep, CycleTime};
+use touchplan_runtime::{Stage, StageError, Wake};
 
 /// The publisher and the planner's event (opened after the standby).
 struct Outputs {

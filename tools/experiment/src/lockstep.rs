@@ -33,7 +33,6 @@ use touchplan_ethercat::stage::{BusReading, EthercatOutputs, EthercatStage};
 use touchplan_filter::ContactFilterConfig;
 use touchplan_filter::stage::{ContactStage, FilterInputs, FilterOutputs};
 use touchplan_ipc::Contract;
-use touchplan_ipc::cycle::{CycleStep, CycleTime, Stamp};
 use touchplan_ipc::registry::{self, RawSample, topics};
 use touchplan_ipc::services::Topic;
 use touchplan_ipc::{
@@ -46,6 +45,7 @@ use touchplan_planner::goal::GoalLimits;
 use touchplan_planner::stage::{PlannerInputs, PlannerOutputs, PlannerStage};
 use touchplan_planner::{Planner, PlannerConfig, PlannerStatus};
 use touchplan_report::{Run, Series, run::EePoint, run::Goal};
+use touchplan_runtime::cycle::{CycleStep, CycleTime, Stamp};
 use touchplan_sim::{Sim, SimConfig};
 use touchplan_tactile::Module;
 use touchplan_tactile::stage::{TactileInputs, TactileOutputs, TactileStage, raw_frame};

@@ -14,8 +14,8 @@
 use anyhow::Context;
 use clap::Parser;
 use std::path::PathBuf;
-use touchplan_ipc::cli::CommonArgs;
 use touchplan_replay::{Options, StageKind, replay};
+use touchplan_runtime::cli::CommonArgs;
 
 #[derive(Parser)]
 #[command(
@@ -55,7 +55,7 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
-    touchplan_ipc::exit::main_with(run)
+    touchplan_runtime::exit::main_with(run)
 }
 
 fn run() -> anyhow::Result<()> {

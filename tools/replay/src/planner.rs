@@ -27,7 +27,6 @@ use crate::recording::{self, Recording};
 use crate::{Options, ReplayError};
 use std::path::Path;
 use std::time::{Duration, Instant};
-use touchplan_ipc::cycle::{CycleStep, CycleTime, Stamp};
 use touchplan_ipc::registry::{self, RawSample, TopicInfo};
 use touchplan_ipc::{
     ActiveGoal, ContactForce, Contract, HasHeader, JointCommand, JointState, PlannerStatus,
@@ -38,6 +37,7 @@ use touchplan_planner::goal::GoalLimits;
 use touchplan_planner::stage::{PlannerInputs, PlannerOutputs, PlannerStage};
 use touchplan_planner::{Planner, PlannerConfig};
 use touchplan_record::file::SampleFile;
+use touchplan_runtime::cycle::{CycleStep, CycleTime, Stamp};
 
 /// One cycle of the schedule.
 #[derive(Debug, Clone)]
@@ -156,7 +156,7 @@ pub fn shipped_stage(
         }
         None => {
             let p = meta("planner_config").unwrap_or_else(|| {
-                touchplan_ipc::cli::default_config("config/planner/default.toml")
+                touchplan_runtime::cli::default_config("config/planner/default.toml")
                     .display()
                     .to_string()
             });
@@ -175,7 +175,7 @@ pub fn shipped_stage(
         }
         None => {
             let p = meta("planner_urdf").unwrap_or_else(|| {
-                touchplan_ipc::cli::default_config("config/robot/crops9.urdf")
+                touchplan_runtime::cli::default_config("config/robot/crops9.urdf")
                     .display()
                     .to_string()
             });
@@ -372,7 +372,7 @@ pub fn run_process(
 ) -> Result<ProcessNotes, ReplayError> {
     let sandbox = Sandbox::new()?;
     let ns = sandbox.namespace.clone();
-    let node = touchplan_ipc::create_node("replay", &sandbox.settings).map_err(port("node"))?;
+    let node = touchplan_runtime::create_node("replay", &sandbox.settings).map_err(port("node"))?;
     // Inputs, events, the roster (this process speaks for the stages producing the inputs).
     let mut js_pub = topics::JOINT_STATE
         .publisher(&node, &ns)

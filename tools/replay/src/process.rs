@@ -1,5 +1,5 @@
 //! The replacing executable's world: a sandbox of its own (namespace, iceoryx2 root and file
-//! prefix, removed afterwards, as `touchplan_ipc::testing` and the experiment's runs make
+//! prefix, removed afterwards, as `touchplan_runtime::testing` and the experiment's runs make
 //! them), the child process in it (SIGTERM, then SIGKILL, when the replay ends however it
 //! ends; SIGTERM too if the replay dies), and the roster that names the replay's own process
 //! as the producer of the inputs it publishes (the stage's trusted reads take them).
@@ -83,7 +83,7 @@ impl StageProcess {
             .env("TOUCHPLAN_IOX2_PREFIX", &sandbox.settings.prefix)
             .env("TOUCHPLAN_NAMESPACE", sandbox.namespace.as_str())
             .env("TOUCHPLAN_LOG", log)
-            .env_remove(touchplan_ipc::STANDBY_ENV)
+            .env_remove(touchplan_runtime::STANDBY_ENV)
             .stdin(Stdio::null());
         // SAFETY: only async-signal-safe calls between fork and exec.
         unsafe {

@@ -35,8 +35,9 @@ use touchplan_ipc::iceoryx2::port::listener::Listener;
 use touchplan_ipc::iceoryx2::port::notifier::Notifier;
 use touchplan_ipc::{
     DriveOutputs, IoxNode, MAX_JOINTS, Namespace, ProcessDataIn, ProcessDataOut, Publisher,
-    Service, Subscriber, Token, Waiter, Wake, monotonic_ns, topics,
+    Service, Subscriber, monotonic_ns, topics,
 };
+use touchplan_runtime::{Token, Waiter, Wake};
 
 /// Counters of the sim backend.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -80,7 +81,7 @@ impl SimBackend {
         let listener = topics::PROCESS_DATA_IN_EVENT.listener(node, ns)?;
         let mut waiter = Waiter::without_signals()?;
         // the wait for the answer is within the cycle: the stage's spin (rt.spin_us) applies
-        waiter.set_spin_ns(touchplan_ipc::waiter::spin_from_env());
+        waiter.set_spin_ns(touchplan_runtime::waiter::spin_from_env());
         let token = waiter.attach(&listener)?;
         Ok(Self {
             publisher,

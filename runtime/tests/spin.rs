@@ -5,7 +5,8 @@
 use std::os::fd::AsRawFd;
 use std::os::unix::net::UnixDatagram;
 use std::time::Duration;
-use touchplan_ipc::{Waiter, Wake, monotonic_ns};
+use touchplan_ipc::monotonic_ns;
+use touchplan_runtime::{Waiter, Wake};
 
 fn waiter_with(spin_ns: u64) -> (Waiter, UnixDatagram, UnixDatagram) {
     let (tx, rx) = UnixDatagram::pair().expect("socket pair");

@@ -24,7 +24,7 @@ pub struct RtSettings {
     #[serde(default)]
     pub cpu_dma_latency_us: Option<u32>,
     /// Poll without blocking for up to this many microseconds before every blocking wait
-    /// (`touchplan_ipc::waiter`, "The optional spin before blocking": its CPU cost); for stages
+    /// (`touchplan_runtime::waiter`, "The optional spin before blocking": its CPU cost); for stages
     /// on isolated CPUs only. Passed to a stage as `TOUCHPLAN_SPIN_US`; none or 0 = no spin.
     #[serde(default)]
     pub spin_us: Option<u32>,

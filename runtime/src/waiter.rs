@@ -24,9 +24,9 @@
 //! default; only for stages on isolated CPUs (a spinning SCHED_FIFO thread starves everything
 //! below it on its CPU for the spin's length).
 
-use crate::time::{monotonic_ns, timespec_of};
 use iceoryx2::prelude::FileDescriptorBased;
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
+use touchplan_ipc::time::{monotonic_ns, timespec_of};
 
 /// The environment variable with a stage's spin before blocking, in microseconds (see the
 /// module docs); unset or 0: no spin.
