@@ -49,12 +49,12 @@ fn joint_names(r: &Ros2Config, outputs: &[Output], file: &Path) -> anyhow::Resul
 /// (configuration errors are marked as such: the process exits with `EX_CONFIG`).
 pub fn run(path: &Path, ns: &Namespace) -> anyhow::Result<()> {
     let file = path.display().to_string();
-    let cfg = BridgeConfig::from_file(&path).config_error()?;
+    let cfg = BridgeConfig::from_file(path).config_error()?;
     let outputs = cfg.outputs(&file).config_error()?;
     let zenoh = session::zenoh_config(&cfg.zenoh)
         .with_context(|| file.clone())
         .config_error()?;
-    let joint_names = joint_names(&cfg.ros2, &outputs, &path).config_error()?;
+    let joint_names = joint_names(&cfg.ros2, &outputs, path).config_error()?;
 
     let mut keys = Vec::new();
     for o in &outputs {

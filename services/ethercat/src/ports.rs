@@ -159,7 +159,7 @@ impl EthercatPorts {
         }
         self.trust.refresh()?;
         self.power.for_each_trusted(&self.trust, |p| {
-            if ecat.power_command(&p) {
+            if ecat.power_command(p) {
                 tracing::info!(
                     cycle = now.cycle,
                     "power commanded on after the bus loss: drives may enable"

@@ -300,7 +300,7 @@ mod tests {
 
     #[test]
     fn a_failed_exchange_is_a_missed_tick_with_stale_inputs() {
-        let mut ecat = EthercatStage::new(&config(2)).unwrap();
+        let mut ecat = EthercatStage::new(&config(2)).expect("stage");
         let mut outputs = [AxisOutputs::default(); MAX_JOINTS];
         let mut out = EthercatOutputs::default();
         let good = BusReading {
@@ -323,7 +323,7 @@ mod tests {
 
     #[test]
     fn skipped_ticks_count_as_overruns_not_as_this_ticks_miss() {
-        let mut ecat = EthercatStage::new(&config(1)).unwrap();
+        let mut ecat = EthercatStage::new(&config(1)).expect("stage");
         let mut outputs = [AxisOutputs::default(); MAX_JOINTS];
         let mut out = EthercatOutputs::default();
         let good = BusReading {

@@ -26,7 +26,7 @@ pub enum SetupError {
         /// The configuration file.
         file: String,
         /// What is wrong.
-        source: ConfigError,
+        source: Box<ConfigError>,
     },
     /// The robot model cannot be loaded.
     #[error("loading {file}: {source}")]
@@ -34,7 +34,7 @@ pub enum SetupError {
         /// The URDF.
         file: String,
         /// What is wrong.
-        source: ModelError,
+        source: Box<ModelError>,
     },
     /// The module's frame is not a link of the robot model.
     #[error("{config}: frame = {frame:?} is not a link of {urdf}")]
@@ -63,16 +63,15 @@ impl Setup {
     /// Loads the module configuration `config` and the robot model `urdf` and finds the
     /// module's frame in it.
     pub fn load(config: &Path, urdf: &Path) -> Result<Self, SetupError> {
-        let module = Module::load(config).map_err(|source| SetupError::Module {
+        let module = Module::load(config).map_err(|e| SetupError::Module {
             file: config.display().to_string(),
-            source,
+            source: Box::new(e),
         })?;
-        let chain = Chain::from_urdf_file(urdf, "base_link", "tool0").map_err(|source| {
-            SetupError::Model {
+        let chain =
+            Chain::from_urdf_file(urdf, "base_link", "tool0").map_err(|e| SetupError::Model {
                 file: urdf.display().to_string(),
-                source,
-            }
-        })?;
+                source: Box::new(e),
+            })?;
         let frame = &module.config().frame;
         let link = chain.link(frame).ok_or_else(|| SetupError::Frame {
             config: config.display().to_string(),
