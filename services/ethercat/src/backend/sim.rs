@@ -114,6 +114,21 @@ impl Backend for SimBackend {
         "sim"
     }
 
+    /// The spin of the answer wait, when one is set (`rt.spin_us`).
+    fn report(&self) -> Option<String> {
+        let spin = self.waiter.spin_ns();
+        (spin > 0).then(|| {
+            let c = self.waiter.spin_counters();
+            format!(
+                "answer wait: spin {} us, {} answers caught spinning, {} waits blocked after it, {} ms spun",
+                spin / 1_000,
+                c.caught,
+                c.blocked,
+                c.spun_ns / 1_000_000
+            )
+        })
+    }
+
     fn exchange(
         &mut self,
         cycle: u64,
