@@ -147,42 +147,31 @@ pub fn shipped_stage(
         }
         std::fs::read_to_string(path).map_err(|e| ReplayError::Config(format!("{path}: {e}")))
     };
-    let (cfg_path, cfg_text) = match &opts.planner_config {
+    // a file given on the command line, else the one the recording names (its attachment),
+    // else the shipped default
+    let source = |given: &Option<std::path::PathBuf>, key: &str, default: &str| match given {
         Some(p) => {
             let s = p.display().to_string();
             let t =
                 std::fs::read_to_string(p).map_err(|e| ReplayError::Config(format!("{s}: {e}")))?;
-            (s, t)
+            Ok::<_, ReplayError>((s, t))
         }
         None => {
-            let p = meta("planner_config").unwrap_or_else(|| {
-                touchplan_runtime::cli::default_config("config/planner/default.toml")
-                    .display()
-                    .to_string()
+            let p = meta(key).unwrap_or_else(|| {
+                (touchplan_runtime::cli::default_config(default).display()).to_string()
             });
             let t = text_of(&p)?;
-            (p, t)
+            Ok((p, t))
         }
     };
+    let (cfg_path, cfg_text) = source(
+        &opts.planner_config,
+        "planner_config",
+        "config/planner/default.toml",
+    )?;
     let config = PlannerConfig::from_toml_str(&cfg_text, &cfg_path)
         .map_err(|e| ReplayError::Config(e.to_string()))?;
-    let (urdf_path, urdf_text) = match &opts.urdf {
-        Some(p) => {
-            let s = p.display().to_string();
-            let t =
-                std::fs::read_to_string(p).map_err(|e| ReplayError::Config(format!("{s}: {e}")))?;
-            (s, t)
-        }
-        None => {
-            let p = meta("planner_urdf").unwrap_or_else(|| {
-                touchplan_runtime::cli::default_config("config/robot/crops9.urdf")
-                    .display()
-                    .to_string()
-            });
-            let t = text_of(&p)?;
-            (p, t)
-        }
-    };
+    let (urdf_path, urdf_text) = source(&opts.urdf, "planner_urdf", "config/robot/crops9.urdf")?;
     let base = opts
         .base
         .clone()
