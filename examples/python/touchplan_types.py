@@ -671,6 +671,31 @@ class BridgeStatus(_Contract):
     ]
 
 
+class ClockTick(_Contract):
+    """A phase of a lockstep cycle, from the cycle master (`clock/tick`, with its event)."""
+
+    _type_name_ = "touchplan.ClockTick.v1"
+    _size_ = 40
+    _fields_ = [
+        ("header", Header),
+        ("phase", u32),
+        ("pad", u32),
+    ]
+
+
+class ClockAck(_Contract):
+    """A participant's part of a lockstep cycle is done (`clock/ack`, with its event)."""
+
+    _type_name_ = "touchplan.ClockAck.v1"
+    _size_ = 72
+    _fields_ = [
+        ("header", Header),
+        ("phase", u32),
+        ("pad", u32),
+        ("name", u8 * STAGE_NAME_LEN),
+    ]
+
+
 class ControlRequest(_Contract):
     """A request to the running supervisor (`touchplan status | stop | restart STAGE`)."""
 
@@ -748,6 +773,8 @@ CONTRACT_TYPES = {
     "DriveGuard": DriveGuard,
     "BridgeKey": BridgeKey,
     "BridgeStatus": BridgeStatus,
+    "ClockTick": ClockTick,
+    "ClockAck": ClockAck,
     "ControlRequest": ControlRequest,
     "StageStatus": StageStatus,
     "ControlResponse": ControlResponse,
@@ -774,6 +801,8 @@ TOPICS = {
     "sim_control": {"suffix": "sim/control", "type": SimControl, "max_publishers": 8, "history": 0, "buffer": 32, "producer": None},
     "drive_guard": {"suffix": "sim/drive_guard", "type": DriveGuard, "max_publishers": 1, "history": 1, "buffer": 16, "producer": "sim"},
     "bridge_status": {"suffix": "bridge/status", "type": BridgeStatus, "max_publishers": 1, "history": 1, "buffer": 4, "producer": "bridge"},
+    "clock": {"suffix": "clock/tick", "type": ClockTick, "max_publishers": 1, "history": 1, "buffer": 16, "producer": "ethercat"},
+    "clock_ack": {"suffix": "clock/ack", "type": ClockAck, "max_publishers": 16, "history": 0, "buffer": 64, "producer": None},
 }
 
 #: Every event service: name below the namespace -> limits.
@@ -783,6 +812,8 @@ EVENTS = {
     "bus/process_data_in/event": {"max_notifiers": 1, "max_listeners": 4},
     "bus/can/event": {"max_notifiers": 4, "max_listeners": 8},
     "filter/contact_force/event": {"max_notifiers": 1, "max_listeners": 8},
+    "clock/tick/event": {"max_notifiers": 1, "max_listeners": 16},
+    "clock/ack/event": {"max_notifiers": 16, "max_listeners": 4},
 }
 
 for _cls in CONTRACT_TYPES.values():

@@ -152,6 +152,12 @@ registry! {
         /// The Zenoh bridge's counters (bridge stage).
         BRIDGE_STATUS: BridgeStatus = "bridge_status" ("bridge/status", Producer::Stage("bridge"),
             1, 1, 4) because "one bridge per namespace; late joiners (touchplan status) get the newest";
+        /// Lockstep only: the cycle master's phases of a cycle (see [`ClockTick`]).
+        CLOCK: ClockTick = "clock" ("clock/tick", Producer::Stage("ethercat"), 1, 1, 16)
+            because "lockstep: the cycle master's phases; late joiners get the newest";
+        /// Lockstep only: a participant's part of a cycle done (see [`ClockAck`]).
+        CLOCK_ACK: ClockAck = "clock_ack" ("clock/ack", Producer::Any, 16, 0, 64)
+            because "lockstep: every participant acknowledges; a stage under test may be any process";
     }
     events {
         /// The cycle event: notified right after the joint state of a cycle is published.
@@ -164,6 +170,10 @@ registry! {
         CAN_BUS_EVENT = ("bus/can/event", 4, 8);
         /// Event: the contact force of a cycle is published (wakes the planner).
         CONTACT_FORCE_EVENT = ("filter/contact_force/event", 1, 8);
+        /// Lockstep only: a [`ClockTick`] is published (wakes bus readers and observers).
+        CLOCK_EVENT = ("clock/tick/event", 1, 16);
+        /// Lockstep only: a [`ClockAck`] is published (wakes the cycle master).
+        CLOCK_ACK_EVENT = ("clock/ack/event", 16, 4);
     }
 }
 

@@ -450,7 +450,7 @@ impl<T: Contract + ZeroCopySend + Debug + HasHeader> Publisher<T> {
         {
             let h = value.header_mut();
             h.seq = self.seq;
-            h.t_produced_ns = crate::time::monotonic_ns();
+            h.t_produced_ns = crate::time::now_ns();
         }
         let sample = self
             .inner

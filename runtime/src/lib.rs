@@ -25,6 +25,7 @@ pub mod clock;
 pub mod cycle;
 pub mod episodes;
 pub mod exit;
+pub mod lockstep;
 pub mod rt;
 pub mod shm;
 pub mod signals;

@@ -81,6 +81,9 @@ pub enum StageError {
     /// `/dev/shm` is (nearly) full.
     #[error(transparent)]
     Shm(#[from] crate::shm::ShmError),
+    /// The lockstep clock's ports or configuration failed.
+    #[error("lockstep clock: {0}")]
+    Lockstep(#[from] crate::lockstep::LockstepError),
 }
 
 /// Creates an iceoryx2 node with touchplan's configuration and iceoryx2's own signal handling
@@ -142,6 +145,8 @@ impl StageBuilder {
     /// [`Stage::standby`] is promoted.
     pub fn create(self) -> Result<Stage, StageError> {
         crate::signals::block_termination_signals().map_err(StageError::Signals)?;
+        // The stage clock: real time, or lockstep when the launch says so (touchplan_ipc::time).
+        touchplan_ipc::time::set_mode(touchplan_ipc::time::ClockMode::from_env());
         let promotion = if std::env::var_os(STANDBY_ENV).is_some_and(|v| v == "1") {
             Some(crate::signals::promotion_signalfd().map_err(StageError::Signals)?)
         } else {

@@ -11,6 +11,7 @@
 
 mod bridge;
 mod can;
+mod clock;
 mod drive;
 mod goal;
 mod header;
@@ -22,6 +23,7 @@ mod text;
 
 pub use bridge::*;
 pub use can::*;
+pub use clock::*;
 pub use drive::*;
 pub use goal::*;
 pub use header::*;

@@ -124,6 +124,31 @@ impl SteeredTimer {
         Ok(Some(tick))
     }
 
+    /// Stops the timer (the lockstep clock takes over): it expires no more, and an expiry not
+    /// read yet is consumed, so the descriptor is not readable again.
+    pub fn disarm(&mut self) -> io::Result<()> {
+        let spec = libc::itimerspec {
+            it_interval: timespec(0),
+            it_value: timespec(0),
+        };
+        // SAFETY: valid fd and itimerspec.
+        let rc =
+            unsafe { libc::timerfd_settime(self.fd.as_raw_fd(), 0, &spec, std::ptr::null_mut()) };
+        if rc < 0 {
+            return Err(io::Error::last_os_error());
+        }
+        let mut count: u64 = 0;
+        // SAFETY: reading 8 bytes into a u64 from a non-blocking timerfd (EAGAIN when none).
+        let _ = unsafe {
+            libc::read(
+                self.fd.as_raw_fd(),
+                (&mut count as *mut u64).cast(),
+                std::mem::size_of::<u64>(),
+            )
+        };
+        Ok(())
+    }
+
     /// Moves the next tick by `ns` (negative: earlier), never into the past.
     pub fn steer(&mut self, ns: i64) -> io::Result<()> {
         if ns == 0 {

@@ -10,6 +10,7 @@ use clap::Parser;
 use touchplan_ethercat::backend::{Backend, ethercrab::EthercrabBackend, sim::SimBackend};
 use touchplan_ethercat::config::{BackendKind, EthercatConfig};
 use touchplan_ethercat::{cycle::CycleConfig, ports::EthercatPorts, stage::EthercatStage};
+use touchplan_runtime::lockstep::LockstepConfig;
 use touchplan_runtime::{Stage, cli::CommonArgs, exit::ConfigContext};
 
 #[global_allocator]
@@ -45,21 +46,37 @@ fn run() -> anyhow::Result<()> {
     }
     let mut ecat = EthercatStage::new(&CycleConfig::from_config(&cfg, &limits))?;
     let mut stage = Stage::builder("ethercat").namespace(ns.clone()).create()?;
+    let lockstep = touchplan_ipc::time::is_lockstep();
+    let lockstep_cfg = LockstepConfig::from_env().config_error()?;
+    if lockstep && cfg.backend != BackendKind::Sim {
+        anyhow::bail!(
+            "the lockstep clock runs the sim backend only (a real bus runs in real time)"
+        );
+    }
+    // In lockstep the sim's answer may take as long as a phase (the run waits; nothing is late).
+    let answer_timeout_us = match lockstep {
+        true => lockstep_cfg.wait_ns / 1000,
+        false => cfg.sim.answer_timeout_us,
+    };
     let backend: Box<dyn Backend> = match cfg.backend {
-        BackendKind::Sim => Box::new(SimBackend::new(
-            stage.node(),
-            &ns,
-            cfg.sim.answer_timeout_us,
-        )?),
+        BackendKind::Sim => Box::new(SimBackend::new(stage.node(), &ns, answer_timeout_us)?),
         BackendKind::Ethercrab => {
             Box::new(EthercrabBackend::start(&cfg).context("opening the EtherCAT bus")?)
         }
     };
     let period_ns = cfg.cycle_period_us * 1000;
     let mut ports = EthercatPorts::open(&mut stage, &ns, backend, period_ns)?;
-    let (backend, drives) = (ports.backend_name(), ecat.len());
-    tracing::info!(%ns, backend, drives, config = %path.display(), "ethercat stage starting");
-    while ports.on_wake(stage.wait(None)?, &mut stage, &mut ecat)? {}
+    if lockstep {
+        ports.use_lockstep(&mut stage, &ns, lockstep_cfg)?;
+    }
+    let (backend, drives, clock) = (
+        ports.backend_name(),
+        ecat.len(),
+        touchplan_ipc::time::mode(),
+    );
+    let config = path.display();
+    tracing::info!(%ns, backend, drives, clock = clock.as_str(), %config, "ethercat stage starting");
+    while ports.on_wake(stage.wait(ports.deadline())?, &mut stage, &mut ecat)? {}
     ports.finish(&stage, &ecat);
     stage.shutdown();
     Ok(())

@@ -16,11 +16,12 @@ use touchplan_drive::AxisOutputs;
 use touchplan_ipc::iceoryx2::port::notifier::Notifier;
 use touchplan_ipc::trust::Trust;
 use touchplan_ipc::{
-    JointCommand, JointState, MAX_JOINTS, Namespace, PortError, PowerCommand, Publisher, Service,
-    ServiceError, StageState, Subscriber, topics,
+    Heartbeat, JointCommand, JointState, MAX_JOINTS, Namespace, PortError, PowerCommand, Publisher,
+    Service, ServiceError, StageState, Subscriber, topics,
 };
 use touchplan_runtime::cycle::{CycleStep, CycleTime};
 use touchplan_runtime::episodes::{MissLog, StateLog};
+use touchplan_runtime::lockstep::{LockstepConfig, LockstepError, Master, PhaseWait};
 use touchplan_runtime::{Stage, StageError, Token, Wake};
 
 /// Errors of the stage's ports.
@@ -44,12 +45,48 @@ pub enum PortsError {
     /// The cycle event could not be notified.
     #[error("notifying the cycle event: {0}")]
     Notify(String),
+    /// The lockstep clock's ports failed.
+    #[error("lockstep clock: {0}")]
+    Lockstep(#[from] LockstepError),
+}
+
+/// The cycle master in lockstep ([`touchplan_runtime::lockstep`]): the phase being waited for.
+struct Lockstep {
+    master: Master,
+    period_ns: u64,
+    // the cycle of the pending phase (0: the observers' start) and the phase
+    cycle: u64,
+    phase: u32,
+    // the next cycle the start-up ticks use (until the bus is up)
+    next_cycle: u64,
+    // timed-out phase waits, for the log's rate limit
+    timeouts: u64,
+    // until the first tick: the supervisor's heartbeats (None: not supervised, or Running seen)
+    supervisor: Option<Subscriber<Heartbeat>>,
+}
+
+impl Lockstep {
+    /// Tick k's virtual time.
+    fn time_of(&self, cycle: u64) -> u64 {
+        touchplan_ipc::time::LOCKSTEP_EPOCH_NS + cycle * self.period_ns
+    }
+
+    /// The start tick (the done phase of the start-up's last cycle): the observers start the
+    /// run, no bound on their first acknowledgement.
+    fn start(&mut self) -> Result<(), LockstepError> {
+        let c = self.cycle;
+        self.master
+            .tick(c, self.time_of(c), touchplan_ipc::ClockTick::DONE)?;
+        self.master.begin(c, touchplan_ipc::ClockTick::DONE, false);
+        Ok(())
+    }
 }
 
 /// Timer, backend, subscribers and publishers of the ethercat stage.
 pub struct EthercatPorts {
     backend: Box<dyn Backend>,
     timer: SteeredTimer,
+    timer_period_ns: u64,
     token: Token,
     joint_state: Publisher<JointState>,
     cycle_event: Notifier<Service>,
@@ -66,6 +103,7 @@ pub struct EthercatPorts {
     // the log with a line per change).
     state_log: StateLog,
     miss_log: MissLog,
+    lockstep: Option<Lockstep>,
 }
 
 impl EthercatPorts {
@@ -88,10 +126,12 @@ impl EthercatPorts {
         );
         let trust = Trust::open(node, ns)?;
         let timer = SteeredTimer::new(period_ns)?;
+        let timer_period_ns = period_ns;
         let token = stage.attach_fd(timer.fd())?;
         Ok(Self {
             backend,
             timer,
+            timer_period_ns,
             token,
             joint_state,
             cycle_event,
@@ -106,7 +146,41 @@ impl EthercatPorts {
             last_logged_fault: 0,
             state_log: StateLog::new(),
             miss_log: MissLog::new(),
+            lockstep: None,
         })
+    }
+
+    /// The cycle master of a lockstep clock instead of the timer (after the start-up, which
+    /// the timer paces): every tick waits for the participants of `cfg` (see
+    /// [`touchplan_runtime::lockstep`]). The sim backend only: a real bus runs in real time.
+    pub fn use_lockstep(
+        &mut self,
+        stage: &mut Stage,
+        ns: &Namespace,
+        cfg: LockstepConfig,
+    ) -> Result<(), PortsError> {
+        let supervisor = match cfg.supervised {
+            true => Some(topics::HEARTBEAT.subscriber(stage.node(), ns, 256)?),
+            false => None,
+        };
+        let master = Master::open(stage.node(), ns, cfg)?;
+        // wakes the stage's wait (any wake polls the acknowledgements: no token needed)
+        stage.attach(master.listener())?;
+        self.lockstep = Some(Lockstep {
+            master,
+            period_ns: self.timer_period_ns,
+            cycle: 0,
+            phase: 0,
+            next_cycle: 1,
+            timeouts: 0,
+            supervisor,
+        });
+        Ok(())
+    }
+
+    /// The deadline of the stage's next wait (a lockstep phase's bound), if any.
+    pub fn deadline(&self) -> Option<u64> {
+        self.lockstep.as_ref().and_then(|l| l.master.deadline())
     }
 
     /// The backend's name, for logs.
@@ -114,7 +188,8 @@ impl EthercatPorts {
         self.backend.name()
     }
 
-    /// Handles one wake: at a tick, one cycle (see the module docs). `false`: terminate.
+    /// Handles one wake: at a tick, one cycle (see the module docs); in lockstep, the phases
+    /// the acknowledgements complete. `false`: terminate.
     pub fn on_wake(
         &mut self,
         wake: Wake,
@@ -126,10 +201,14 @@ impl EthercatPorts {
                 tracing::info!(sig, "terminating");
                 return Ok(false);
             }
-            Wake::Ready(r) => r,
-            Wake::Deadline => return Ok(true),
+            Wake::Ready(r) => Some(r),
+            Wake::Deadline => None,
         };
-        if !r.contains(self.token) {
+        if self.started && self.lockstep.is_some() {
+            self.lockstep_advance(stage, ecat)?;
+            return Ok(true);
+        }
+        if !r.is_some_and(|r| r.contains(self.token)) {
             return Ok(true);
         }
         let Some(tick) = self.timer.try_tick()? else {
@@ -137,7 +216,13 @@ impl EthercatPorts {
         };
         let started_at = stage.begin_cycle();
         // Cycle numbers start at 1 (0 means "no cycle" in JointState::cmd_cycle).
-        let now = CycleTime::new(tick.index + 1, tick.scheduled_ns);
+        let mut now = CycleTime::new(tick.index + 1, tick.scheduled_ns);
+        if let Some(l) = &mut self.lockstep {
+            // the start-up ticks are the timer's, their cycles and times the lockstep clock's
+            now = CycleTime::new(l.next_cycle, l.time_of(l.next_cycle));
+            l.next_cycle += 1;
+            touchplan_ipc::time::advance_to(now.t_ns);
+        }
         let n = ecat.len();
         if !self.started {
             // The bus is brought up within the tick's budget; nothing is published.
@@ -150,6 +235,22 @@ impl EthercatPorts {
                 stage.ready()?;
                 self.last_state = StageState::Ready;
                 tracing::info!(cycle = now.cycle, "ethercat stage ready");
+                if let Some(l) = &mut self.lockstep {
+                    self.timer.disarm()?;
+                    l.cycle = now.cycle;
+                    l.phase = touchplan_ipc::ClockTick::DONE;
+                    let observers = l.master.config().observers.join(", ");
+                    tracing::info!(
+                        cycle = now.cycle,
+                        observers,
+                        supervised = l.supervisor.is_some(),
+                        "lockstep clock: the run starts when the supervisor reports Running and \
+                         every observer has acknowledged this cycle"
+                    );
+                    if l.supervisor.is_none() {
+                        l.start()?;
+                    }
+                }
             }
             stage.end_cycle(started_at, now.cycle, false);
             return Ok(true);
@@ -157,6 +258,104 @@ impl EthercatPorts {
         if tick.missed > 0 {
             stage.add_deadline_misses(tick.missed);
         }
+        self.compute(now, tick.missed, ecat)?;
+        self.publish()?;
+        self.bookkeeping(now, stage, ecat)?;
+        stage.end_cycle(started_at, now.cycle, self.out.missed);
+        Ok(true)
+    }
+
+    /// Lockstep: completes the phases whose acknowledgements came, issuing the next tick after
+    /// the done phase; returns with a phase pending (the stage waits for its acknowledgements or
+    /// its bound, [`EthercatPorts::deadline`]).
+    fn lockstep_advance(
+        &mut self,
+        stage: &mut Stage,
+        ecat: &mut EthercatStage,
+    ) -> Result<(), PortsError> {
+        use touchplan_ipc::ClockTick;
+        loop {
+            let Some(l) = &mut self.lockstep else {
+                return Ok(());
+            };
+            if let Some(beats) = &l.supervisor {
+                // the first tick waits for the whole pipeline: the supervisor reports Running
+                let mut running = false;
+                beats.for_each(|b| {
+                    running |= b.stage_name() == "supervisor"
+                        && StageState::from_code(b.state) == Some(StageState::Running);
+                })?;
+                if !running {
+                    return Ok(());
+                }
+                tracing::info!(
+                    cycle = l.cycle,
+                    "lockstep clock: the supervisor reports Running"
+                );
+                l.supervisor = None;
+                l.start()?;
+            }
+            match l.master.poll()? {
+                PhaseWait::Pending => return Ok(()),
+                PhaseWait::Complete => {}
+                PhaseWait::TimedOut(mask) => {
+                    l.timeouts += 1;
+                    if l.timeouts.is_power_of_two() {
+                        tracing::error!(
+                            cycle = l.cycle,
+                            phase = ClockTick::phase_name(l.phase),
+                            missing = l.master.missing(mask),
+                            wait_ms = l.master.config().wait_ns / 1_000_000,
+                            timed_out_phases = l.timeouts,
+                            "lockstep: no acknowledgement in time, a fault of the stage named; the \
+                             cycle goes on and the run is no longer deterministic (does it speak \
+                             the lockstep clock? touchplan_ipc::ClockAck)"
+                        );
+                    }
+                }
+            }
+            let (cycle, t_ns) = (l.cycle, l.time_of(l.cycle));
+            match l.phase {
+                ClockTick::BUS => {
+                    // the bus readers are done: the joint state is the cycle phase's tick
+                    l.phase = ClockTick::CYCLE;
+                    l.master.begin(cycle, l.phase, true);
+                    self.publish()?;
+                }
+                ClockTick::CYCLE => {
+                    l.phase = ClockTick::DONE;
+                    l.master.tick(cycle, t_ns, ClockTick::DONE)?;
+                    l.master.begin(cycle, l.phase, true);
+                }
+                _ => {
+                    // tick k+1
+                    let cycle = cycle + 1;
+                    let now = CycleTime::new(cycle, l.time_of(cycle));
+                    touchplan_ipc::time::advance_to(now.t_ns);
+                    let started_at = stage.begin_cycle();
+                    self.compute(now, 0, ecat)?;
+                    self.bookkeeping(now, stage, ecat)?;
+                    stage.end_cycle(started_at, now.cycle, self.out.missed);
+                    let Some(l) = &mut self.lockstep else {
+                        return Ok(());
+                    };
+                    l.cycle = cycle;
+                    l.phase = ClockTick::BUS;
+                    l.master.tick(cycle, now.t_ns, ClockTick::BUS)?;
+                    l.master.begin(cycle, l.phase, true);
+                }
+            }
+        }
+    }
+
+    /// Cycle k up to its joint state: power commands, the newest joint command, the outputs,
+    /// the exchange, the inputs.
+    fn compute(
+        &mut self,
+        now: CycleTime,
+        missed_ticks: u64,
+        ecat: &mut EthercatStage,
+    ) -> Result<(), PortsError> {
         self.trust.refresh()?;
         self.power.for_each_trusted(&self.trust, |p| {
             if ecat.power_command(p) {
@@ -167,11 +366,26 @@ impl EthercatPorts {
             }
         })?;
         let cmd = self.commands.latest_trusted(&self.trust)?;
-        ecat.prepare(now, cmd.as_ref(), tick.missed, &mut self.outputs);
-        self.exchange(now, n)?;
+        ecat.prepare(now, cmd.as_ref(), missed_ticks, &mut self.outputs);
+        self.exchange(now, ecat.len())?;
         ecat.step(now, &self.reading, &mut self.out);
+        Ok(())
+    }
+
+    /// `JointState` k, then the cycle event.
+    fn publish(&mut self) -> Result<(), PortsError> {
         self.joint_state.send(self.out.joint_state)?;
         (self.cycle_event.notify()).map_err(|e| PortsError::Notify(format!("{e:?}")))?;
+        Ok(())
+    }
+
+    /// After the cycle: the timer's steering, the error code, misses and state changes in words.
+    fn bookkeeping(
+        &mut self,
+        now: CycleTime,
+        stage: &mut Stage,
+        ecat: &EthercatStage,
+    ) -> Result<(), PortsError> {
         self.timer.steer(self.backend.take_tick_correction_ns())?;
         stage.set_error_code(self.out.error_code);
         let ok = self.reading.status.working_counter_ok;
@@ -192,8 +406,7 @@ impl EthercatPorts {
             stage.set_state(state);
             self.last_state = state;
         }
-        stage.end_cycle(started_at, now.cycle, self.out.missed);
-        Ok(true)
+        Ok(())
     }
 
     /// One exchange of `self.outputs[..n]` into `self.reading`.
@@ -222,6 +435,17 @@ impl EthercatPorts {
             bus_lost = c.bus_lost,
             "cycle"
         );
+        if let Some(l) = &self.lockstep {
+            let faults: Vec<String> = (l.master.faults())
+                .map(|(name, n)| format!("{name} {n}"))
+                .collect();
+            tracing::info!(
+                cycles = l.cycle,
+                unacknowledged = l.master.total_faults(),
+                per_participant = faults.join(", "),
+                "lockstep clock"
+            );
+        }
     }
 }
 

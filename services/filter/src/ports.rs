@@ -12,15 +12,18 @@ use touchplan_ipc::iceoryx2::port::notifier::Notifier;
 use touchplan_ipc::trust::Trust;
 use touchplan_ipc::{
     ContactForce, JointState, Namespace, Publisher, Service, StageState, Subscriber, TactileSample,
-    drain, monotonic_ns, notify, topics,
+    drain, notify, topics,
 };
 use touchplan_runtime::cycle::{CycleStep, CycleTime};
+use touchplan_runtime::lockstep::Acker;
 use touchplan_runtime::{Stage, StageError, Wake};
 
 /// The publisher and the planner's event (opened after the standby).
 struct Outputs {
     contact_force: Publisher<ContactForce>,
     ready: Notifier<Service>,
+    // lockstep: the acknowledgement of each cycle's contact force
+    acker: Option<Acker>,
 }
 
 /// The filter stage's ports.
@@ -58,6 +61,10 @@ impl FilterPorts {
         self.outputs = Some(Outputs {
             contact_force: topics::CONTACT_FORCE.publisher(node, ns)?,
             ready: topics::CONTACT_FORCE_EVENT.notifier(node, ns)?,
+            acker: match touchplan_ipc::time::is_lockstep() {
+                true => Some(Acker::open(node, ns, stage.name())?),
+                false => None,
+            },
         });
         stage.attach(&self.cycle)?;
         Ok(())
@@ -89,11 +96,18 @@ impl FilterPorts {
         let inputs = &mut self.inputs;
         self.tactile
             .for_each_trusted(&self.trust, |s| inputs.put(s))?;
-        let now = CycleTime::new(js.header.cycle, monotonic_ns());
+        // the stage clock: the host's, or in lockstep the joint state's tick
+        let now = CycleTime::new(
+            js.header.cycle,
+            touchplan_ipc::time::advance_to(js.header.t_cycle_ns),
+        );
         filter.step(now, &self.inputs, &mut self.out);
         if let Some(o) = &mut self.outputs {
             o.contact_force.send(self.out.contact_force)?;
             notify(&o.ready)?;
+            if let Some(a) = &mut o.acker {
+                a.ack(js.header.cycle, touchplan_ipc::ClockTick::CYCLE)?;
+            }
         }
         stage.end_cycle(started, js.header.cycle, false);
         if self.out.any_stale != self.degraded {

@@ -13,6 +13,11 @@
 //!
 //! Reads are trusted ([`Trust`]: samples only from the producer stage's instance per
 //! `supervisor/roster`). `PlannerStatus.compute_ns` is measured here, around the step.
+//!
+//! In lockstep ([`touchplan_runtime::lockstep`]) cycle k steps with the newest force of a cycle
+//! before k (on a fast filter the force of k itself came already: it waits for step k+1), goals
+//! are taken after a step only, and the cycle is acknowledged after the goals: the same inputs
+//! at the same step on any host.
 
 use crate::active_goal::Offer;
 use crate::stage::{PlannerInputs, PlannerOutputs, PlannerStage};
@@ -23,6 +28,7 @@ use touchplan_ipc::{
     Publisher, Service, StageState, Subscriber, TaskGoal, drain, monotonic_ns, topics,
 };
 use touchplan_runtime::cycle::{CycleStep, CycleTime};
+use touchplan_runtime::lockstep::Acker;
 use touchplan_runtime::{Stage, StageError, Wake};
 
 /// The planner's publishers (opened after the standby: a warm standby sends nothing).
@@ -30,6 +36,8 @@ struct Outputs {
     commands: Publisher<JointCommand>,
     status: Publisher<PlannerStatus>,
     active_goal: Publisher<ActiveGoal>,
+    // lockstep: the acknowledgement of each cycle's outputs
+    acker: Option<Acker>,
 }
 
 /// Subscribers, listeners and (after [`PlannerPorts::open_outputs`]) publishers.
@@ -44,6 +52,9 @@ pub struct PlannerPorts {
     /// The newest contact force (kept across cycles: the filter publishes one per cycle, which
     /// the planner may read before or after its step).
     newest_contact: Option<ContactForce>,
+    /// Lockstep: a force of the cycle being stepped (the filter was faster), kept for the next
+    /// step, so that cycle k steps with the force of k-1 on any host.
+    pending_contact: Option<ContactForce>,
     inputs: PlannerInputs,
     out: PlannerOutputs,
     last_stale_steps: u64,
@@ -62,6 +73,7 @@ impl PlannerPorts {
             cycle: topics::CYCLE.listener(node, ns)?,
             outputs: None,
             newest_contact: None,
+            pending_contact: None,
             inputs: PlannerInputs::default(),
             out: PlannerOutputs::default(),
             last_stale_steps: 0,
@@ -77,6 +89,10 @@ impl PlannerPorts {
             commands: topics::JOINT_COMMAND.publisher(node, ns)?,
             status: topics::PLANNER_STATUS.publisher(node, ns)?,
             active_goal: topics::ACTIVE_GOAL.publisher(node, ns)?,
+            acker: match touchplan_ipc::time::is_lockstep() {
+                true => Some(Acker::open(node, ns, stage.name())?),
+                false => None,
+            },
         });
         stage.attach(&self.cycle)?;
         Ok(())
@@ -91,6 +107,8 @@ impl PlannerPorts {
         planner: &mut PlannerStage,
     ) -> Result<bool, StageError> {
         let started = stage.begin_cycle();
+        let lockstep = touchplan_ipc::time::is_lockstep();
+        let mut stepped = None;
         // Who speaks for the ethercat and filter stages (a restart changes it).
         self.trust.refresh()?;
         // The active goal is sent on change only: hand it to late subscribers (a live view, a
@@ -111,19 +129,32 @@ impl PlannerPorts {
                 // the inputs: a lost event wake-up (iceoryx2 0.10, runtime/tests/lost_wakeup.rs)
                 // costs one heartbeat period at most.
                 drain(&self.cycle)?;
-                if let Some(cf) = self.contact.latest_trusted(&self.trust)? {
+                if !lockstep && let Some(cf) = self.contact.latest_trusted(&self.trust)? {
                     self.newest_contact = Some(cf);
                 }
                 if let Some(js) = self.joint_state.latest_trusted(&self.trust)? {
+                    if lockstep {
+                        self.contacts_before(js.header.cycle)?;
+                    }
                     let contact = self.newest_contact;
                     self.step(planner, &js, contact.as_ref())?;
                     // a step without a fresh force missed its input
                     stage.end_cycle(started, js.header.cycle, self.out.stale);
+                    stepped = Some(js.header.cycle);
                 }
             }
         }
-        while let Some(g) = self.goals.next()? {
-            self.offer(planner, &g)?;
+        // In lockstep goals are taken after a step only (a goal sent in cycle k's done phase is
+        // offered after step k+1 on any host), and the cycle is acknowledged after them.
+        if !lockstep || stepped.is_some() {
+            while let Some(g) = self.goals.next()? {
+                self.offer(planner, &g)?;
+            }
+        }
+        if let (Some(cycle), Some(o)) = (stepped, &mut self.outputs)
+            && let Some(a) = &mut o.acker
+        {
+            a.ack(cycle, touchplan_ipc::ClockTick::CYCLE)?;
         }
         let degraded = planner.stale_steps() != self.last_stale_steps;
         self.last_stale_steps = planner.stale_steps();
@@ -135,6 +166,22 @@ impl PlannerPorts {
             });
         }
         Ok(true)
+    }
+
+    /// Lockstep: the newest contact force of a cycle before `cycle` (one of `cycle` itself
+    /// waits in `pending_contact` for the next step).
+    fn contacts_before(&mut self, cycle: u64) -> Result<(), StageError> {
+        if let Some(p) = self.pending_contact.take_if(|p| p.header.cycle < cycle) {
+            self.newest_contact = Some(p);
+        }
+        while let Some(cf) = self.contact.next_trusted(&self.trust)? {
+            if cf.header.cycle < cycle {
+                self.newest_contact = Some(cf);
+            } else {
+                self.pending_contact = Some(cf);
+            }
+        }
+        Ok(())
     }
 
     /// One step for `js` with its contact force if it came, and the sends.
@@ -153,6 +200,8 @@ impl PlannerPorts {
         } else {
             self.kept.latest_trusted(&self.trust)?
         };
+        // the stage clock (stamps): the host's, or in lockstep the joint state's tick
+        touchplan_ipc::time::advance_to(js.header.t_cycle_ns);
         let t0 = monotonic_ns();
         planner.step(
             CycleTime::new(js.header.cycle, js.header.t_cycle_ns),
@@ -173,7 +222,11 @@ impl PlannerPorts {
             o.commands.send(cmd)?;
         }
         if let Some(mut s) = self.out.status {
-            s.compute_ns = monotonic_ns().saturating_sub(t0);
+            // a measurement of the host: not part of a lockstep run (0 there)
+            s.compute_ns = match touchplan_ipc::time::is_lockstep() {
+                true => 0,
+                false => monotonic_ns().saturating_sub(t0),
+            };
             o.status.send(s)?;
         }
         if let Some(g) = self.out.active_goal {

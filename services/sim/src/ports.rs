@@ -103,8 +103,20 @@ impl SimPorts {
             self.inputs.exchange = exchange;
             // the idle check once a wake, after its exchanges
             self.inputs.timer = timer && exchange.is_none();
+            // The step's time: the exchange's tick in lockstep (its virtual time, which the
+            // stamps of this step's answer and frames carry), the host's in real time; the
+            // relay's dead-man always on the host's clock.
+            let wall = monotonic_ns();
+            let now = match exchange {
+                Some(x) if touchplan_ipc::time::is_lockstep() => {
+                    touchplan_ipc::time::advance_to(x.header.t_cycle_ns)
+                }
+                _ if touchplan_ipc::time::is_lockstep() => touchplan_ipc::time::now_ns(),
+                _ => wall,
+            };
+            self.inputs.relay_ns = wall;
             sim.step(
-                CycleTime::new(exchange.map_or(0, |x| x.header.cycle), monotonic_ns()),
+                CycleTime::new(exchange.map_or(0, |x| x.header.cycle), now),
                 &self.inputs,
                 &mut self.out,
             );
@@ -121,6 +133,17 @@ impl SimPorts {
             self.timer.try_tick()?;
         }
         Ok(true)
+    }
+
+    /// The step's CAN frames, then their event.
+    fn send_frames(&mut self) -> Result<(), StageError> {
+        for f in self.out.frames.frames() {
+            self.can.send(*f)?;
+        }
+        if !self.out.frames.is_empty() {
+            notify(&self.can_event)?;
+        }
+        Ok(())
     }
 
     /// The end: what the drive guard saw and the refused controls, logged.
@@ -144,6 +167,13 @@ impl SimPorts {
 
     /// The sends and logs of one step.
     fn send(&mut self, stage: &mut Stage) -> Result<(), StageError> {
+        // In real time the answer goes first (the ethercat stage waits for it). In lockstep the
+        // step's frames go first: the answer makes the cycle master announce the bus phase,
+        // and the bus readers must find every frame of the cycle then.
+        let frames_first = touchplan_ipc::time::is_lockstep();
+        if frames_first {
+            self.send_frames()?;
+        }
         let out = &self.out;
         if let Some(answer) = out.answer {
             self.pd_in.send(answer)?;
@@ -152,12 +182,10 @@ impl SimPorts {
         if let Some(g) = out.guard {
             self.guard.send(g)?;
         }
-        for f in out.frames.frames() {
-            self.can.send(*f)?;
+        if !frames_first {
+            self.send_frames()?;
         }
-        if !out.frames.is_empty() {
-            notify(&self.can_event)?;
-        }
+        let out = &self.out;
         match out.state {
             Some(s @ touchplan_ipc::StageState::Running) => {
                 stage.set_state(s);

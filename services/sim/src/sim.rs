@@ -137,6 +137,8 @@ pub struct Sim {
     can_stall: bool,
     exchanges: u64,
     last_exchange_ns: Option<u64>,
+    // the relay's clock, when it is not the exchanges' (lockstep)
+    relay_now_ns: Option<u64>,
     can_stats: CanStats,
     /// Exchanges still to lose (`SimControl::EXCHANGE_STALL`).
     exchange_stall: u64,
@@ -252,6 +254,7 @@ impl Sim {
             can_stall: config.file.faults.can_stall,
             exchanges: 0,
             last_exchange_ns: None,
+            relay_now_ns: None,
             can_stats: CanStats::default(),
             exchange_stall: 0,
             last_out: ProcessDataOut::default(),
@@ -523,13 +526,20 @@ impl Sim {
         }
     }
 
+    /// The power relay's dead-man runs on `now_ns` (the host's clock) in the exchanges that
+    /// follow, instead of their own time: in lockstep an exchange's time is the tick's virtual
+    /// time, while the supervisor's refreshes are stamped on the host's clock.
+    pub fn set_relay_time(&mut self, now_ns: u64) {
+        self.relay_now_ns = Some(now_ns);
+    }
+
     fn advance(
         &mut self,
         out: &ProcessDataOut,
         now_ns: u64,
         arrived: bool,
     ) -> (ProcessDataIn, CanBurst) {
-        self.relay.check(now_ns);
+        self.relay.check(self.relay_now_ns.unwrap_or(now_ns));
         let powered = self.relay.energized();
         if let Some(last) = self.last_exchange_ns {
             let gap = now_ns.saturating_sub(last);

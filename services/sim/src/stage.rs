@@ -43,6 +43,10 @@ pub struct SimInputs {
     pub exchange: Option<ProcessDataOut>,
     /// The stage's 1 ms timer woke it (the idle check).
     pub timer: bool,
+    /// The host's time for the power relay's dead-man (CLOCK_MONOTONIC ns: the supervisor's
+    /// refreshes are stamped on it); 0: the step's own time (real time, the in-process runs).
+    /// In lockstep the step's time is the tick's virtual time, the relay's stays the host's.
+    pub relay_ns: u64,
 }
 
 impl SimInputs {
@@ -131,13 +135,19 @@ impl CycleStep for SimStage {
 
     fn step(&mut self, now: CycleTime, inputs: &SimInputs, out: &mut SimOutputs) {
         let now = now.t_ns;
+        let relay_now = if inputs.relay_ns != 0 {
+            inputs.relay_ns
+        } else {
+            now
+        };
+        self.sim.set_relay_time(relay_now);
         *out = SimOutputs::default();
         let mut relay_changed = false;
         // The relay listens to the supervisor's instance only (the runner's trusted reads).
         for cmd in &inputs.power[..inputs.power_count.min(MAX_POWER_COMMANDS)] {
-            relay_changed |= self.sim.power_command(cmd, now);
+            relay_changed |= self.sim.power_command(cmd, relay_now);
         }
-        relay_changed |= self.sim.poll_relay(now);
+        relay_changed |= self.sim.poll_relay(relay_now);
         for c in &inputs.controls[..inputs.control_count.min(MAX_CONTROLS)] {
             if self.sim.control(c).is_err() {
                 self.bad_controls += 1;
@@ -164,9 +174,11 @@ impl CycleStep for SimStage {
             self.running = false;
             out.state = Some(StageState::Ready);
         }
-        if relay_changed || now.saturating_sub(self.last_relay_publish) >= self.publish_period_ns {
+        if relay_changed
+            || relay_now.saturating_sub(self.last_relay_publish) >= self.publish_period_ns
+        {
             out.relay = Some(self.sim.relay_state());
-            self.last_relay_publish = now;
+            self.last_relay_publish = relay_now;
         }
         out.relay_changed = relay_changed;
     }

@@ -67,6 +67,64 @@ pub struct Launch {
     /// `root` resolved to an absolute directory (set by [`Launch::load`] / [`Launch::parse`]).
     #[serde(skip)]
     pub root_dir: PathBuf,
+    /// The stages' clock: real time (the default, the robot's) or lockstep.
+    #[serde(default)]
+    pub clock: ClockSpec,
+}
+
+/// Which clock the stages run on.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ClockMode {
+    /// The host's clock, 1 kHz (the robot's).
+    #[default]
+    RealTime,
+    /// The lockstep clock (`touchplan_runtime::lockstep`): the ethercat stage issues tick k+1
+    /// only when every participant has acknowledged cycle k; every stamp is the tick's virtual
+    /// time. As fast as the stages compute, the same numbers on any host. Sim backend only.
+    Lockstep,
+}
+
+/// The `[clock]` table.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClockSpec {
+    /// `real-time` or `lockstep`.
+    #[serde(default)]
+    pub mode: ClockMode,
+    /// Lockstep: the bound of each phase's wait (ms); a participant later than this is a fault
+    /// of that participant, named by the ethercat stage. Below the ethercat stage's
+    /// `heartbeat_timeout_ms` (its wait for the sim's answer blocks its heartbeat).
+    #[serde(default = "default_clock_wait_ms")]
+    pub wait_ms: u64,
+    /// Lockstep: the stages that read the bus's output of a cycle (default: `tactile`, if the
+    /// launch has it).
+    #[serde(default)]
+    pub bus: Option<Vec<String>>,
+    /// Lockstep: the stages that read the joint state and acknowledge each cycle after their
+    /// outputs (default: `filter` and `planner`, those the launch has).
+    #[serde(default)]
+    pub cycle: Option<Vec<String>>,
+    /// Lockstep: observers outside the launch (a recorder, an experiment's goal sender) that
+    /// see every cycle whole and hold the first tick until they are there.
+    #[serde(default)]
+    pub observers: Vec<String>,
+}
+
+fn default_clock_wait_ms() -> u64 {
+    touchplan_runtime::lockstep::DEFAULT_WAIT_MS
+}
+
+impl Default for ClockSpec {
+    fn default() -> Self {
+        Self {
+            mode: ClockMode::RealTime,
+            wait_ms: default_clock_wait_ms(),
+            bus: None,
+            cycle: None,
+            observers: Vec::new(),
+        }
+    }
 }
 
 fn default_stop_timeout() -> f64 {
@@ -451,6 +509,7 @@ impl Launch {
                 &format!("at most {} stages", touchplan_ipc::MAX_STAGES - 1),
             ));
         }
+        launch.apply_clock(path)?;
         let base = path.parent().unwrap_or(Path::new("."));
         let base = if base.as_os_str().is_empty() {
             Path::new(".")
@@ -460,6 +519,87 @@ impl Launch {
         let root = base.join(launch.root.as_deref().unwrap_or(Path::new(".")));
         launch.root_dir = std::path::absolute(&root).unwrap_or(root);
         Ok(launch)
+    }
+
+    /// The `[clock]` table checked and handed to the stages: in lockstep every stage's
+    /// environment gets [`touchplan_ipc::time::CLOCK_ENV`] and
+    /// [`touchplan_runtime::lockstep::LOCKSTEP_ENV`], and stall detection is off (the ethercat
+    /// stage's bounded wait names a stage that gives no output; between runs the clock stands
+    /// still by design).
+    fn apply_clock(&mut self, path: &Path) -> Result<(), LaunchError> {
+        let bad = |key: String, reason: String| LaunchError::Invalid {
+            file: path.to_path_buf(),
+            key,
+            reason,
+        };
+        let c = &self.clock;
+        if c.mode == ClockMode::RealTime {
+            return Ok(());
+        }
+        if !(1..=60_000).contains(&c.wait_ms) {
+            return Err(bad("clock.wait_ms".into(), "must be 1..=60000".into()));
+        }
+        let has = |name: &str| self.stages.iter().any(|s| s.name == name);
+        let default = |names: &[&str]| -> Vec<String> {
+            names
+                .iter()
+                .filter(|n| has(n))
+                .map(|n| n.to_string())
+                .collect()
+        };
+        let bus = c.bus.clone().unwrap_or_else(|| default(&["tactile"]));
+        let cycle = c
+            .cycle
+            .clone()
+            .unwrap_or_else(|| default(&["filter", "planner"]));
+        for (key, names) in [("bus", &bus), ("cycle", &cycle)] {
+            for (i, n) in names.iter().enumerate() {
+                if !has(n) {
+                    return Err(bad(
+                        format!("clock.{key}[{i}]"),
+                        format!("no stage named {n:?} in this launch"),
+                    ));
+                }
+            }
+        }
+        let Some((i, master)) =
+            (self.stages.iter().enumerate()).find(|(_, s)| s.name == "ethercat")
+        else {
+            return Err(bad(
+                "clock.mode".into(),
+                "lockstep needs a stage named \"ethercat\" (the cycle master)".into(),
+            ));
+        };
+        if c.wait_ms >= master.heartbeat_timeout_ms {
+            return Err(bad(
+                "clock.wait_ms".into(),
+                format!(
+                    "must be below stage[{i}].heartbeat_timeout_ms ({} ms): the ethercat stage's \
+                     wait for the sim's answer blocks its heartbeat",
+                    master.heartbeat_timeout_ms
+                ),
+            ));
+        }
+        let cfg = touchplan_runtime::lockstep::LockstepConfig {
+            wait_ns: c.wait_ms * 1_000_000,
+            bus,
+            cycle,
+            observers: c.observers.clone(),
+            supervised: true,
+        };
+        let env = touchplan_runtime::lockstep::LockstepConfig::parse(&cfg.to_env())
+            .map_err(|e| bad("clock".into(), e.to_string()))?
+            .to_env();
+        for s in &mut self.stages {
+            s.env
+                .insert(touchplan_ipc::time::CLOCK_ENV.into(), "lockstep".into());
+            s.env.insert(
+                touchplan_runtime::lockstep::LOCKSTEP_ENV.into(),
+                env.clone(),
+            );
+            s.stall_timeout_ms = 0;
+        }
+        Ok(())
     }
 
     /// The checks before anything starts: the root directory exists; every stage command

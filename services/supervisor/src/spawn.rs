@@ -168,6 +168,10 @@ pub fn spawn_as(
     if standby {
         cmd.env(touchplan_runtime::STANDBY_ENV, "1");
     }
+    // The clock is the launch file's (its [clock] table puts these into `spec.env`), never the
+    // supervisor's own environment's.
+    cmd.env_remove(touchplan_ipc::time::CLOCK_ENV)
+        .env_remove(touchplan_runtime::lockstep::LOCKSTEP_ENV);
     // The stage's spin before blocking (a standby spins only once promoted).
     match spec.rt.spin_us {
         Some(us) if us > 0 => cmd.env(touchplan_runtime::waiter::SPIN_ENV, us.to_string()),

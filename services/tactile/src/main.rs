@@ -9,7 +9,6 @@
 use anyhow::Context;
 use clap::Parser;
 use std::path::PathBuf;
-use touchplan_ipc::monotonic_ns;
 use touchplan_runtime::exit::ConfigContext;
 use touchplan_runtime::{Stage, cli::CommonArgs, cli::default_config};
 use touchplan_tactile::ports::{SourceArgs, TactilePorts};
@@ -55,13 +54,13 @@ fn run() -> anyhow::Result<()> {
     if stage.standby()? {
         ports.open_outputs(&mut stage, &ns)?;
         let js_max_age_ns = (args.joint_state_max_age_ms * 1e6) as u64;
-        let (module, id, start) = (&setup.module, args.module_id, monotonic_ns());
+        let (module, id, start) = (&setup.module, args.module_id, touchplan_ipc::time::now_ns());
         let mut tactile =
             TactileStage::new(module, id, setup.chain, setup.link, js_max_age_ns, start);
         stage.ready()?;
         tracing::info!(source = ?args.frames.kind, config = %config.display(), "tactile stage ready");
         while ports.on_wake(
-            stage.wait(Some(ports.deadline(&tactile)))?,
+            stage.wait(ports.deadline(&tactile))?,
             &mut stage,
             &mut tactile,
         )? {}

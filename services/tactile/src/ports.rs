@@ -17,6 +17,7 @@ use touchplan_ipc::{
     Subscriber, TactileSample, drain, monotonic_ns, topics,
 };
 use touchplan_runtime::cycle::{CycleStep, CycleTime};
+use touchplan_runtime::lockstep::{Acker, Follower, LockstepError};
 use touchplan_runtime::{ClockError, PeriodicTimer, Stage, StageError, Token, Wake};
 
 /// Where the frames come from.
@@ -84,6 +85,9 @@ pub enum PortsError {
     /// The frame source failed.
     #[error(transparent)]
     Source(#[from] SourceError),
+    /// The lockstep clock's ports failed.
+    #[error("lockstep clock: {0}")]
+    Lockstep(#[from] LockstepError),
 }
 
 impl From<PortError> for PortsError {
@@ -121,6 +125,8 @@ pub struct TactilePorts {
     samples: Option<Publisher<TactileSample>>,
     inputs: TactileInputs,
     out: TactileOutputs,
+    // lockstep: the master's bus ticks in, this stage's acknowledgements out
+    lockstep: Option<(Follower, Acker)>,
 }
 
 impl TactilePorts {
@@ -159,6 +165,7 @@ impl TactilePorts {
             samples: None,
             inputs: TactileInputs::default(),
             out: TactileOutputs::default(),
+            lockstep: None,
         })
     }
 
@@ -167,15 +174,25 @@ impl TactilePorts {
     pub fn open_outputs(&mut self, stage: &mut Stage, ns: &Namespace) -> Result<(), PortsError> {
         self.samples = Some(topics::TACTILE.publisher(stage.node(), ns)?);
         stage.attach(&self.can_event)?;
+        if touchplan_ipc::time::is_lockstep() {
+            // A bus reader of the lockstep clock: the frames of cycle k, then the acknowledgement.
+            let follower = Follower::open(stage.node(), ns)?;
+            stage.attach(follower.listener())?;
+            self.lockstep = Some((follower, Acker::open(stage.node(), ns, stage.name())?));
+        }
         if let Some(p) = &mut self.polled {
             p.token = Some(stage.attach(&p.timer)?);
         }
         Ok(())
     }
 
-    /// The deadline of the next wait (the staleness check; at least 100 us ahead).
-    pub fn deadline(&self, tactile: &TactileStage) -> u64 {
-        tactile.deadline().max(monotonic_ns() + 100_000)
+    /// The deadline of the next wait (the staleness check; at least 100 us ahead). In lockstep
+    /// none: staleness is judged at the master's bus ticks, on their virtual time.
+    pub fn deadline(&self, tactile: &TactileStage) -> Option<u64> {
+        match self.lockstep {
+            Some(_) => None,
+            None => Some(tactile.deadline().max(monotonic_ns() + 100_000)),
+        }
     }
 
     /// Handles one wake. `false`: terminate.
@@ -192,12 +209,17 @@ impl TactilePorts {
             }
             Wake::Ready(r) => {
                 self.trust.refresh()?;
-                self.inputs.joint_state = self.joints.latest_trusted(&self.trust)?;
+                // a newer joint state replaces one no step took yet (the steps consume it)
+                if let Some(js) = self.joints.latest_trusted(&self.trust)? {
+                    self.inputs.joint_state = Some(js);
+                }
                 // At every wake, not only on the CAN event: a lost event wake-up (iceoryx2
                 // 0.10, runtime/tests/lost_wakeup.rs) costs one heartbeat period at most.
                 drain(&self.can_event)?;
                 if let Some(bus) = &self.sim_bus {
                     while let Some(f) = bus.next()? {
+                        // in lockstep the frame's time (the tick it was sent in) is the clock's
+                        touchplan_ipc::time::advance_to(f.header.t_produced_ns);
                         Self::frame(
                             &mut self.inputs,
                             &mut self.out,
@@ -226,10 +248,57 @@ impl TactilePorts {
             }
             Wake::Deadline => {}
         }
-        // The staleness check.
+        if self.lockstep.is_some() {
+            return self.lockstep_ticks(stage, tactile);
+        }
+        self.staleness_check(stage, tactile)?;
+        Ok(true)
+    }
+
+    /// Lockstep: per bus tick of the master, the frames sent before it (all of its cycle), the
+    /// staleness check at its virtual time, then the acknowledgement.
+    fn lockstep_ticks(
+        &mut self,
+        stage: &mut Stage,
+        tactile: &mut TactileStage,
+    ) -> Result<bool, PortsError> {
+        loop {
+            let Some((follower, _)) = &mut self.lockstep else {
+                return Ok(true);
+            };
+            let Some(tick) = follower.next_tick()? else {
+                return Ok(true);
+            };
+            if tick.phase != touchplan_ipc::ClockTick::BUS {
+                continue;
+            }
+            if let Some(bus) = &self.sim_bus {
+                while let Some(f) = bus.next()? {
+                    touchplan_ipc::time::advance_to(f.header.t_produced_ns);
+                    let raw = raw_frame(&f);
+                    let (inputs, out, samples) =
+                        (&mut self.inputs, &mut self.out, &mut self.samples);
+                    Self::frame(inputs, out, samples, stage, tactile, raw)?;
+                }
+            }
+            touchplan_ipc::time::advance_to(tick.header.t_cycle_ns);
+            self.staleness_check(stage, tactile)?;
+            if let Some((_, acker)) = &mut self.lockstep {
+                acker.ack(tick.header.cycle, tick.phase)?;
+            }
+        }
+    }
+
+    /// A step without a frame at the stage clock's time: a stale sample when the data are late,
+    /// and the health change in the log and the state.
+    fn staleness_check(
+        &mut self,
+        stage: &mut Stage,
+        tactile: &mut TactileStage,
+    ) -> Result<(), PortsError> {
         self.inputs.frame = None;
         tactile.step(
-            CycleTime::new(0, monotonic_ns()),
+            CycleTime::new(0, touchplan_ipc::time::now_ns()),
             &self.inputs,
             &mut self.out,
         );
@@ -250,7 +319,7 @@ impl TactilePorts {
             }
             None => {}
         }
-        Ok(true)
+        Ok(())
     }
 
     /// One frame through the stage, its sample sent.
@@ -264,7 +333,11 @@ impl TactilePorts {
     ) -> Result<(), PortsError> {
         let started = stage.begin_cycle();
         inputs.frame = Some(raw);
-        tactile.step(CycleTime::new(0, monotonic_ns()), inputs, out);
+        tactile.step(
+            CycleTime::new(0, touchplan_ipc::time::now_ns()),
+            inputs,
+            out,
+        );
         // the joint state is taken by the first step of the wake
         inputs.joint_state = None;
         if let Some(s) = out.sample {

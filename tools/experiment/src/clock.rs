@@ -24,8 +24,14 @@ pub enum Clock {
     /// The stage processes at 1 kHz on the host's clock (the default).
     #[default]
     RealTime,
-    /// The stages' cycle steps in this process, one virtual millisecond after the other.
+    /// The stage processes under the supervisor on the lockstep clock
+    /// (`touchplan_runtime::lockstep`): the ethercat stage issues tick k+1 when every stage and
+    /// this experiment's recorder and goal sender have acknowledged cycle k; every stamp is
+    /// the tick's virtual time.
     Lockstep,
+    /// The stages' cycle steps in this process, one virtual millisecond after the other (the
+    /// fastest; the scenes the binaries cannot run, many short runs).
+    InProcess,
 }
 
 /// A digest (FNV-1a, 64 bit) of every number of every cycle's record of a run: equal digests,
@@ -103,8 +109,20 @@ pub(crate) fn run_lockstep(
         if opts.cancel.load(std::sync::atomic::Ordering::Relaxed) {
             return Err(ExperimentError::Interrupted);
         }
-        let scene = Scene::load(wd, &cfg.sim_config, &c.planner_config, &cfg.goal, duration)
+        let mut scene = Scene::load(wd, &cfg.sim_config, &c.planner_config, &cfg.goal, duration)
             .map_err(|e| ExperimentError::Options(format!("{}: {e}", c.name)))?;
+        // the controller's scene events, as the real-time and the process runs send them
+        if let Some(t) = c.obstacle_off_after_s {
+            scene.events.push(crate::lockstep::Event {
+                after_goal_s: t,
+                control: touchplan_ipc::SimControl {
+                    op: touchplan_ipc::SimControl::OBSTACLE,
+                    target: u32::MAX,
+                    value: [0.0; 6],
+                    ..Default::default()
+                },
+            });
+        }
         let files = crate::recording::SceneFiles {
             root: wd.to_path_buf(),
             controller: c.name.clone(),
@@ -179,6 +197,27 @@ pub(crate) fn section(results: &[LockstepResult]) -> String {
         s.push_str(&format!(
             "| {} | {:.3} | {} | `{}` |\n",
             r.controller, r.simulated_s, r.cycles, r.digest
+        ));
+    }
+    s
+}
+
+/// The report's section for a lockstep run of the stage processes: per run its simulated time
+/// and cycles (the wall time is the host's and stays out of the report, which is the same on
+/// any host; the command's output says it).
+pub(crate) fn section_processes(results: &[crate::run::RunResult]) -> String {
+    let mut s = String::from(
+        "## Clock: lockstep (the stage processes)\n\nThe stage binaries under the supervisor \
+         on the lockstep clock (`--clock lockstep`): the ethercat stage issues tick k+1 when \
+         the tactile, filter and planner stages and this experiment's recorder and goal sender \
+         have acknowledged cycle k; every stamp is the tick's virtual time. The numbers do not \
+         depend on the host.\n\n| controller | simulated s after the goal |\n|---|---|\n",
+    );
+    for r in results {
+        s.push_str(&format!(
+            "| {} | {:.3} |\n",
+            r.controller,
+            r.simulated_s.unwrap_or(f64::NAN)
         ));
     }
     s

@@ -40,6 +40,7 @@ pub fn generate(
     sim_config: &Path,
     log_dir: Option<&Path>,
     comment: &str,
+    lockstep_observers: Option<&[&str]>,
 ) -> Result<String, ConfigError> {
     let mut table: Table = template
         .parse()
@@ -65,6 +66,24 @@ pub fn generate(
             "dir".into(),
             Value::String(dir.to_string_lossy().into_owned()),
         );
+    }
+    if let Some(observers) = lockstep_observers {
+        // The lockstep clock, waiting for this experiment's observers after every cycle.
+        let mut clock = match table.remove("clock") {
+            Some(Value::Table(t)) => t,
+            _ => Table::new(),
+        };
+        clock.insert("mode".into(), Value::String("lockstep".into()));
+        clock.insert(
+            "observers".into(),
+            Value::Array(
+                observers
+                    .iter()
+                    .map(|o| Value::String(o.to_string()))
+                    .collect(),
+            ),
+        );
+        table.insert("clock".into(), Value::Table(clock));
     }
     let stages = table
         .get_mut("stage")
@@ -164,6 +183,7 @@ args = ["--config=config/planner/default.toml", "--tip", "tool0"]
             Path::new("p/sim.toml"),
             Some(Path::new("/out/feedback/logs")),
             "generated\nfor feedback",
+            None,
         )
         .expect("generate");
         assert!(out.starts_with("# generated\n# for feedback\n"));
@@ -193,6 +213,7 @@ args = ["--config=config/planner/default.toml", "--tip", "tool0"]
             Path::new("s.toml"),
             None,
             "",
+            None,
         )
         .expect("generate");
         let tt: Table = out.parse().expect("toml");
@@ -205,6 +226,7 @@ args = ["--config=config/planner/default.toml", "--tip", "tool0"]
             Path::new("s"),
             None,
             "",
+            None,
         )
         .expect_err("an error")
         .to_string();
@@ -223,6 +245,7 @@ args = ["--config=config/planner/default.toml", "--tip", "tool0"]
             Path::new("b.toml"),
             None,
             "x",
+            Some(&["experiment", "recorder"]),
         )
         .expect("template");
     }

@@ -13,6 +13,7 @@ use touchplan_ipc::{IoxSettings, Namespace, StageState, topics};
 use touchplan_record::{RecordError, Recorder, Summary};
 use touchplan_report::{LoadError, Report, ReportError, Run, load_run, write_report_with};
 use touchplan_runtime::create_node;
+use touchplan_runtime::lockstep::{Acker, Follower};
 
 /// Errors of an experiment.
 #[derive(Debug, thiserror::Error)]
@@ -133,6 +134,8 @@ pub struct RunResult {
     pub supervisor_exit: Option<ExitStatus>,
     /// Wall time of the run.
     pub elapsed: Duration,
+    /// Lockstep: the simulated seconds after the goal (None in real time).
+    pub simulated_s: Option<f64>,
 }
 
 /// The result of an experiment.
@@ -219,7 +222,7 @@ pub fn run(opts: &Options) -> Result<Outcome, ExperimentError> {
     }
     let goal = GoalFile::load(&wd.join(&cfg.goal))?;
     std::fs::create_dir_all(&opts.out).map_err(io_err(&opts.out))?;
-    if opts.clock == crate::clock::Clock::Lockstep {
+    if opts.clock == crate::clock::Clock::InProcess {
         let out = opts.out.canonicalize().map_err(io_err(&opts.out))?;
         let crate::clock::LockstepRuns {
             runs: loaded,
@@ -260,7 +263,7 @@ pub fn run(opts: &Options) -> Result<Outcome, ExperimentError> {
             cfg: &cfg,
             goal: &goal,
             template: &template,
-            template_path: &cfg.launch_template,
+            template_path: &template_path,
             out: &out,
             duration,
             touchplan: &touchplan,
@@ -280,15 +283,27 @@ pub fn run(opts: &Options) -> Result<Outcome, ExperimentError> {
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| ExperimentError::Options(e.to_string()))?;
     let two = finish_report(opts, &cfg, &out, &report, stiffness)?;
+    let lockstep = opts.clock == crate::clock::Clock::Lockstep;
+    // the stages on the cycle's path (the lockstep launch's defaults)
+    let participants = ["tactile", "filter", "planner"];
     let validity = results
         .iter()
-        .map(|r| crate::validity::of(&r.controller, &r.mcap, &r.summary))
+        .map(|r| match lockstep {
+            true => crate::validity::of_lockstep(&r.controller, &r.mcap, &r.summary, &participants),
+            false => crate::validity::of(&r.controller, &r.mcap, &r.summary),
+        })
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| ExperimentError::Options(e.to_string()))?;
     let md = out.join("report.md");
     let mut text = std::fs::read_to_string(&md).map_err(io_err(&md))?;
     text.push('\n');
-    text.push_str(&crate::validity::section(&validity));
+    if lockstep {
+        text.push_str(&crate::clock::section_processes(&results));
+        text.push('\n');
+        text.push_str(&crate::validity::section_lockstep(&validity));
+    } else {
+        text.push_str(&crate::validity::section(&validity));
+    }
     std::fs::write(&md, text).map_err(io_err(&md))?;
     Ok(Outcome {
         runs: results,
@@ -442,6 +457,7 @@ fn run_one(s: &RunSpec<'_>) -> Result<RunResult, ExperimentError> {
         s.cfg.sim_config.display(),
         launch_path.display()
     );
+    let lockstep = s.opts.clock == crate::clock::Clock::Lockstep;
     let text = launch::generate(
         s.template,
         s.template_path,
@@ -449,6 +465,7 @@ fn run_one(s: &RunSpec<'_>) -> Result<RunResult, ExperimentError> {
         &s.cfg.sim_config,
         Some(&dir.join("logs")),
         &comment,
+        lockstep.then_some(&[OBSERVER, RECORDER][..]),
     )?;
     std::fs::write(&launch_path, text).map_err(io_err(&launch_path))?;
     let log_path = dir.join("touchplan.log");
@@ -467,11 +484,34 @@ fn run_one(s: &RunSpec<'_>) -> Result<RunResult, ExperimentError> {
         log: log_path.clone(),
     };
 
-    // The recorder first: it picks up every service as the stages create them.
-    let recorder = Recorder::builder(domain.namespace.clone())
+    // This process's node and publishers first (the recorder opens what exists), then the
+    // recorder: it picks up every service as the stages create them.
+    let node = create_node("experiment", &domain.settings)
+        .map_err(|e| ExperimentError::Ipc(e.to_string()))?;
+    let ns = &domain.namespace;
+    let ipc = |e: touchplan_ipc::ServiceError| ExperimentError::Ipc(e.to_string());
+    let mut goals = topics::TASK_GOAL.publisher(&node, ns).map_err(ipc)?;
+    let mut sim_control = match s.controller.obstacle_off_after_s {
+        Some(_) => Some(topics::SIM_CONTROL.publisher(&node, ns).map_err(ipc)?),
+        None => None,
+    };
+    let lockstep_err = |e: touchplan_runtime::lockstep::LockstepError| {
+        ExperimentError::Ipc(format!("lockstep clock: {e}"))
+    };
+    let mut observer = match lockstep {
+        true => Some((
+            Follower::open(&node, ns).map_err(lockstep_err)?,
+            Acker::open(&node, ns, OBSERVER).map_err(lockstep_err)?,
+        )),
+        false => None,
+    };
+    let mut builder = Recorder::builder(domain.namespace.clone())
         .iox_settings(domain.settings.clone())
-        .output(&mcap)
-        .start()?;
+        .output(&mcap);
+    if lockstep {
+        builder = builder.lockstep_observer(RECORDER);
+    }
+    let recorder = builder.start()?;
 
     let limit = s.cfg.startup_timeout_s + s.goal.start_after_s + s.duration + 30.0;
     let mut cmd = Command::new(s.touchplan);
@@ -502,10 +542,6 @@ fn run_one(s: &RunSpec<'_>) -> Result<RunResult, ExperimentError> {
     })?;
     let mut sup = Supervisor { child: Some(child) };
 
-    let node = create_node("experiment", &domain.settings)
-        .map_err(|e| ExperimentError::Ipc(e.to_string()))?;
-    let ns = &domain.namespace;
-    let ipc = |e: touchplan_ipc::ServiceError| ExperimentError::Ipc(e.to_string());
     let beats = topics::HEARTBEAT.subscriber(&node, ns, 256).map_err(ipc)?;
 
     // Wait for the supervisor to report Running (every stage Ready, power on).
@@ -549,11 +585,32 @@ fn run_one(s: &RunSpec<'_>) -> Result<RunResult, ExperimentError> {
     let status = topics::PLANNER_STATUS
         .subscriber(&node, ns, 16)
         .map_err(ipc)?;
-    let mut goals = topics::TASK_GOAL.publisher(&node, ns).map_err(ipc)?;
-    let mut sim_control = match s.controller.obstacle_off_after_s {
-        Some(_) => Some(topics::SIM_CONTROL.publisher(&node, ns).map_err(ipc)?),
-        None => None,
-    };
+    if let Some((follower, acker)) = &mut observer {
+        let run = LockstepRun {
+            name,
+            spec: s,
+            goals: &mut goals,
+            sim_control: &mut sim_control,
+            recorder: &recorder,
+            sup: &mut sup,
+            log: &log_path,
+        };
+        let simulated = run.drive(follower, acker, &status, &tactile)?;
+        drop((tactile, status, goals, beats, sim_control, observer));
+        drop(node);
+        return finish_run(
+            s,
+            recorder,
+            sup,
+            dir,
+            mcap,
+            launch_path,
+            log_path,
+            domain,
+            started,
+            Some(simulated),
+        );
+    }
 
     let goal_at = Instant::now() + Duration::from_secs_f64(s.goal.start_after_s);
     let end = goal_at + Duration::from_secs_f64(s.duration);
@@ -616,9 +673,38 @@ fn run_one(s: &RunSpec<'_>) -> Result<RunResult, ExperimentError> {
         }
         std::thread::sleep(Duration::from_millis(10));
     }
-    drop((tactile, status, goals, beats, sim_control));
+    drop((tactile, status, goals, beats, sim_control, observer));
     drop(node);
-    // The recording ends while the pipeline is still running: the tail is not a shutdown.
+    finish_run(
+        s,
+        recorder,
+        sup,
+        dir,
+        mcap,
+        launch_path,
+        log_path,
+        domain,
+        started,
+        None,
+    )
+}
+
+/// The end of a run: the recording stopped (while the pipeline is still running: the tail is
+/// not a shutdown), the supervisor stopped, the counts written.
+#[allow(clippy::too_many_arguments)]
+fn finish_run(
+    s: &RunSpec<'_>,
+    recorder: touchplan_record::RecorderHandle,
+    mut sup: Supervisor,
+    dir: PathBuf,
+    mcap: PathBuf,
+    launch_path: PathBuf,
+    log_path: PathBuf,
+    domain: Domain,
+    started: Instant,
+    simulated_s: Option<f64>,
+) -> Result<RunResult, ExperimentError> {
+    let name = s.controller.name.as_str();
     let summary = recorder.stop()?;
     let supervisor_exit = sup.stop(Duration::from_secs(20));
     let counts = dir.join("recording.txt");
@@ -641,5 +727,146 @@ fn run_one(s: &RunSpec<'_>) -> Result<RunResult, ExperimentError> {
         summary,
         supervisor_exit,
         elapsed: started.elapsed(),
+        simulated_s,
     })
+}
+
+/// The observer names of the experiment in a lockstep launch: this process (the goal, the
+/// sim's controls) and its recorder.
+pub const OBSERVER: &str = "experiment";
+/// The recorder's observer name.
+pub const RECORDER: &str = "recorder";
+
+/// A run of the stage processes on the lockstep clock, driven from the done phase of every
+/// cycle: the goal and the controls at their virtual times, the end at the goal plus the
+/// duration (the recorder's last cycle).
+struct LockstepRun<'a, 'b> {
+    name: &'a str,
+    spec: &'a RunSpec<'b>,
+    goals: &'a mut touchplan_ipc::Publisher<touchplan_ipc::TaskGoal>,
+    sim_control: &'a mut Option<touchplan_ipc::Publisher<touchplan_ipc::SimControl>>,
+    recorder: &'a touchplan_record::RecorderHandle,
+    sup: &'a mut Supervisor,
+    log: &'a Path,
+}
+
+impl LockstepRun<'_, '_> {
+    /// Follows the clock to the end; returns the simulated seconds after the goal.
+    fn drive(
+        self,
+        follower: &mut Follower,
+        acker: &mut Acker,
+        status: &touchplan_ipc::Subscriber<touchplan_ipc::PlannerStatus>,
+        tactile: &touchplan_ipc::Subscriber<touchplan_ipc::TactileSample>,
+    ) -> Result<f64, ExperimentError> {
+        use touchplan_ipc::ClockTick;
+        let s = self.spec;
+        let name = self.name;
+        let pipeline_error = |reason: String| ExperimentError::Pipeline {
+            controller: name.to_string(),
+            reason,
+            log: self.log.to_path_buf(),
+        };
+        let ipc =
+            |e: touchplan_runtime::lockstep::LockstepError| ExperimentError::Ipc(e.to_string());
+        let send = |e: touchplan_ipc::PortError| ExperimentError::Ipc(e.to_string());
+        let ns_of = |secs: f64| (secs * 1e9).round() as u64;
+        // (goal, band out, end) in virtual ns, from the start tick
+        let mut times: Option<(u64, Option<u64>, u64)> = None;
+        let (mut goal_sent, mut band_out) = (false, false);
+        let t0 = Instant::now();
+        let mut next_print = Instant::now() + Duration::from_secs(1);
+        let mut last_tick = Instant::now();
+        let (mut force, mut qsq, mut now) = (f64::NAN, f64::NAN, 0u64);
+        loop {
+            if s.opts.cancel.load(Ordering::Relaxed) {
+                return Err(ExperimentError::Interrupted);
+            }
+            if let Some(st) = self.sup.exited() {
+                return Err(pipeline_error(format!(
+                    "touchplan up ended during the run ({st})"
+                )));
+            }
+            follower.wait(Duration::from_millis(20)).map_err(ipc)?;
+            while let Some(tick) = follower.next_tick().map_err(ipc)? {
+                if tick.phase != ClockTick::DONE {
+                    continue;
+                }
+                last_tick = Instant::now();
+                now = tick.header.t_cycle_ns;
+                let (goal_at, band_at, end) = *times.get_or_insert_with(|| {
+                    let goal_at = now + ns_of(s.goal.start_after_s);
+                    let band_at = s
+                        .controller
+                        .obstacle_off_after_s
+                        .map(|t| goal_at + ns_of(t));
+                    let end = goal_at + ns_of(s.duration);
+                    self.recorder.end_at(end);
+                    (goal_at, band_at, end)
+                });
+                // What is due is sent before the acknowledgement: the stages take it in the
+                // next cycle, on any host. Stamped with the virtual time (the goal's stamp is
+                // how the planner tells goals apart).
+                if !goal_sent && now >= goal_at {
+                    let mut g = s.goal.task_goal(1);
+                    g.header.t_produced_ns = now;
+                    self.goals.send_unstamped(g).map_err(send)?;
+                    goal_sent = true;
+                }
+                if let (Some(at), Some(p), false) = (band_at, self.sim_control.as_mut(), band_out)
+                    && now >= at
+                {
+                    let mut c = touchplan_ipc::SimControl {
+                        op: touchplan_ipc::SimControl::OBSTACLE,
+                        target: u32::MAX,
+                        value: [0.0; 6],
+                        ..Default::default()
+                    };
+                    c.header.t_produced_ns = now;
+                    p.send_unstamped(c).map_err(send)?;
+                    band_out = true;
+                }
+                if now >= end {
+                    acker
+                        .ack(tick.header.cycle, ClockTick::LEAVE)
+                        .map_err(ipc)?;
+                    // the recorder records this cycle and leaves too
+                    let t = Instant::now();
+                    while !self.recorder.has_left() && t.elapsed() < Duration::from_secs(10) {
+                        std::thread::sleep(Duration::from_millis(5));
+                    }
+                    let simulated = (now - goal_at) as f64 / 1e9;
+                    if s.opts.progress {
+                        let wall = t0.elapsed().as_secs_f64();
+                        eprintln!(
+                            "{name:>9}: {simulated:.1} simulated s after the goal in {wall:.1} s wall, lockstep across the stage processes"
+                        );
+                    }
+                    return Ok(simulated);
+                }
+                acker.ack(tick.header.cycle, ClockTick::DONE).map_err(ipc)?;
+            }
+            if last_tick.elapsed() > Duration::from_secs(30) {
+                return Err(pipeline_error(
+                    "no lockstep tick for 30 s (the ethercat stage is the cycle master)".into(),
+                ));
+            }
+            if let Ok(Some(t)) = tactile.latest() {
+                force = t.force.iter().map(|x| x * x).sum::<f64>().sqrt();
+            }
+            if let Ok(Some(st)) = status.latest() {
+                qsq = st.q_dot_sq;
+            }
+            if s.opts.progress && Instant::now() >= next_print {
+                if let Some((goal_at, _, _)) = times {
+                    let t = (now as f64 - goal_at as f64) / 1e9;
+                    eprintln!(
+                        "{name:>9}: t = {t:5.1} simulated s ({:.1} s wall)  force {force:6.2} N  q_dot^2 {qsq:8.4}",
+                        t0.elapsed().as_secs_f64()
+                    );
+                }
+                next_print += Duration::from_secs(1);
+            }
+        }
+    }
 }

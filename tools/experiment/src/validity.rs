@@ -164,6 +164,65 @@ pub fn of(controller: &str, mcap: &Path, summary: &Summary) -> Result<Validity, 
     })
 }
 
+/// The validity of a run of the stage processes on the lockstep clock: the real-time checks
+/// with no loss allowed (the clock waits for the recorder: a lost sample is a defect), and
+/// every cycle acknowledged in time by each of `participants` (a phase the cycle master had
+/// to end at its bound makes the run depend on the host again).
+pub fn of_lockstep(
+    controller: &str,
+    mcap: &Path,
+    summary: &Summary,
+    participants: &[&str],
+) -> Result<Validity, ValidityError> {
+    let mut v = of(controller, mcap, summary)?;
+    for c in &mut v.checks {
+        if c.what.contains(" lost (") {
+            c.limit = 0.0;
+        }
+    }
+    let err = |reason: String| ValidityError {
+        path: mcap.display().to_string(),
+        reason,
+    };
+    let bytes = std::fs::read(mcap).map_err(|e| err(e.to_string()))?;
+    let mut acks = vec![0u64; participants.len()];
+    for msg in mcap::MessageStream::new(&bytes).map_err(|e| err(e.to_string()))? {
+        let msg = msg.map_err(|e| err(e.to_string()))?;
+        if !msg.channel.topic.ends_with("clock/ack") {
+            continue;
+        }
+        let a: serde_json::Value =
+            serde_json::from_slice(&msg.data).map_err(|e| err(e.to_string()))?;
+        let phase = a["phase"].as_u64().unwrap_or(0);
+        if phase == u64::from(touchplan_ipc::ClockTick::BUS)
+            || phase == u64::from(touchplan_ipc::ClockTick::CYCLE)
+        {
+            let name = a["name"].as_str().unwrap_or_default();
+            if let Some(i) = participants.iter().position(|p| *p == name) {
+                acks[i] += 1;
+            }
+        }
+    }
+    let missing: u64 = acks.iter().map(|&n| v.cycles.saturating_sub(n)).sum();
+    let per: Vec<String> = (participants.iter().zip(&acks))
+        .map(|(p, n)| format!("{p} {n}"))
+        .collect();
+    v.checks.push(Check {
+        what: format!(
+            "{missing} cycle phases not acknowledged in {} cycles (acknowledged: {})",
+            v.cycles,
+            per.join(", ")
+        ),
+        ratio: if v.cycles == 0 {
+            0.0
+        } else {
+            missing as f64 / v.cycles as f64
+        },
+        limit: 0.0,
+    });
+    Ok(v)
+}
+
 /// A flags field as the registry writes it: a number, or a list of flag names.
 fn flag_set(v: &serde_json::Value, bit: u32, name: &str) -> bool {
     match v {
@@ -176,12 +235,27 @@ fn flag_set(v: &serde_json::Value, bit: u32, name: &str) -> bool {
 
 /// The report's section: per run every check with its figure and limit, and the verdict.
 pub fn section(runs: &[Validity]) -> String {
-    let mut s = String::from(
+    section_with(
+        runs,
         "## Run validity (real time)\n\nThe numbers of a real-time run depend on the host: \
          these are its deadline misses, lost samples and stale tactile cycles against the \
-         stated limits. Use `--clock lockstep` for numbers that do not.\n\n\
-         | controller | check | measured | limit | |\n|---|---|---:|---:|---|\n",
-    );
+         stated limits. Use `--clock lockstep` for numbers that do not.\n\n",
+    )
+}
+
+/// The section of a lockstep run of the stage processes ([`of_lockstep`]).
+pub fn section_lockstep(runs: &[Validity]) -> String {
+    section_with(
+        runs,
+        "## Run validity (lockstep, the stage processes)\n\nThe clock waits for every stage \
+         and for the recorder: no sample may be lost and every cycle must be acknowledged in \
+         time by every stage on its path (else the run depends on the host again).\n\n",
+    )
+}
+
+fn section_with(runs: &[Validity], head: &str) -> String {
+    let mut s = String::from(head);
+    s.push_str("| controller | check | measured | limit | |\n|---|---|---:|---:|---|\n");
     for v in runs {
         for c in &v.checks {
             s.push_str(&format!(

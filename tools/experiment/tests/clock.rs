@@ -24,7 +24,7 @@ fn lockstep(out: &Path) -> touchplan_experiment::Outcome {
     let root = root();
     let mut o = Options::new(root.join("config/experiments/elastic_band.toml"), out);
     o.workdir = root;
-    o.clock = Clock::Lockstep;
+    o.clock = Clock::InProcess;
     o.controllers = vec!["baseline".into(), "gradient".into(), "feedback".into()];
     o.progress = true;
     o.two_contacts = false;

@@ -9,9 +9,11 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{SyncSender, TrySendError};
 use std::time::{Duration, Instant};
+use touchplan_ipc::ClockTick;
 use touchplan_ipc::registry::{DynSubscriber, Open, TopicInfo};
 use touchplan_ipc::{IoxNode, IoxSettings, Namespace, monotonic_ns};
 use touchplan_runtime::create_node;
+use touchplan_runtime::lockstep::{Acker, Follower};
 
 /// What the receiving thread counted for one topic.
 #[derive(Debug)]
@@ -77,6 +79,14 @@ impl Tap {
         }
     }
 
+    /// Takes every sample that came and drops it (a lockstep recording begins at the run's
+    /// start tick: what came before is the start-up's, whatever the host's timing).
+    fn discard(&mut self) {
+        if let Some(sub) = &self.sub {
+            while let Ok(Some(_)) = sub.receive() {}
+        }
+    }
+
     fn drain(&mut self, tx: &SyncSender<Envelope>, live: &AtomicU64) -> Result<(), Disconnected> {
         let Some(sub) = &self.sub else {
             return Ok(());
@@ -115,6 +125,32 @@ pub(crate) struct RxConfig {
     pub settings: IoxSettings,
     pub poll: Duration,
     pub retry: Duration,
+    /// An observer of the lockstep clock: its name, the virtual time to leave at (0: none yet),
+    /// set when it has left.
+    pub lockstep: Option<(String, Arc<AtomicU64>, Arc<AtomicBool>)>,
+}
+
+/// The recorder as an observer of the lockstep clock: after every done tick it drains every
+/// subscriber once more (everything of that cycle was published before the tick) and then
+/// acknowledges, so the pipeline never runs ahead of the recording and nothing is lost however
+/// slow the host. At the start tick it opens every service that exists (all of the stages').
+struct Observer {
+    follower: Follower,
+    acker: Acker,
+    end_ns: Arc<AtomicU64>,
+    left: Arc<AtomicBool>,
+    started: bool,
+}
+
+fn drain_all(
+    taps: &mut [Tap],
+    tx: &SyncSender<Envelope>,
+    live: &[AtomicU64],
+) -> Result<(), Disconnected> {
+    for tap in taps.iter_mut() {
+        tap.drain(tx, &live[tap.stats.topic.index()])?;
+    }
+    Ok(())
 }
 
 /// The receiving thread's loop; returns the per-topic counts.
@@ -126,15 +162,33 @@ pub(crate) fn receive_loop(
     ready: SyncSender<Result<(), String>>,
 ) -> Vec<RxStats> {
     let node = match create_node("recorder", &cfg.settings) {
-        Ok(n) => {
-            let _ = ready.send(Ok(()));
-            n
-        }
+        Ok(n) => n,
         Err(e) => {
             let _ = ready.send(Err(e.to_string()));
             return Vec::new();
         }
     };
+    let mut observer = match &cfg.lockstep {
+        None => None,
+        Some((name, end_ns, left)) => {
+            let opened = Follower::open(&node, &cfg.namespace)
+                .and_then(|f| Ok((f, Acker::open(&node, &cfg.namespace, name)?)));
+            match opened {
+                Ok((follower, acker)) => Some(Observer {
+                    follower,
+                    acker,
+                    end_ns: end_ns.clone(),
+                    left: left.clone(),
+                    started: false,
+                }),
+                Err(e) => {
+                    let _ = ready.send(Err(e.to_string()));
+                    return Vec::new();
+                }
+            }
+        }
+    };
+    let _ = ready.send(Ok(()));
     drop(ready);
     let mut taps: Vec<Tap> = cfg
         .topics
@@ -154,12 +208,65 @@ pub(crate) fn receive_loop(
             }
             next_retry = now + cfg.retry;
         }
-        for tap in taps.iter_mut() {
-            let counter = &live[tap.stats.topic.index()];
-            if tap.drain(&tx, counter).is_err() {
-                tracing::error!("the recorder's writer ended: stopping");
-                break 'outer;
+        if observer.as_ref().is_some_and(|o| !o.started) {
+            // lockstep, before the start tick: nothing is recorded
+            taps.iter_mut().for_each(Tap::discard);
+        } else if drain_all(&mut taps, &tx, &live).is_err() {
+            tracing::error!("the recorder's writer ended: stopping");
+            break 'outer;
+        }
+        if let Some(o) = &mut observer {
+            let mut done: Option<ClockTick> = None;
+            loop {
+                match o.follower.next_tick() {
+                    Ok(Some(t)) if t.phase == ClockTick::DONE => done = Some(t),
+                    Ok(Some(_)) => {}
+                    Ok(None) => break,
+                    Err(e) => {
+                        tracing::error!("lockstep clock: {e}");
+                        break;
+                    }
+                }
             }
+            if let Some(t) = done {
+                if !o.started {
+                    // the start: every stage is up, so every service of the run exists now;
+                    // what came before it is the start-up's (and the latched samples a new
+                    // subscriber gets)
+                    for tap in taps.iter_mut().filter(|t| t.sub.is_none()) {
+                        tap.try_open(&node, &cfg.namespace);
+                    }
+                    taps.iter_mut().for_each(Tap::discard);
+                    o.started = true;
+                }
+                if drain_all(&mut taps, &tx, &live).is_err() {
+                    tracing::error!("the recorder's writer ended: stopping");
+                    break 'outer;
+                }
+                let end = o.end_ns.load(Ordering::Acquire);
+                let leave = stopping || (end != 0 && t.header.t_cycle_ns >= end);
+                let phase = if leave {
+                    ClockTick::LEAVE
+                } else {
+                    ClockTick::DONE
+                };
+                if let Err(e) = o.acker.ack(t.header.cycle, phase) {
+                    tracing::error!("lockstep clock: {e}");
+                }
+                if leave {
+                    o.left.store(true, Ordering::Release);
+                    break;
+                }
+            } else if stopping {
+                let _ = o.acker.ack(0, ClockTick::LEAVE);
+                o.left.store(true, Ordering::Release);
+                break;
+            }
+            if let Err(e) = o.follower.wait(cfg.poll) {
+                tracing::error!("lockstep clock: {e}");
+                std::thread::sleep(cfg.poll);
+            }
+            continue;
         }
         if stopping {
             break;

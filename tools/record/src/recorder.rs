@@ -83,6 +83,7 @@ pub struct RecorderBuilder {
     compress: bool,
     context: ContextBuilder,
     tf_every: u64,
+    lockstep: Option<String>,
 }
 
 /// Entry point: [`Recorder::builder`].
@@ -103,6 +104,7 @@ impl Recorder {
             compress: true,
             context: ContextBuilder::default(),
             tf_every: 10,
+            lockstep: None,
         }
     }
 }
@@ -188,6 +190,16 @@ impl RecorderBuilder {
         self
     }
 
+    /// Records a lockstep run as its observer `name` (the launch's `[clock] observers` must
+    /// name it): the pipeline waits for the recorder after every cycle, so nothing is lost on
+    /// any host; messages are logged at their virtual times (`log_time` = the header's
+    /// `t_produced_ns`, metadata `clock` = `lockstep`). [`RecorderHandle::end_at`] ends it at a
+    /// virtual time.
+    pub fn lockstep_observer(mut self, name: &str) -> Self {
+        self.lockstep = Some(name.to_string());
+        self
+    }
+
     /// zstd-compress the chunks (default on).
     pub fn compress(mut self, on: bool) -> Self {
         self.compress = on;
@@ -199,10 +211,25 @@ impl RecorderBuilder {
     pub fn start(self) -> Result<RecorderHandle, RecordError> {
         let path = self.output.clone().ok_or(RecordError::NoOutput)?;
         let mut ctx = self.context.build(self.namespace.as_str())?;
-        let clock = WallClock {
-            offset_ns: wall_clock_offset_ns(),
+        let (clock, start_wall) = match self.lockstep {
+            // virtual times as they are: the same log times on any host
+            Some(_) => {
+                ctx.metadata.insert("clock".into(), "lockstep".into());
+                ctx.metadata.insert(
+                    "log_time".into(),
+                    "virtual time of the lockstep clock: log_time = publish_time = the sample's \
+                     header.t_produced_ns, the virtual time of its cycle"
+                        .into(),
+                );
+                (WallClock { offset_ns: 0 }, 0)
+            }
+            None => {
+                let clock = WallClock {
+                    offset_ns: wall_clock_offset_ns(),
+                };
+                (clock, clock.of(monotonic_ns()))
+            }
         };
-        let start_wall = clock.of(monotonic_ns());
         ctx.metadata
             .insert("clock_offset_ns".into(), clock.offset_ns.to_string());
         ctx.metadata
@@ -229,12 +256,15 @@ impl RecorderBuilder {
 
         let (ready_tx, ready_rx) = sync_channel::<Result<(), String>>(1);
         let settings = self.settings.clone().unwrap_or_else(IoxSettings::from_env);
+        let end_ns = Arc::new(AtomicU64::new(0));
+        let left = Arc::new(AtomicBool::new(false));
         let rx_cfg = RxConfig {
             namespace: self.namespace.clone(),
             topics: self.topics.clone(),
             settings,
             poll: self.poll,
             retry: self.retry,
+            lockstep: (self.lockstep.clone()).map(|n| (n, end_ns.clone(), left.clone())),
         };
         let (stop2, live2) = (stop.clone(), live.clone());
         let receiver = std::thread::Builder::new()
@@ -261,6 +291,8 @@ impl RecorderBuilder {
             live,
             started: Instant::now(),
             start_wall_ns: start_wall,
+            end_ns,
+            left,
             receiver: Some(receiver),
             writer: Some(writer_thread),
         })
@@ -275,6 +307,8 @@ pub struct RecorderHandle {
     live: Arc<Vec<AtomicU64>>,
     started: Instant,
     start_wall_ns: u64,
+    end_ns: Arc<AtomicU64>,
+    left: Arc<AtomicBool>,
     receiver: Option<JoinHandle<Vec<RxStats>>>,
     writer: Option<JoinHandle<Result<Written, RecordError>>>,
 }
@@ -290,6 +324,17 @@ impl RecorderHandle {
         self.live
             .get(topic.index())
             .map_or(0, |c| c.load(Ordering::Relaxed))
+    }
+
+    /// A lockstep observer ends at the first done tick at or after virtual time `t_ns`: that
+    /// cycle is the last one recorded; then it leaves the clock ([`RecorderHandle::has_left`]).
+    pub fn end_at(&self, t_ns: u64) {
+        self.end_ns.store(t_ns.max(1), Ordering::Release);
+    }
+
+    /// Whether the lockstep observer has recorded its last cycle and left the clock.
+    pub fn has_left(&self) -> bool {
+        self.left.load(Ordering::Acquire)
     }
 
     /// Stops receiving, writes what is queued, finalizes the MCAP file (summary section) and
