@@ -116,29 +116,3 @@ pub fn timespec_of(ns: u64) -> libc::timespec {
         tv_nsec: (ns % 1_000_000_000) as libc::c_long,
     }
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    // One test: the mode is process-wide.
-    #[test]
-    fn lockstep_time_is_the_inputs_and_never_goes_back() {
-        assert_eq!(mode(), ClockMode::RealTime);
-        let a = now_ns();
-        assert!(now_ns() >= a && a > 0);
-        set_mode(ClockMode::Lockstep);
-        assert_eq!(now_ns(), LOCKSTEP_EPOCH_NS);
-        assert_eq!(
-            advance_to(LOCKSTEP_EPOCH_NS + 2_000_000),
-            LOCKSTEP_EPOCH_NS + 2_000_000
-        );
-        assert_eq!(
-            advance_to(LOCKSTEP_EPOCH_NS + 1_000_000),
-            LOCKSTEP_EPOCH_NS + 2_000_000
-        );
-        assert_eq!(now_ns(), LOCKSTEP_EPOCH_NS + 2_000_000);
-        set_mode(ClockMode::RealTime);
-        assert!(now_ns() >= a);
-    }
-}

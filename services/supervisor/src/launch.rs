@@ -666,6 +666,69 @@ mod tests {
         }
     }
 
+    const PIPELINE: &str = "[[stage]]\nname = \"ethercat\"\ncommand = \"x\"\n\
+        [[stage]]\nname = \"tactile\"\ncommand = \"x\"\n\
+        [[stage]]\nname = \"planner\"\ncommand = \"x\"\nstall_timeout_ms = 1000\n";
+
+    #[test]
+    fn a_lockstep_clock_reaches_every_stage_and_turns_stall_detection_off() {
+        let real = Launch::parse(PIPELINE, Path::new("l.toml")).expect("real time");
+        assert_eq!(real.clock.mode, ClockMode::RealTime);
+        assert!(real.stages.iter().all(|s| s.env.is_empty()));
+        assert_eq!(real.stages[2].stall_timeout_ms, 1000);
+        let text = format!("{PIPELINE}[clock]\nmode = \"lockstep\"\nobservers = [\"rec\"]\n");
+        let l = Launch::parse(&text, Path::new("l.toml")).expect("lockstep");
+        for s in &l.stages {
+            assert_eq!(s.env[touchplan_ipc::time::CLOCK_ENV], "lockstep");
+            let cfg = touchplan_runtime::lockstep::LockstepConfig::parse(
+                &s.env[touchplan_runtime::lockstep::LOCKSTEP_ENV],
+            )
+            .expect("the participants");
+            // the defaults: the bus and cycle stages this launch has
+            assert_eq!(cfg.bus, ["tactile"]);
+            assert_eq!(cfg.cycle, ["planner"]);
+            assert_eq!(cfg.observers, ["rec"]);
+            assert!(cfg.supervised);
+            assert_eq!(s.stall_timeout_ms, 0);
+        }
+    }
+
+    #[test]
+    fn a_bad_clock_table_names_the_key() {
+        for (table, key, why) in [
+            (
+                "mode = \"lockstep\"\ncycle = [\"filter\"]",
+                "clock.cycle[0]",
+                "no stage named",
+            ),
+            (
+                "mode = \"lockstep\"\nwait_ms = 0",
+                "clock.wait_ms",
+                "1..=60000",
+            ),
+            (
+                "mode = \"lockstep\"\nwait_ms = 500",
+                "clock.wait_ms",
+                "heartbeat_timeout_ms",
+            ),
+            ("mode = \"fast\"", "clock.mode", "unknown variant"),
+        ] {
+            let text = format!("{PIPELINE}[clock]\n{table}\n");
+            let e = Launch::parse(&text, Path::new("l.toml"))
+                .expect_err(table)
+                .to_string();
+            assert!(
+                e.contains("l.toml") && e.contains(key) && e.contains(why),
+                "{table}: {e}"
+            );
+        }
+        let no_master = "[[stage]]\nname = \"a\"\ncommand = \"x\"\n[clock]\nmode = \"lockstep\"\n";
+        let e = Launch::parse(no_master, Path::new("l.toml"))
+            .expect_err("no master")
+            .to_string();
+        assert!(e.contains("ethercat"), "{e}");
+    }
+
     #[test]
     fn unknown_keys_name_file_and_key() {
         let e = Launch::parse(
