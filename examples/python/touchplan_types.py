@@ -679,7 +679,7 @@ class ClockTick(_Contract):
     _fields_ = [
         ("header", Header),
         ("phase", u32),
-        ("pad", u32),
+        ("period_ns", u32),
     ]
 
 
@@ -687,12 +687,13 @@ class ClockAck(_Contract):
     """A participant's part of a lockstep cycle is done (`clock/ack`, with its event)."""
 
     _type_name_ = "touchplan.ClockAck.v1"
-    _size_ = 72
+    _size_ = 80
     _fields_ = [
         ("header", Header),
         ("phase", u32),
         ("pad", u32),
         ("name", u8 * STAGE_NAME_LEN),
+        ("resume_cycle", u64),
     ]
 
 

@@ -193,7 +193,20 @@ impl Acker {
     /// `phase` of `cycle` is done here: everything this participant sends for it is out.
     /// Allocates nothing.
     pub fn ack(&mut self, cycle: u64, phase: u32) -> Result<(), LockstepError> {
-        self.acks.send(ClockAck::new(cycle, phase, &self.name))?;
+        self.ack_until(cycle, phase, 0)
+    }
+
+    /// An observer's acknowledgement of the done phase of `cycle`, with the next cycle it must
+    /// see: the master does not wait for it before `resume_cycle` (0: the next cycle).
+    pub fn ack_until(
+        &mut self,
+        cycle: u64,
+        phase: u32,
+        resume_cycle: u64,
+    ) -> Result<(), LockstepError> {
+        let mut a = ClockAck::new(cycle, phase, &self.name);
+        a.resume_cycle = resume_cycle;
+        self.acks.send(a)?;
         notify(&self.event)?;
         Ok(())
     }
@@ -260,6 +273,8 @@ pub struct Master {
     faults: Vec<u64>,
     // observers that left (ClockTick::LEAVE)
     left: u64,
+    // per observer, the next cycle it must see (ClockAck::resume_cycle)
+    resume: Vec<u64>,
 }
 
 impl Master {
@@ -270,6 +285,7 @@ impl Master {
         cfg: LockstepConfig,
     ) -> Result<Self, LockstepError> {
         let n = cfg.bus.len() + cfg.cycle.len() + cfg.observers.len();
+        let cfg_observers = cfg.observers.len();
         Ok(Self {
             ticks: topics::CLOCK.publisher(node, ns)?,
             tick_event: topics::CLOCK_EVENT.notifier(node, ns)?,
@@ -282,6 +298,7 @@ impl Master {
             deadline_ns: 0,
             faults: vec![0; n],
             left: 0,
+            resume: vec![0; cfg_observers],
         })
     }
 
@@ -295,11 +312,18 @@ impl Master {
         &self.ack_event
     }
 
-    /// Publishes the master's tick of `phase` of `cycle` at virtual time `t_ns` (the bus and done
-    /// phases; the cycle phase's tick is the joint state).
-    pub fn tick(&mut self, cycle: u64, t_ns: u64, phase: u32) -> Result<(), LockstepError> {
+    /// Publishes the master's tick of `phase` of `cycle` at virtual time `t_ns`, the cycle's
+    /// period `period_ns` (the bus and done phases; the cycle phase's tick is the joint state).
+    pub fn tick(
+        &mut self,
+        cycle: u64,
+        t_ns: u64,
+        period_ns: u64,
+        phase: u32,
+    ) -> Result<(), LockstepError> {
         let mut t = ClockTick {
             phase,
+            period_ns: u32::try_from(period_ns).unwrap_or(u32::MAX),
             ..ClockTick::default()
         };
         t.header.cycle = cycle;
@@ -316,6 +340,14 @@ impl Master {
         self.cycle = cycle;
         self.phase = phase;
         self.missing = (((1u64 << n) - 1) << offset) & !self.left;
+        if phase == ClockTick::DONE {
+            // observers that asked not to be waited for before a later cycle
+            for (i, &r) in self.resume.iter().enumerate() {
+                if r > cycle {
+                    self.missing &= !(1u64 << (offset + i));
+                }
+            }
+        }
         self.deadline_ns = if bounded {
             monotonic_ns() + self.cfg.wait_ns
         } else {
@@ -341,6 +373,11 @@ impl Master {
                     self.missing &= !self.left;
                 }
                 continue;
+            }
+            if a.phase == ClockTick::DONE
+                && let Some(i) = self.cfg.observers.iter().position(|s| s == a.participant())
+            {
+                self.resume[i] = a.resume_cycle;
             }
             if a.header.cycle != self.cycle || a.phase != self.phase {
                 continue;

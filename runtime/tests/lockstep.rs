@@ -37,7 +37,9 @@ fn phases_complete_with_every_acknowledgement_and_a_silent_stage_is_named_at_the
     let mut recorder = Acker::open(&node, ns, "recorder").expect("acker");
 
     // the bus phase: the tactile stage's acknowledgement completes it
-    master.tick(7, 1_007_000_000, ClockTick::BUS).expect("tick");
+    master
+        .tick(7, 1_007_000_000, 1_000_000, ClockTick::BUS)
+        .expect("tick");
     master.begin(7, ClockTick::BUS, true);
     assert_eq!(master.poll().expect("poll"), PhaseWait::Pending);
     let t = follower.next_tick().expect("tick").expect("a tick");
@@ -81,10 +83,25 @@ fn phases_complete_with_every_acknowledgement_and_a_silent_stage_is_named_at_the
     assert_eq!(master.deadline(), None);
     std::thread::sleep(Duration::from_millis(60));
     assert_eq!(master.poll().expect("poll"), PhaseWait::Pending, "no bound");
-    recorder.ack(7, ClockTick::LEAVE).expect("leave");
+    // an observer that asks to be waited for again at cycle 9 only
+    recorder.ack_until(7, ClockTick::DONE, 9).expect("ack");
     assert_eq!(wait(&mut master), PhaseWait::Complete);
     master.begin(8, ClockTick::DONE, true);
-    assert_eq!(master.poll().expect("poll"), PhaseWait::Complete);
+    assert_eq!(
+        master.poll().expect("poll"),
+        PhaseWait::Complete,
+        "not waited for at 8"
+    );
+    master.begin(9, ClockTick::DONE, true);
+    assert_eq!(
+        master.poll().expect("poll"),
+        PhaseWait::Pending,
+        "waited for at 9"
+    );
+    recorder.ack(9, ClockTick::LEAVE).expect("leave");
+    assert_eq!(wait(&mut master), PhaseWait::Complete);
+    master.begin(10, ClockTick::DONE, true);
+    assert_eq!(master.poll().expect("poll"), PhaseWait::Complete, "left");
     let t = follower.next_tick().expect("tick").expect("the done tick");
     assert_eq!((t.header.cycle, t.phase), (7, ClockTick::DONE));
     assert!(follower.next_tick().expect("tick").is_none());

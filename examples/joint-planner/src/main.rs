@@ -16,14 +16,16 @@
 //! watches), open its ports, report `Ready`, then per cycle read the newest `JointState` and
 //! publish one `JointCommand` with the joint state's `cycle` and `t_cycle_ns` copied into its
 //! header (the ethercat stage applies a command only for a recent cycle). It ends with exit 0 on
-//! SIGTERM. Everything else (what it computes, its language) is up to you.
+//! SIGTERM. On the lockstep clock (a launch's `[clock] mode = "lockstep"`) it also takes the
+//! joint state's tick as its clock and acknowledges every cycle after its outputs: the cycle
+//! master waits for that. Everything else (what it computes, its language) is up to you.
 //!
 //! This one moves joint `--joint` by `--offset` rad from where it was at start with a
 //! proportional law, rate-limited, and holds every other joint where it was.
 
 use clap::Parser;
-use touchplan_ipc::{JointCommand, JointState, MAX_JOINTS, StageState, topics};
-use touchplan_runtime::{Stage, Wake, cli::CommonArgs};
+use touchplan_ipc::{ClockTick, JointCommand, JointState, MAX_JOINTS, StageState, time, topics};
+use touchplan_runtime::{Stage, Wake, cli::CommonArgs, lockstep::Acker};
 
 #[global_allocator]
 static ALLOC: touchplan_runtime::alloc::CyclicAlloc = touchplan_runtime::alloc::CyclicAlloc;
@@ -69,6 +71,10 @@ fn run() -> anyhow::Result<()> {
     let cycle = topics::CYCLE.listener(stage.node(), &ns)?;
     let mut commands = topics::JOINT_COMMAND.publisher(stage.node(), &ns)?;
     stage.attach(&cycle)?;
+    let mut acker = match time::is_lockstep() {
+        true => Some(Acker::open(stage.node(), &ns, stage.name())?),
+        false => None,
+    };
     stage.ready()?;
     tracing::info!(
         joint = args.joint,
@@ -90,34 +96,50 @@ fn run() -> anyhow::Result<()> {
         let Some(js) = joint_state.latest()? else {
             continue;
         };
-        if js.flags & JointState::INPUTS_STALE != 0 {
-            continue;
+        if js.flags & JointState::INPUTS_STALE == 0 {
+            // the stamps of this cycle's outputs: the host's clock, or in lockstep the tick's
+            time::advance_to(js.header.t_cycle_ns);
+            step(&args, &js, &mut target, &mut commands, &mut stage)?;
         }
-        let started = stage.begin_cycle();
-        let n = (js.count as usize).min(MAX_JOINTS);
-        let goal = target.get_or_insert_with(|| {
-            let mut t = js.position;
-            if args.joint < n {
-                t[args.joint] += args.offset;
-            }
-            t
-        });
-        let mut cmd = JointCommand {
-            count: n as u32,
-            mode: JointCommand::VELOCITY,
-            ..Default::default()
-        };
-        cmd.header.cycle = js.header.cycle;
-        cmd.header.t_cycle_ns = js.header.t_cycle_ns;
-        for (i, g) in goal.iter().enumerate().take(n) {
-            let v = args.gain * (g - js.position[i]);
-            cmd.velocity[i] = v.clamp(-args.max_speed, args.max_speed);
-            cmd.position[i] = js.position[i];
+        if let Some(a) = &mut acker {
+            a.ack(js.header.cycle, ClockTick::CYCLE)?;
         }
-        commands.send(cmd)?;
-        stage.end_cycle(started, js.header.cycle, false);
-        stage.set_state(StageState::Running);
     }
     stage.shutdown();
+    Ok(())
+}
+
+/// One cycle: the command for `js`.
+fn step(
+    args: &Args,
+    js: &JointState,
+    target: &mut Option<[f64; MAX_JOINTS]>,
+    commands: &mut touchplan_ipc::Publisher<JointCommand>,
+    stage: &mut Stage,
+) -> anyhow::Result<()> {
+    let started = stage.begin_cycle();
+    let n = (js.count as usize).min(MAX_JOINTS);
+    let goal = target.get_or_insert_with(|| {
+        let mut t = js.position;
+        if args.joint < n {
+            t[args.joint] += args.offset;
+        }
+        t
+    });
+    let mut cmd = JointCommand {
+        count: n as u32,
+        mode: JointCommand::VELOCITY,
+        ..Default::default()
+    };
+    cmd.header.cycle = js.header.cycle;
+    cmd.header.t_cycle_ns = js.header.t_cycle_ns;
+    for (i, g) in goal.iter().enumerate().take(n) {
+        let v = args.gain * (g - js.position[i]);
+        cmd.velocity[i] = v.clamp(-args.max_speed, args.max_speed);
+        cmd.position[i] = js.position[i];
+    }
+    commands.send(cmd)?;
+    stage.end_cycle(started, js.header.cycle, false);
+    stage.set_state(StageState::Running);
     Ok(())
 }

@@ -28,9 +28,8 @@ contract! {
         pub header: Header,
         /// [`ClockTick::BUS`] or [`ClockTick::DONE`].
         pub phase: u32,
-        /// Explicit padding, zero.
-        #[json(skip)]
-        pub pad: u32,
+        /// The cycle's period (ns of virtual time): tick k+n is `n * period_ns` later.
+        pub period_ns: u32,
     }
 }
 
@@ -49,6 +48,10 @@ contract! {
         /// zero padded.
         #[json(text)]
         pub name: [u8; STAGE_NAME_LEN],
+        /// An observer's next cycle to see (its done phase): the master does not wait for it
+        /// before (0: the next cycle). An observer that acts at a few virtual times only (an
+        /// experiment's goal sender) holds the clock at those cycles only.
+        pub resume_cycle: u64,
     }
 }
 
@@ -77,7 +80,7 @@ impl ClockTick {
 }
 
 impl ClockAck {
-    /// An acknowledgement of `phase` of `cycle` by `name`.
+    /// An acknowledgement of `phase` of `cycle` by `name` (`resume_cycle` 0).
     pub fn new(cycle: u64, phase: u32, name: &str) -> Self {
         let mut a = Self {
             phase,

@@ -75,8 +75,8 @@ impl Lockstep {
     /// run, no bound on their first acknowledgement.
     fn start(&mut self) -> Result<(), LockstepError> {
         let c = self.cycle;
-        self.master
-            .tick(c, self.time_of(c), touchplan_ipc::ClockTick::DONE)?;
+        let (t, period) = (self.time_of(c), self.period_ns);
+        (self.master).tick(c, t, period, touchplan_ipc::ClockTick::DONE)?;
         self.master.begin(c, touchplan_ipc::ClockTick::DONE, false);
         Ok(())
     }
@@ -324,7 +324,7 @@ impl EthercatPorts {
                 }
                 ClockTick::CYCLE => {
                     l.phase = ClockTick::DONE;
-                    l.master.tick(cycle, t_ns, ClockTick::DONE)?;
+                    l.master.tick(cycle, t_ns, l.period_ns, ClockTick::DONE)?;
                     l.master.begin(cycle, l.phase, true);
                 }
                 _ => {
@@ -341,7 +341,8 @@ impl EthercatPorts {
                     };
                     l.cycle = cycle;
                     l.phase = ClockTick::BUS;
-                    l.master.tick(cycle, now.t_ns, ClockTick::BUS)?;
+                    l.master
+                        .tick(cycle, now.t_ns, l.period_ns, ClockTick::BUS)?;
                     l.master.begin(cycle, l.phase, true);
                 }
             }

@@ -109,6 +109,17 @@ pub struct ClockSpec {
     /// see every cycle whole and hold the first tick until they are there.
     #[serde(default)]
     pub observers: Vec<String>,
+    /// Lockstep: the ethercat stage polls for up to this long (us) before each blocking wait
+    /// (the sim's answer, the acknowledgements; `touchplan_runtime::waiter`): the stages run
+    /// one after the other, so the master's own wake-up is on the path of every phase (here:
+    /// 1.3-1.5x the cycles per second for up to this much CPU per wait). 0: off; at most 1000.
+    /// Its own `rt.spin_us`, if set, wins.
+    #[serde(default = "default_clock_spin_us")]
+    pub spin_us: u32,
+}
+
+fn default_clock_spin_us() -> u32 {
+    100
 }
 
 fn default_clock_wait_ms() -> u64 {
@@ -123,6 +134,7 @@ impl Default for ClockSpec {
             bus: None,
             cycle: None,
             observers: Vec::new(),
+            spin_us: default_clock_spin_us(),
         }
     }
 }
@@ -539,6 +551,9 @@ impl Launch {
         if !(1..=60_000).contains(&c.wait_ms) {
             return Err(bad("clock.wait_ms".into(), "must be 1..=60000".into()));
         }
+        if u64::from(c.spin_us) > touchplan_runtime::waiter::MAX_SPIN_US {
+            return Err(bad("clock.spin_us".into(), "must be at most 1000".into()));
+        }
         let has = |name: &str| self.stages.iter().any(|s| s.name == name);
         let default = |names: &[&str]| -> Vec<String> {
             names
@@ -590,7 +605,14 @@ impl Launch {
         let env = touchplan_runtime::lockstep::LockstepConfig::parse(&cfg.to_env())
             .map_err(|e| bad("clock".into(), e.to_string()))?
             .to_env();
+        let spin_us = c.spin_us;
         for s in &mut self.stages {
+            if s.name == "ethercat" && s.rt.spin_us.is_none() && spin_us > 0 {
+                s.env.insert(
+                    touchplan_runtime::waiter::SPIN_ENV.into(),
+                    spin_us.to_string(),
+                );
+            }
             s.env
                 .insert(touchplan_ipc::time::CLOCK_ENV.into(), "lockstep".into());
             s.env.insert(
@@ -678,6 +700,15 @@ mod tests {
         assert_eq!(real.stages[2].stall_timeout_ms, 1000);
         let text = format!("{PIPELINE}[clock]\nmode = \"lockstep\"\nobservers = [\"rec\"]\n");
         let l = Launch::parse(&text, Path::new("l.toml")).expect("lockstep");
+        // the cycle master spins its waits (the default 100 us), the others do not
+        let spin = |i: usize| {
+            l.stages[i]
+                .env
+                .get(touchplan_runtime::waiter::SPIN_ENV)
+                .cloned()
+        };
+        assert_eq!(spin(0).as_deref(), Some("100"));
+        assert_eq!((spin(1), spin(2)), (None, None));
         for s in &l.stages {
             assert_eq!(s.env[touchplan_ipc::time::CLOCK_ENV], "lockstep");
             let cfg = touchplan_runtime::lockstep::LockstepConfig::parse(
@@ -712,6 +743,11 @@ mod tests {
                 "heartbeat_timeout_ms",
             ),
             ("mode = \"fast\"", "clock.mode", "unknown variant"),
+            (
+                "mode = \"lockstep\"\nspin_us = 2000",
+                "clock.spin_us",
+                "at most 1000",
+            ),
         ] {
             let text = format!("{PIPELINE}[clock]\n{table}\n");
             let e = Launch::parse(&text, Path::new("l.toml"))

@@ -135,6 +135,9 @@ pub fn up(common: &CommonArgs, path: &Path, duration: f64) -> anyhow::Result<()>
     let mut sup = Stage::builder("supervisor")
         .namespace(ns.clone())
         .create()?;
+    // The supervisor's own clock is the host's, whatever its environment says: its refreshes
+    // of the power relay's dead-man are about the host (the stages' clock is the launch's).
+    touchplan_ipc::time::set_mode(touchplan_ipc::time::ClockMode::RealTime);
     let control =
         ControlServer::create(sup.node(), &ns).context("serving touchplan's control service")?;
     let beats = topics::HEARTBEAT.subscriber(sup.node(), &ns, 256)?;

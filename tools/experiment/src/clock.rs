@@ -209,8 +209,9 @@ pub(crate) fn section_processes(results: &[crate::run::RunResult]) -> String {
     let mut s = String::from(
         "## Clock: lockstep (the stage processes)\n\nThe stage binaries under the supervisor \
          on the lockstep clock (`--clock lockstep`): the ethercat stage issues tick k+1 when \
-         the tactile, filter and planner stages and this experiment's recorder and goal sender \
-         have acknowledged cycle k; every stamp is the tick's virtual time. The numbers do not \
+         the tactile, filter and planner stages and this experiment's recorder have \
+         acknowledged cycle k (its goal sender at the cycles where it acts); every stamp is \
+         the tick's virtual time. The numbers do not \
          depend on the host.\n\n| controller | simulated s after the goal |\n|---|---|\n",
     );
     for r in results {

@@ -751,7 +751,10 @@ struct LockstepRun<'a, 'b> {
 }
 
 impl LockstepRun<'_, '_> {
-    /// Follows the clock to the end; returns the simulated seconds after the goal.
+    /// Follows the clock to the end; returns the simulated seconds after the goal. The
+    /// experiment holds the clock only at the cycles where it acts (the start, the goal, the
+    /// band's removal, the end: [`touchplan_ipc::ClockAck::resume_cycle`]); the recorder holds
+    /// it at every cycle.
     fn drive(
         self,
         follower: &mut Follower,
@@ -771,9 +774,9 @@ impl LockstepRun<'_, '_> {
             |e: touchplan_runtime::lockstep::LockstepError| ExperimentError::Ipc(e.to_string());
         let send = |e: touchplan_ipc::PortError| ExperimentError::Ipc(e.to_string());
         let ns_of = |secs: f64| (secs * 1e9).round() as u64;
-        // (goal, band out, end) in virtual ns, from the start tick
-        let mut times: Option<(u64, Option<u64>, u64)> = None;
-        let (mut goal_sent, mut band_out) = (false, false);
+        // The cycles where something is due (goal, band out, end), from the start tick on;
+        // the next one is where the clock waits for this process.
+        let mut plan: Option<Plan> = None;
         let t0 = Instant::now();
         let mut next_print = Instant::now() + Duration::from_secs(1);
         let mut last_tick = Instant::now();
@@ -787,34 +790,46 @@ impl LockstepRun<'_, '_> {
                     "touchplan up ended during the run ({st})"
                 )));
             }
-            follower.wait(Duration::from_millis(20)).map_err(ipc)?;
+            // No wake-up per cycle: the clock waits at a due cycle until this process has
+            // seen it, so looking every millisecond is enough.
+            std::thread::sleep(Duration::from_millis(1));
             while let Some(tick) = follower.next_tick().map_err(ipc)? {
                 if tick.phase != ClockTick::DONE {
                     continue;
                 }
                 last_tick = Instant::now();
                 now = tick.header.t_cycle_ns;
-                let (goal_at, band_at, end) = *times.get_or_insert_with(|| {
-                    let goal_at = now + ns_of(s.goal.start_after_s);
-                    let band_at = s
-                        .controller
-                        .obstacle_off_after_s
-                        .map(|t| goal_at + ns_of(t));
-                    let end = goal_at + ns_of(s.duration);
-                    self.recorder.end_at(end);
-                    (goal_at, band_at, end)
+                let cycle = tick.header.cycle;
+                let p = plan.get_or_insert_with(|| {
+                    let period = u64::from(tick.period_ns.max(1));
+                    let at = |t: u64| cycle + t.div_ceil(period);
+                    let goal = at(ns_of(s.goal.start_after_s));
+                    let band = (s.controller.obstacle_off_after_s)
+                        .map(|t| goal + ns_of(t).div_ceil(period));
+                    let end = goal + ns_of(s.duration).div_ceil(period);
+                    self.recorder.end_at(now + (end - cycle) * period);
+                    Plan {
+                        start: cycle,
+                        goal,
+                        goal_t: now + (goal - cycle) * period,
+                        band,
+                        end,
+                        period,
+                    }
                 });
+                if cycle < p.next_due(cycle) && cycle != p.start {
+                    continue;
+                }
                 // What is due is sent before the acknowledgement: the stages take it in the
                 // next cycle, on any host. Stamped with the virtual time (the goal's stamp is
                 // how the planner tells goals apart).
-                if !goal_sent && now >= goal_at {
+                if cycle == p.goal {
                     let mut g = s.goal.task_goal(1);
                     g.header.t_produced_ns = now;
                     self.goals.send_unstamped(g).map_err(send)?;
-                    goal_sent = true;
                 }
-                if let (Some(at), Some(p), false) = (band_at, self.sim_control.as_mut(), band_out)
-                    && now >= at
+                if Some(cycle) == p.band
+                    && let Some(pb) = self.sim_control.as_mut()
                 {
                     let mut c = touchplan_ipc::SimControl {
                         op: touchplan_ipc::SimControl::OBSTACLE,
@@ -823,19 +838,16 @@ impl LockstepRun<'_, '_> {
                         ..Default::default()
                     };
                     c.header.t_produced_ns = now;
-                    p.send_unstamped(c).map_err(send)?;
-                    band_out = true;
+                    pb.send_unstamped(c).map_err(send)?;
                 }
-                if now >= end {
-                    acker
-                        .ack(tick.header.cycle, ClockTick::LEAVE)
-                        .map_err(ipc)?;
+                if cycle >= p.end {
+                    acker.ack(cycle, ClockTick::LEAVE).map_err(ipc)?;
                     // the recorder records this cycle and leaves too
                     let t = Instant::now();
                     while !self.recorder.has_left() && t.elapsed() < Duration::from_secs(10) {
                         std::thread::sleep(Duration::from_millis(5));
                     }
-                    let simulated = (now - goal_at) as f64 / 1e9;
+                    let simulated = (cycle - p.goal) as f64 * p.period as f64 / 1e9;
                     if s.opts.progress {
                         let wall = t0.elapsed().as_secs_f64();
                         eprintln!(
@@ -844,7 +856,8 @@ impl LockstepRun<'_, '_> {
                     }
                     return Ok(simulated);
                 }
-                acker.ack(tick.header.cycle, ClockTick::DONE).map_err(ipc)?;
+                let next = p.next_due(cycle + 1);
+                acker.ack_until(cycle, ClockTick::DONE, next).map_err(ipc)?;
             }
             if last_tick.elapsed() > Duration::from_secs(30) {
                 return Err(pipeline_error(
@@ -858,8 +871,8 @@ impl LockstepRun<'_, '_> {
                 qsq = st.q_dot_sq;
             }
             if s.opts.progress && Instant::now() >= next_print {
-                if let Some((goal_at, _, _)) = times {
-                    let t = (now as f64 - goal_at as f64) / 1e9;
+                if let Some(p) = &plan {
+                    let t = (now as f64 - p.goal_t as f64) / 1e9;
                     eprintln!(
                         "{name:>9}: t = {t:5.1} simulated s ({:.1} s wall)  force {force:6.2} N  q_dot^2 {qsq:8.4}",
                         t0.elapsed().as_secs_f64()
@@ -868,5 +881,27 @@ impl LockstepRun<'_, '_> {
                 next_print += Duration::from_secs(1);
             }
         }
+    }
+}
+
+/// The cycles of a lockstep run where the experiment acts.
+struct Plan {
+    start: u64,
+    goal: u64,
+    goal_t: u64,
+    band: Option<u64>,
+    end: u64,
+    period: u64,
+}
+
+impl Plan {
+    /// The first due cycle at or after `cycle`.
+    fn next_due(&self, cycle: u64) -> u64 {
+        [Some(self.goal), self.band, Some(self.end)]
+            .into_iter()
+            .flatten()
+            .filter(|&c| c >= cycle)
+            .min()
+            .unwrap_or(self.end)
     }
 }

@@ -87,7 +87,12 @@ impl Tap {
         }
     }
 
-    fn drain(&mut self, tx: &SyncSender<Envelope>, live: &AtomicU64) -> Result<(), Disconnected> {
+    fn drain(
+        &mut self,
+        tx: &SyncSender<Envelope>,
+        live: &AtomicU64,
+        wait_for_writer: bool,
+    ) -> Result<(), Disconnected> {
         let Some(sub) = &self.sub else {
             return Ok(());
         };
@@ -110,7 +115,14 @@ impl Tap {
             {
                 stats.gaps += seq - last - 1;
             }
-            match tx.try_send(Envelope { recv_ns, sample }) {
+            let env = Envelope { recv_ns, sample };
+            if wait_for_writer {
+                // lockstep: the clock waits for the recorder, so the recorder may wait for its
+                // writer (nothing is dropped; the pipeline goes as fast as the recording)
+                tx.send(env).map_err(|_| Disconnected)?;
+                continue;
+            }
+            match tx.try_send(env) {
                 Ok(()) => {}
                 Err(TrySendError::Full(_)) => stats.dropped += 1,
                 Err(TrySendError::Disconnected(_)) => return Err(Disconnected),
@@ -146,9 +158,10 @@ fn drain_all(
     taps: &mut [Tap],
     tx: &SyncSender<Envelope>,
     live: &[AtomicU64],
+    wait_for_writer: bool,
 ) -> Result<(), Disconnected> {
     for tap in taps.iter_mut() {
-        tap.drain(tx, &live[tap.stats.topic.index()])?;
+        tap.drain(tx, &live[tap.stats.topic.index()], wait_for_writer)?;
     }
     Ok(())
 }
@@ -190,6 +203,7 @@ pub(crate) fn receive_loop(
     };
     let _ = ready.send(Ok(()));
     drop(ready);
+    let lockstep = observer.is_some();
     let mut taps: Vec<Tap> = cfg
         .topics
         .iter()
@@ -202,16 +216,18 @@ pub(crate) fn receive_loop(
     'outer: loop {
         let stopping = stop.load(Ordering::Acquire);
         let now = Instant::now();
-        if now >= next_retry {
+        let started = observer.as_ref().is_some_and(|o| o.started);
+        if now >= next_retry && !started {
             for tap in taps.iter_mut().filter(|t| t.sub.is_none()) {
                 tap.try_open(&node, &cfg.namespace);
             }
             next_retry = now + cfg.retry;
         }
-        if observer.as_ref().is_some_and(|o| !o.started) {
+        if lockstep && !started {
             // lockstep, before the start tick: nothing is recorded
             taps.iter_mut().for_each(Tap::discard);
-        } else if drain_all(&mut taps, &tx, &live).is_err() {
+        } else if !lockstep && drain_all(&mut taps, &tx, &live, false).is_err() {
+            // (in lockstep the samples are taken at the done ticks only: the clock holds there)
             tracing::error!("the recorder's writer ended: stopping");
             break 'outer;
         }
@@ -239,7 +255,7 @@ pub(crate) fn receive_loop(
                     taps.iter_mut().for_each(Tap::discard);
                     o.started = true;
                 }
-                if drain_all(&mut taps, &tx, &live).is_err() {
+                if drain_all(&mut taps, &tx, &live, lockstep).is_err() {
                     tracing::error!("the recorder's writer ended: stopping");
                     break 'outer;
                 }
