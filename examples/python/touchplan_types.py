@@ -112,7 +112,8 @@ class JointStateFlags:
     INPUTS_STALE = 256
     BUS_LOST = 512
     ENABLE_INHIBITED = 1024
-    NAMES = {1: "powered", 2: "enabled", 4: "holding", 8: "clamped", 16: "fault", 256: "inputs_stale", 512: "bus_lost", 1024: "enable_inhibited"}
+    LOCKSTEP_LATE = 2048
+    NAMES = {1: "powered", 2: "enabled", 4: "holding", 8: "clamped", 16: "fault", 256: "inputs_stale", 512: "bus_lost", 1024: "enable_inhibited", 2048: "lockstep_late"}
 
 
 class JointCommandMode:
@@ -279,6 +280,7 @@ class JointState(_Contract):
     INPUTS_STALE = 256
     BUS_LOST = 512
     ENABLE_INHIBITED = 1024
+    LOCKSTEP_LATE = 2048
 
 
 class DriveOutputs(_Contract):

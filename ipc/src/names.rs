@@ -109,6 +109,7 @@ pub const JOINT_STATE_FLAGS: Names = Names {
         (c(JointState::INPUTS_STALE), "inputs_stale"),
         (c(JointState::BUS_LOST), "bus_lost"),
         (c(JointState::ENABLE_INHIBITED), "enable_inhibited"),
+        (c(JointState::LOCKSTEP_LATE), "lockstep_late"),
     ],
 };
 

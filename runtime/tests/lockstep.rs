@@ -77,7 +77,7 @@ fn phases_complete_with_every_acknowledgement_and_a_silent_stage_is_named_at_the
     // the done phase without a bound (the start): an observer that leaves ends the wait, and
     // the next done phase does not wait for it
     master
-        .tick(7, 1_007_000_000, ClockTick::DONE)
+        .tick(7, 1_007_000_000, 1_000_000, ClockTick::DONE)
         .expect("tick");
     master.begin(7, ClockTick::DONE, false);
     assert_eq!(master.deadline(), None);
@@ -122,7 +122,7 @@ fn a_follower_wakes_on_the_masters_tick() {
     );
     assert!(follower.next_tick().expect("tick").is_none());
     master
-        .tick(1, 1_001_000_000, ClockTick::DONE)
+        .tick(1, 1_001_000_000, 1_000_000, ClockTick::DONE)
         .expect("tick");
     let t0 = std::time::Instant::now();
     follower.wait(Duration::from_secs(10)).expect("wait");

@@ -77,6 +77,18 @@ fn a_killed_and_a_stopped_stage_in_lockstep_are_replaced_and_the_clock_goes_on()
     // SAFETY: signalling a child process of the test.
     unsafe { libc::kill(planner as i32, libc::SIGKILL) };
     let t = Instant::now();
+    // the data say so: a joint state flags the cycle whose wait ended at its bound
+    let late = until(Duration::from_secs(20), || {
+        let mut seen = None;
+        js.for_each(|s| {
+            if s.flags & JointState::LOCKSTEP_LATE != 0 {
+                seen = Some(s.header.cycle);
+            }
+        })
+        .expect("rx");
+        seen
+    })
+    .expect("no joint state flagged lockstep_late after the planner's kill");
     let new_planner = until(Duration::from_secs(20), || {
         p.wait_running(&STAGES, Duration::from_secs(20));
         Some(p.pid("planner")).filter(|&pid| pid != planner)
@@ -108,7 +120,8 @@ fn a_killed_and_a_stopped_stage_in_lockstep_are_replaced_and_the_clock_goes_on()
     let end = cycle_after(&js, cf.header.cycle + 500, Duration::from_secs(30));
     eprintln!(
         "lockstep beside the load: {rate:.0} cycles/s; planner killed at cycle ~{c1}, standby \
-         (pid {new_planner}) applying commands again at cycle {at} after {planner_back:?}; \
+         (pid {new_planner}) applying commands again at cycle {at} after {planner_back:?} \
+         (cycle {late} flagged lockstep_late); \
          filter stopped, replaced (pid {new_filter}) after {filter_back:?}; clock at cycle {end}"
     );
     drop((js, contact));

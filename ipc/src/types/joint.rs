@@ -58,6 +58,10 @@ impl JointState {
     /// The bus is back after a loss and the drives are held disabled until power is commanded
     /// on again (a `power/command` cut followed by an energize: `touchplan power on`).
     pub const ENABLE_INHIBITED: u32 = 1 << 10;
+    /// Lockstep only: a phase wait of the cycle master ended at its bound since the previous
+    /// joint state (a stage or an observer did not acknowledge in time: the run depends on the
+    /// host from here on).
+    pub const LOCKSTEP_LATE: u32 = 1 << 11;
 }
 
 contract! {

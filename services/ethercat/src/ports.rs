@@ -61,6 +61,8 @@ struct Lockstep {
     next_cycle: u64,
     // timed-out phase waits, for the log's rate limit
     timeouts: u64,
+    // a phase wait timed out since the last joint state (JointState::LOCKSTEP_LATE)
+    late: bool,
     // until the first tick: the supervisor's heartbeats (None: not supervised, or Running seen)
     supervisor: Option<Subscriber<Heartbeat>>,
 }
@@ -173,6 +175,7 @@ impl EthercatPorts {
             phase: 0,
             next_cycle: 1,
             timeouts: 0,
+            late: false,
             supervisor,
         });
         Ok(())
@@ -300,6 +303,7 @@ impl EthercatPorts {
                 PhaseWait::Complete => {}
                 PhaseWait::TimedOut(mask) => {
                     l.timeouts += 1;
+                    l.late = true;
                     if l.timeouts.is_power_of_two() {
                         tracing::error!(
                             cycle = l.cycle,
@@ -320,6 +324,9 @@ impl EthercatPorts {
                     // the bus readers are done: the joint state is the cycle phase's tick
                     l.phase = ClockTick::CYCLE;
                     l.master.begin(cycle, l.phase, true);
+                    if std::mem::take(&mut l.late) {
+                        self.out.joint_state.flags |= JointState::LOCKSTEP_LATE;
+                    }
                     self.publish()?;
                 }
                 ClockTick::CYCLE => {

@@ -216,7 +216,8 @@ impl TactilePorts {
                 // At every wake, not only on the CAN event: a lost event wake-up (iceoryx2
                 // 0.10, runtime/tests/lost_wakeup.rs) costs one heartbeat period at most.
                 drain(&self.can_event)?;
-                if let Some(bus) = &self.sim_bus {
+                // (in lockstep the frames are taken at the master's bus ticks only)
+                if let Some(bus) = self.sim_bus.as_ref().filter(|_| self.lockstep.is_none()) {
                     while let Some(f) = bus.next()? {
                         // in lockstep the frame's time (the tick it was sent in) is the clock's
                         touchplan_ipc::time::advance_to(f.header.t_produced_ns);
@@ -255,8 +256,9 @@ impl TactilePorts {
         Ok(true)
     }
 
-    /// Lockstep: per bus tick of the master, the frames sent before it (all of its cycle), the
-    /// staleness check at its virtual time, then the acknowledgement.
+    /// Lockstep: per bus tick of the master, the frames sent before it (all of its cycle) with
+    /// the newest joint state (the previous cycle's), the staleness check at its virtual time,
+    /// then the acknowledgement.
     fn lockstep_ticks(
         &mut self,
         stage: &mut Stage,
@@ -271,6 +273,13 @@ impl TactilePorts {
             };
             if tick.phase != touchplan_ipc::ClockTick::BUS {
                 continue;
+            }
+            // The joint state the frames of cycle k go with: k-1's, the newest there is (k's
+            // comes after this stage's acknowledgement), read now: this wake may have begun
+            // before it came.
+            self.trust.refresh()?;
+            if let Some(js) = self.joints.latest_trusted(&self.trust)? {
+                self.inputs.joint_state = Some(js);
             }
             if let Some(bus) = &self.sim_bus {
                 while let Some(f) = bus.next()? {

@@ -284,12 +284,10 @@ pub fn run(opts: &Options) -> Result<Outcome, ExperimentError> {
         .map_err(|e| ExperimentError::Options(e.to_string()))?;
     let two = finish_report(opts, &cfg, &out, &report, stiffness)?;
     let lockstep = opts.clock == crate::clock::Clock::Lockstep;
-    // the stages on the cycle's path (the lockstep launch's defaults)
-    let participants = ["tactile", "filter", "planner"];
     let validity = results
         .iter()
         .map(|r| match lockstep {
-            true => crate::validity::of_lockstep(&r.controller, &r.mcap, &r.summary, &participants),
+            true => crate::validity::of_lockstep(&r.controller, &r.mcap, &r.summary),
             false => crate::validity::of(&r.controller, &r.mcap, &r.summary),
         })
         .collect::<Result<Vec<_>, _>>()

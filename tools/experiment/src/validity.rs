@@ -165,14 +165,13 @@ pub fn of(controller: &str, mcap: &Path, summary: &Summary) -> Result<Validity, 
 }
 
 /// The validity of a run of the stage processes on the lockstep clock: the real-time checks
-/// with no loss allowed (the clock waits for the recorder: a lost sample is a defect), and
-/// every cycle acknowledged in time by each of `participants` (a phase the cycle master had
-/// to end at its bound makes the run depend on the host again).
+/// with no loss allowed (the clock waits for the recorder: a lost sample is a defect), and no
+/// cycle whose phase wait ended at its bound (`JointState` flag `lockstep_late`: a stage or an
+/// observer did not acknowledge in time, and the run depends on the host from there on).
 pub fn of_lockstep(
     controller: &str,
     mcap: &Path,
     summary: &Summary,
-    participants: &[&str],
 ) -> Result<Validity, ValidityError> {
     let mut v = of(controller, mcap, summary)?;
     for c in &mut v.checks {
@@ -185,38 +184,31 @@ pub fn of_lockstep(
         reason,
     };
     let bytes = std::fs::read(mcap).map_err(|e| err(e.to_string()))?;
-    let mut acks = vec![0u64; participants.len()];
+    let mut late = 0u64;
     for msg in mcap::MessageStream::new(&bytes).map_err(|e| err(e.to_string()))? {
         let msg = msg.map_err(|e| err(e.to_string()))?;
-        if !msg.channel.topic.ends_with("clock/ack") {
+        if !msg.channel.topic.ends_with("ethercat/joint_state") {
             continue;
         }
-        let a: serde_json::Value =
+        let js: serde_json::Value =
             serde_json::from_slice(&msg.data).map_err(|e| err(e.to_string()))?;
-        let phase = a["phase"].as_u64().unwrap_or(0);
-        if phase == u64::from(touchplan_ipc::ClockTick::BUS)
-            || phase == u64::from(touchplan_ipc::ClockTick::CYCLE)
-        {
-            let name = a["name"].as_str().unwrap_or_default();
-            if let Some(i) = participants.iter().position(|p| *p == name) {
-                acks[i] += 1;
-            }
+        if flag_set(
+            &js["flags"],
+            touchplan_ipc::JointState::LOCKSTEP_LATE,
+            "lockstep_late",
+        ) {
+            late += 1;
         }
     }
-    let missing: u64 = acks.iter().map(|&n| v.cycles.saturating_sub(n)).sum();
-    let per: Vec<String> = (participants.iter().zip(&acks))
-        .map(|(p, n)| format!("{p} {n}"))
-        .collect();
     v.checks.push(Check {
         what: format!(
-            "{missing} cycle phases not acknowledged in {} cycles (acknowledged: {})",
-            v.cycles,
-            per.join(", ")
+            "{late} cycles with a lockstep phase not acknowledged in time, in {} cycles",
+            v.cycles
         ),
         ratio: if v.cycles == 0 {
             0.0
         } else {
-            missing as f64 / v.cycles as f64
+            late as f64 / v.cycles as f64
         },
         limit: 0.0,
     });
