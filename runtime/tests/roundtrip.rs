@@ -78,9 +78,11 @@ fn every_sample_type_survives_a_round_trip_through_another_process() {
     roundtrip(&node, ns, topics::ROSTER, 16);
     roundtrip(&node, ns, topics::DRIVE_GUARD, 17);
     roundtrip(&node, ns, topics::BRIDGE_STATUS, 18);
+    roundtrip(&node, ns, topics::CLOCK, 19);
+    roundtrip(&node, ns, topics::CLOCK_ACK, 20);
     assert_eq!(
         registry::TOPICS.len(),
-        18,
+        20,
         "a new topic: add its round trip here"
     );
 }

@@ -43,15 +43,19 @@ fn commands_flow(js: &touchplan_ipc::Subscriber<JointState>, what: &str) -> u64 
 
 #[test]
 fn a_killed_and_a_stopped_stage_in_lockstep_are_replaced_and_the_clock_goes_on() {
-    let load = Command::new("stress-ng")
-        .args(["--cpu", "2", "--timeout", "120s", "--quiet"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .ok();
+    // killed when the test ends, panics included (a load left running would slow the tests
+    // after this one)
+    let load = touchplan_runtime::testing::Guard(
+        Command::new("stress-ng")
+            .args(["--cpu", "2", "--timeout", "120s", "--quiet"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .ok(),
+    );
     eprintln!(
         "load: {}",
-        if load.is_some() {
+        if load.0.is_some() {
             "stress-ng --cpu 2"
         } else {
             "none (no stress-ng)"
@@ -77,18 +81,6 @@ fn a_killed_and_a_stopped_stage_in_lockstep_are_replaced_and_the_clock_goes_on()
     // SAFETY: signalling a child process of the test.
     unsafe { libc::kill(planner as i32, libc::SIGKILL) };
     let t = Instant::now();
-    // the data say so: a joint state flags the cycle whose wait ended at its bound
-    let late = until(Duration::from_secs(20), || {
-        let mut seen = None;
-        js.for_each(|s| {
-            if s.flags & JointState::LOCKSTEP_LATE != 0 {
-                seen = Some(s.header.cycle);
-            }
-        })
-        .expect("rx");
-        seen
-    })
-    .expect("no joint state flagged lockstep_late after the planner's kill");
     let new_planner = until(Duration::from_secs(20), || {
         p.wait_running(&STAGES, Duration::from_secs(20));
         Some(p.pid("planner")).filter(|&pid| pid != planner)
@@ -102,6 +94,20 @@ fn a_killed_and_a_stopped_stage_in_lockstep_are_replaced_and_the_clock_goes_on()
     // SAFETY: as above.
     unsafe { libc::kill(filter as i32, libc::SIGSTOP) };
     let t = Instant::now();
+    // Silent for the supervisor's heartbeat timeout (200 ms), longer than a phase's bound
+    // (150 ms): the data say so, a joint state flags the cycle whose wait ended at its bound.
+    // (A killed stage's warm standby may answer within the bound: then no cycle is late.)
+    let late = until(Duration::from_secs(20), || {
+        let mut seen = None;
+        js.for_each(|s| {
+            if s.flags & JointState::LOCKSTEP_LATE != 0 {
+                seen = Some(s.header.cycle);
+            }
+        })
+        .expect("rx");
+        seen
+    })
+    .expect("no joint state flagged lockstep_late while the filter was stopped");
     let new_filter = until(Duration::from_secs(20), || {
         p.wait_running(&STAGES, Duration::from_secs(20));
         Some(p.pid("filter")).filter(|&pid| pid != filter)
@@ -120,9 +126,9 @@ fn a_killed_and_a_stopped_stage_in_lockstep_are_replaced_and_the_clock_goes_on()
     let end = cycle_after(&js, cf.header.cycle + 500, Duration::from_secs(30));
     eprintln!(
         "lockstep beside the load: {rate:.0} cycles/s; planner killed at cycle ~{c1}, standby \
-         (pid {new_planner}) applying commands again at cycle {at} after {planner_back:?} \
-         (cycle {late} flagged lockstep_late); \
-         filter stopped, replaced (pid {new_filter}) after {filter_back:?}; clock at cycle {end}"
+         (pid {new_planner}) applying commands again at cycle {at} after {planner_back:?}; \
+         filter stopped, cycle {late} flagged lockstep_late, replaced (pid {new_filter}) after \
+         {filter_back:?}; clock at cycle {end}"
     );
     drop((js, contact));
     let inv = p.invariants();
@@ -134,8 +140,5 @@ fn a_killed_and_a_stopped_stage_in_lockstep_are_replaced_and_the_clock_goes_on()
     );
     let inv = p.stop();
     eprintln!("{}", inv.summary());
-    drop(load.map(|mut c| {
-        let _ = c.kill();
-        c.wait()
-    }));
+    drop(load);
 }
