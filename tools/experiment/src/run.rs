@@ -503,9 +503,23 @@ fn run_one(s: &RunSpec<'_>) -> Result<RunResult, ExperimentError> {
         )),
         false => None,
     };
+    // The run's context, attached: the launch file with every configuration it names, the
+    // robot model; the metadata names the controller and its planner configuration (what
+    // `touchplan replay REC --stage planner` builds the stage from).
+    let planner_config = s.opts.workdir.join(&s.controller.planner_config);
     let mut builder = Recorder::builder(domain.namespace.clone())
         .iox_settings(domain.settings.clone())
-        .output(&mcap);
+        .output(&mcap)
+        .launch(&launch_path)
+        .run_dir(&s.opts.workdir)
+        .metadata("controller", name)
+        .metadata("planner_config", planner_config.display().to_string());
+    let urdf = s.opts.workdir.join("config/robot/crops9.urdf");
+    if urdf.is_file() {
+        builder = builder
+            .urdf(&urdf)
+            .metadata("planner_urdf", urdf.display().to_string());
+    }
     if lockstep {
         builder = builder.lockstep_observer(RECORDER);
     }

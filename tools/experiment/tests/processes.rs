@@ -270,3 +270,25 @@ fn lockstep_across_the_stage_processes_is_the_same_on_a_busy_host_and_on_one_cpu
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The paper's findings on the lockstep runs of the stage binaries (the full scene: the
+/// findings need the whole line).
+#[test]
+fn the_papers_findings_hold_on_the_lockstep_runs_of_the_stage_processes() {
+    let dir = std::env::temp_dir().join(format!("tp-processes-findings-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut o = options(&dir, Clock::Lockstep);
+    o.controllers = vec!["baseline".into(), "gradient".into(), "feedback".into()];
+    o.duration_s = None;
+    let out = run(&o).expect("the lockstep experiment");
+    for v in &out.validity {
+        assert!(v.valid(), "{:?}", v.reasons());
+    }
+    let findings = touchplan_experiment::findings::check(&out.report.metrics).expect("three runs");
+    for f in &findings {
+        eprintln!("{} {}", if f.ok { "ok  " } else { "FAIL" }, f.what);
+    }
+    let failed: Vec<_> = findings.iter().filter(|f| !f.ok).collect();
+    assert!(failed.is_empty(), "findings not reproduced: {failed:#?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

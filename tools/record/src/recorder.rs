@@ -84,6 +84,7 @@ pub struct RecorderBuilder {
     context: ContextBuilder,
     tf_every: u64,
     lockstep: Option<String>,
+    metadata: Vec<(String, String)>,
 }
 
 /// Entry point: [`Recorder::builder`].
@@ -105,6 +106,7 @@ impl Recorder {
             context: ContextBuilder::default(),
             tf_every: 10,
             lockstep: None,
+            metadata: Vec::new(),
         }
     }
 }
@@ -200,6 +202,13 @@ impl RecorderBuilder {
         self
     }
 
+    /// One more entry of the `touchplan` metadata record (e.g. what `touchplan replay` reads:
+    /// `controller`, `planner_config`).
+    pub fn metadata(mut self, key: &str, value: impl Into<String>) -> Self {
+        self.metadata.push((key.to_string(), value.into()));
+        self
+    }
+
     /// zstd-compress the chunks (default on).
     pub fn compress(mut self, on: bool) -> Self {
         self.compress = on;
@@ -211,6 +220,9 @@ impl RecorderBuilder {
     pub fn start(self) -> Result<RecorderHandle, RecordError> {
         let path = self.output.clone().ok_or(RecordError::NoOutput)?;
         let mut ctx = self.context.build(self.namespace.as_str())?;
+        for (k, v) in &self.metadata {
+            ctx.metadata.insert(k.clone(), v.clone());
+        }
         let (clock, start_wall) = match self.lockstep {
             // virtual times as they are: the same log times on any host
             Some(_) => {
