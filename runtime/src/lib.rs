@@ -8,7 +8,8 @@
 //! - [`cycle`]: [`cycle::CycleStep`], the seam between a stage's logic (in its library, no
 //!   iceoryx2, no clock) and its ports;
 //! - [`PeriodicTimer`]: the absolute-time 1 kHz clock; [`Waiter`]: one wait on listeners,
-//!   timers and signals;
+//!   timers and signals; [`lockstep`]: the lockstep clock's ports (the cycle master, a
+//!   participant's acknowledgement, a follower of the master's phases);
 //! - [`cli`]: the common command-line flags and logging; [`exit`]: exit codes (78 for a
 //!   configuration error); [`rt`]: real-time settings; [`signals`]: signal handling;
 //! - [`alloc`]: the stage allocator (counting, for the no-allocation tests);

@@ -597,94 +597,84 @@ fn run_one(s: &RunSpec<'_>) -> Result<RunResult, ExperimentError> {
     let status = topics::PLANNER_STATUS
         .subscriber(&node, ns, 16)
         .map_err(ipc)?;
-    if let Some((follower, acker)) = &mut observer {
-        let run = LockstepRun {
-            name,
-            spec: s,
-            goals: &mut goals,
-            sim_control: &mut sim_control,
-            recorder: &recorder,
-            sup: &mut sup,
-            log: &log_path,
-        };
-        let simulated = run.drive(follower, acker, &status, &tactile)?;
-        drop((tactile, status, goals, beats, sim_control, observer));
-        drop(node);
-        return finish_run(
-            s,
-            recorder,
-            sup,
-            dir,
-            mcap,
-            launch_path,
-            log_path,
-            domain,
-            started,
-            Some(simulated),
-        );
-    }
-
-    let goal_at = Instant::now() + Duration::from_secs_f64(s.goal.start_after_s);
-    let end = goal_at + Duration::from_secs_f64(s.duration);
-    let obstacle_off_at = s
-        .controller
-        .obstacle_off_after_s
-        .map(|t| goal_at + Duration::from_secs_f64(t));
-    let mut goal_sent = false;
-    let mut next_print = Instant::now() + Duration::from_secs(1);
-    let (mut force, mut qsq) = (f64::NAN, f64::NAN);
-    loop {
-        let now = Instant::now();
-        if s.opts.cancel.load(Ordering::Relaxed) {
-            return Err(ExperimentError::Interrupted);
-        }
-        if let Some(st) = sup.exited() {
-            return Err(pipeline_error(format!(
-                "touchplan up ended during the run ({st})"
-            )));
-        }
-        if !goal_sent && now >= goal_at {
-            goals
-                .send(s.goal.task_goal(1))
-                .map_err(|e| ExperimentError::Ipc(e.to_string()))?;
-            goal_sent = true;
-        }
-        if let (Some(at), Some(p)) = (obstacle_off_at, sim_control.as_mut())
-            && now >= at
-        {
-            // every band out of the scene: the contact is gone
-            p.send(touchplan_ipc::SimControl {
-                op: touchplan_ipc::SimControl::OBSTACLE,
-                target: u32::MAX,
-                value: [0.0; 6],
-                ..Default::default()
-            })
-            .map_err(|e| ExperimentError::Ipc(e.to_string()))?;
-            sim_control = None;
-            if s.opts.progress {
-                eprintln!("{name:>9}: band taken out of the scene");
-            }
-        }
-        if now >= end {
-            break;
-        }
-        if let Ok(Some(t)) = tactile.latest() {
-            force = t.force.iter().map(|x| x * x).sum::<f64>().sqrt();
-        }
-        if let Ok(Some(st)) = status.latest() {
-            qsq = st.q_dot_sq;
-        }
-        if s.opts.progress && now >= next_print {
-            let t = if goal_sent {
-                format!("t = {:5.1} s", (now - goal_at).as_secs_f64())
-            } else {
-                format!("goal in {:.1} s", (goal_at - now).as_secs_f64())
+    let simulated = match &mut observer {
+        Some((follower, acker)) => {
+            let run = LockstepRun {
+                name,
+                spec: s,
+                goals: &mut goals,
+                sim_control: &mut sim_control,
+                recorder: &recorder,
+                sup: &mut sup,
+                log: &log_path,
             };
-            eprintln!("{name:>9}: {t}  force {force:6.2} N  q_dot^2 {qsq:8.4}");
-            next_print += Duration::from_secs(1);
+            Some(run.drive(follower, acker, &status, &tactile)?)
         }
-        std::thread::sleep(Duration::from_millis(10));
-    }
+        None => {
+            let goal_at = Instant::now() + Duration::from_secs_f64(s.goal.start_after_s);
+            let end = goal_at + Duration::from_secs_f64(s.duration);
+            let obstacle_off_at = s
+                .controller
+                .obstacle_off_after_s
+                .map(|t| goal_at + Duration::from_secs_f64(t));
+            let mut goal_sent = false;
+            let mut next_print = Instant::now() + Duration::from_secs(1);
+            let (mut force, mut qsq) = (f64::NAN, f64::NAN);
+            loop {
+                let now = Instant::now();
+                if s.opts.cancel.load(Ordering::Relaxed) {
+                    return Err(ExperimentError::Interrupted);
+                }
+                if let Some(st) = sup.exited() {
+                    return Err(pipeline_error(format!(
+                        "touchplan up ended during the run ({st})"
+                    )));
+                }
+                if !goal_sent && now >= goal_at {
+                    goals
+                        .send(s.goal.task_goal(1))
+                        .map_err(|e| ExperimentError::Ipc(e.to_string()))?;
+                    goal_sent = true;
+                }
+                if let (Some(at), Some(p)) = (obstacle_off_at, sim_control.as_mut())
+                    && now >= at
+                {
+                    // every band out of the scene: the contact is gone
+                    p.send(touchplan_ipc::SimControl {
+                        op: touchplan_ipc::SimControl::OBSTACLE,
+                        target: u32::MAX,
+                        value: [0.0; 6],
+                        ..Default::default()
+                    })
+                    .map_err(|e| ExperimentError::Ipc(e.to_string()))?;
+                    sim_control = None;
+                    if s.opts.progress {
+                        eprintln!("{name:>9}: band taken out of the scene");
+                    }
+                }
+                if now >= end {
+                    break;
+                }
+                if let Ok(Some(t)) = tactile.latest() {
+                    force = t.force.iter().map(|x| x * x).sum::<f64>().sqrt();
+                }
+                if let Ok(Some(st)) = status.latest() {
+                    qsq = st.q_dot_sq;
+                }
+                if s.opts.progress && now >= next_print {
+                    let t = if goal_sent {
+                        format!("t = {:5.1} s", (now - goal_at).as_secs_f64())
+                    } else {
+                        format!("goal in {:.1} s", (goal_at - now).as_secs_f64())
+                    };
+                    eprintln!("{name:>9}: {t}  force {force:6.2} N  q_dot^2 {qsq:8.4}");
+                    next_print += Duration::from_secs(1);
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            None
+        }
+    };
     drop((tactile, status, goals, beats, sim_control, observer));
     drop(node);
     finish_run(
@@ -697,7 +687,7 @@ fn run_one(s: &RunSpec<'_>) -> Result<RunResult, ExperimentError> {
         log_path,
         domain,
         started,
-        None,
+        simulated,
     )
 }
 

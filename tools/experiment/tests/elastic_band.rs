@@ -286,15 +286,16 @@ fn the_stiffness_estimate_in_the_recording_finds_c_p() {
         .filter(|(t, _)| *t <= contact + 1.0)
         .filter_map(|(_, c)| *c)
         .collect();
-    let worst = early
-        .iter()
-        .map(|c| (c - c_p).abs() / c_p)
-        .fold(0.0, f64::max);
+    let mut errors: Vec<f64> = early.iter().map(|c| (c - c_p).abs() / c_p).collect();
+    errors.sort_by(f64::total_cmp);
+    let worst = errors.last().copied().unwrap_or(f64::NAN);
+    let median = errors.get(errors.len() / 2).copied().unwrap_or(f64::NAN);
     let at_end = series.last().and_then(|(_, c)| *c);
     println!(
         "baseline: contact {contact:.3} s, estimate valid from {first_valid:.3} s ({:.3} s after), \
-         largest error within 1 s of contact {:.1} %, at the end {at_end:?} N/m",
+         error within 1 s of contact: median {:.1} %, largest {:.1} %, at the end {at_end:?} N/m",
         first_valid - contact,
+        median * 100.0,
         worst * 100.0
     );
     assert!(first_valid >= contact, "valid before the contact");
@@ -303,7 +304,13 @@ fn the_stiffness_estimate_in_the_recording_finds_c_p() {
         "valid only {} s after contact",
         first_valid - contact
     );
-    assert!(worst <= 0.10, "{:.1} % off c_p", worst * 100.0);
+    // A real-time run's first estimates depend on the host (an episode of late cycles
+    // misaligns force and displacement: the largest error here was 0.6-19.7 % over runs); the
+    // median and the end are the estimator's. The largest error is asserted on the lockstep
+    // runs, where it is the same on any host (tests/processes.rs: 0.4 %).
+    assert!(median <= 0.10, "median {:.1} % off c_p", median * 100.0);
+    let end = at_end.expect("a valid estimate at the end");
+    assert!((end - c_p).abs() / c_p <= 0.10, "{end} N/m at the end");
     passed(s);
 }
 

@@ -290,5 +290,25 @@ fn the_papers_findings_hold_on_the_lockstep_runs_of_the_stage_processes() {
     }
     let failed: Vec<_> = findings.iter().filter(|f| !f.ok).collect();
     assert!(failed.is_empty(), "findings not reproduced: {failed:#?}");
+    // Beyond the paper: the online stiffness estimate (planner/status) finds the band's
+    // c_p = 60 N/m within 10 % from its first valid value on, within 1 s of the contact: on
+    // the lockstep clock this is the estimator's alone, the same on any host.
+    let base = &out.loaded[0];
+    let contact = touchplan_report::Metrics::of(base, 2.0)
+        .first_contact
+        .expect("the baseline touches the band");
+    let series = touchplan_experiment::stiffness::read(base)
+        .expect("planner/status")
+        .samples;
+    let worst = (series.iter())
+        .filter(|(t, c)| c.is_some() && *t <= contact + 1.0)
+        .filter_map(|(_, c)| *c)
+        .map(|c| (c - 60.0_f64).abs() / 60.0)
+        .fold(f64::NAN, f64::max);
+    eprintln!(
+        "stiffness within 1 s of the contact: largest error {:.2} %",
+        worst * 100.0
+    );
+    assert!(worst <= 0.10, "{:.1} % off c_p", worst * 100.0);
     let _ = std::fs::remove_dir_all(&dir);
 }
