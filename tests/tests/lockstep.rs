@@ -5,7 +5,6 @@
 //! with commands applied every cycle again, power stays on throughout and no invalid output
 //! reaches a drive (the simulator's drive guard, no NaN).
 
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 use touchplan_ipc::{JointState, topics};
 use touchplan_tests::{Pipeline, STAGES, Sandbox, alive, shipped_launch, until};
@@ -43,20 +42,13 @@ fn commands_flow(js: &touchplan_ipc::Subscriber<JointState>, what: &str) -> u64 
 
 #[test]
 fn a_killed_and_a_stopped_stage_in_lockstep_are_replaced_and_the_clock_goes_on() {
-    // killed when the test ends, panics included (a load left running would slow the tests
-    // after this one)
-    let load = touchplan_runtime::testing::Guard(
-        Command::new("stress-ng")
-            .args(["--cpu", "2", "--timeout", "120s", "--quiet"])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .ok(),
-    );
+    // stopped with its workers when the test ends, panics included (a load left running
+    // would slow the tests after this one)
+    let load = touchplan_tests::failover::Load::start(120);
     eprintln!(
         "load: {}",
-        if load.0.is_some() {
-            "stress-ng --cpu 2"
+        if load.is_some() {
+            "stress-ng --cpu 0"
         } else {
             "none (no stress-ng)"
         }

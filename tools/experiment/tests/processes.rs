@@ -10,7 +10,6 @@
 //! equal to the in-process lockstep run's (the binaries compute what their libraries do).
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use touchplan_experiment::clock::Clock;
@@ -61,24 +60,20 @@ fn lockstep(out: &Path) -> touchplan_experiment::Outcome {
     run(&options(out, Clock::Lockstep)).expect("a lockstep experiment across the stage processes")
 }
 
-/// A CPU load on every core: `stress-ng` if installed, else a busy thread per CPU.
+/// A CPU load on every core: `stress-ng` if installed (stopped with its workers when
+/// dropped), else a busy thread per CPU.
 enum Load {
-    StressNg(Child),
+    StressNg(#[allow(dead_code)] touchplan_tests::failover::Load),
     Threads(Arc<AtomicBool>, Vec<std::thread::JoinHandle<()>>),
 }
 
 impl Load {
     fn start() -> Self {
-        let cpus = std::thread::available_parallelism().map_or(2, |n| n.get());
-        if let Ok(c) = Command::new("stress-ng")
-            .args(["--cpu", &cpus.to_string(), "--timeout", "300s", "--quiet"])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-        {
-            eprintln!("load: stress-ng --cpu {cpus}");
-            return Load::StressNg(c);
+        if let Some(l) = touchplan_tests::failover::Load::start(300) {
+            eprintln!("load: stress-ng --cpu 0");
+            return Load::StressNg(l);
         }
+        let cpus = std::thread::available_parallelism().map_or(2, |n| n.get());
         eprintln!("load: {cpus} busy threads (no stress-ng)");
         let stop = Arc::new(AtomicBool::new(false));
         let threads = (0..cpus)
@@ -100,16 +95,10 @@ impl Load {
 
 impl Drop for Load {
     fn drop(&mut self) {
-        match self {
-            Load::StressNg(c) => {
-                let _ = c.kill();
-                let _ = c.wait();
-            }
-            Load::Threads(stop, threads) => {
-                stop.store(true, Ordering::Relaxed);
-                for t in threads.drain(..) {
-                    let _ = t.join();
-                }
+        if let Load::Threads(stop, threads) = self {
+            stop.store(true, Ordering::Relaxed);
+            for t in threads.drain(..) {
+                let _ = t.join();
             }
         }
     }
